@@ -1,0 +1,1 @@
+"""Bimanual: learning package."""

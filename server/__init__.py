@@ -1,0 +1,1 @@
+"""Bimanual: server package."""

@@ -1,0 +1,1 @@
+"""User studies: participants, counterbalanced sessions, NASA-TLX and analyses."""

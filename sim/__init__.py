@@ -1,0 +1,1 @@
+"""Bimanual: sim package."""
