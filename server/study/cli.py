@@ -1,9 +1,115 @@
-"""Sub-commands of this package for the ``bimanual`` command line."""
+"""``bimanual study``: list, synth, export and report studies (db at ``DATA/catalog.sqlite3``)."""
 
 from __future__ import annotations
 
 import argparse
+import sys
+from pathlib import Path
+
+DEFAULT_DATA = Path("bimanual-data")
+DB_NAME = "catalog.sqlite3"
+
+
+def _store(args: argparse.Namespace):
+    from server.study.store import StudyStore
+
+    return StudyStore(Path(args.data) / DB_NAME)
+
+
+def _run(fn):
+    """Wrap a command: study errors print one line to stderr and exit with code 2."""
+
+    def wrapped(args: argparse.Namespace) -> int:
+        from server.study.errors import StudyError
+
+        try:
+            return fn(args)
+        except StudyError as exc:
+            print(f"bimanual study: error: {exc}", file=sys.stderr)
+            return 2
+
+    return wrapped
+
+
+@_run
+def _cmd_list(args: argparse.Namespace) -> int:
+    for s in _store(args).list_studies():
+        print(f"{s['id']}\t{s['name']}\t{s['n_participants']} participants")
+    return 0
+
+
+@_run
+def _cmd_synth(args: argparse.Namespace) -> int:
+    from server.study.synth import SynthConfig, create_synthetic_study
+
+    if args.participants < 1:
+        print(
+            f"bimanual study: error: --participants must be >= 1, got {args.participants}",
+            file=sys.stderr,
+        )
+        return 2
+    name = args.name or f"synthetic-seed{args.seed}"
+    cfg = SynthConfig(
+        participants=args.participants, seed=args.seed, trials_per_condition=args.trials
+    )
+    sid = create_synthetic_study(_store(args), name, cfg)
+    print(f"created synthetic study {sid} {name!r} with {args.participants} participants")
+    return 0
+
+
+@_run
+def _cmd_export(args: argparse.Namespace) -> int:
+    from server.study.export import export_study
+
+    store = _store(args)
+    paths = export_study(store, store.resolve(args.study), Path(args.out))
+    for p in paths:
+        print(p)
+    return 0
+
+
+@_run
+def _cmd_report(args: argparse.Namespace) -> int:
+    from server.study.report import write_report
+
+    store = _store(args)
+    paths = write_report(store, store.resolve(args.study), Path(args.out))
+    for p in paths:
+        print(p)
+    return 0
+
+
+def _data_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--data",
+        default=str(DEFAULT_DATA),
+        help=f"data folder holding {DB_NAME} (default: ./{DEFAULT_DATA})",
+    )
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add this package's sub-commands to the ``bimanual`` parser."""
+    study = sub.add_parser("study", help="user studies: synthetic study, export, report")
+    cmds = study.add_subparsers(dest="study_command", required=True, metavar="STUDY_COMMAND")
+
+    p = cmds.add_parser("list", help="list the studies in the data folder")
+    _data_arg(p)
+    p.set_defaults(func=_cmd_list)
+
+    p = cmds.add_parser("synth", help="create a synthetic study with scripted participants")
+    p.add_argument("--participants", type=int, default=8, help="number of participants")
+    p.add_argument("--seed", type=int, default=0, help="seed of answers and trajectories")
+    p.add_argument("--trials", type=int, default=3, help="recorded demos per condition")
+    p.add_argument("--name", default=None, help="study name (default: synthetic-seed<SEED>)")
+    _data_arg(p)
+    p.set_defaults(func=_cmd_synth)
+
+    for name, fn, what in (
+        ("export", _cmd_export, "CSV and JSON of TLX and demo statistics"),
+        ("report", _cmd_report, "PNG figures and summary table"),
+    ):
+        p = cmds.add_parser(name, help=f"write {what}")
+        p.add_argument("study", metavar="STUDY", help="study id or name")
+        p.add_argument("--out", required=True, help="output folder")
+        _data_arg(p)
+        p.set_defaults(func=fn)

@@ -1,0 +1,420 @@
+"""HTTP API (``/api/studies``) and the experimenter / participant pages (``/study/``).
+
+Mount with ``mount_study(app, StudyStore(db_path))`` or, by hand, ``app.include_router(router)`` and
+``app.state.study_store = store`` (or override the ``get_study_store`` dependency). Optionally set
+``app.state.study_demo_stats`` to a callable ``demo_id -> DemoStats`` (see ``catalog_stats_loader``)
+so linked demos get their statistics computed at link time.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from fastapi import APIRouter, Depends, FastAPI, HTTPException, Request, Response
+from fastapi import Path as PathParam
+from fastapi.responses import FileResponse
+from pydantic import BaseModel, ConfigDict, Field
+
+from server.study import forms, tlx
+from server.study.analysis import summary
+from server.study.demo_stats import DemoStats, DemoStatsError, demo_stats, load_bracket_path
+from server.study.design import Condition, Method, StudyConfig, StudyDesignError, Variant
+from server.study.errors import StudyError
+from server.study.report import FigureName, render_png, table_rows
+from server.study.store import StudyStore
+
+STATIC_DIR = Path(__file__).parent / "static"
+STATIC_FILES = {
+    "experimenter.js": "text/javascript",
+    "participant.js": "text/javascript",
+    "study.css": "text/css",
+}
+DemoStatsLoader = Callable[[int], DemoStats]
+
+
+def get_study_store(request: Request) -> StudyStore:
+    """The app's ``StudyStore`` (``app.state.study_store``); override in tests if you like."""
+    store = getattr(request.app.state, "study_store", None)
+    if store is None:
+        raise HTTPException(
+            500, "study store not configured: set app.state.study_store = StudyStore(db_path)"
+        )
+    return store
+
+
+def get_demo_stats_loader(request: Request) -> DemoStatsLoader | None:
+    """Optional ``demo_id -> DemoStats`` callable (``app.state.study_demo_stats``)."""
+    return getattr(request.app.state, "study_demo_stats", None)
+
+
+def catalog_stats_loader(demo_path: Callable[[int], Path]) -> DemoStatsLoader:
+    """A stats loader reading the demo file that ``demo_path(demo_id)`` names (robomimic HDF5)."""
+
+    def load(demo_id: int) -> DemoStats:
+        pos, t = load_bracket_path(demo_path(demo_id))
+        return demo_stats(pos, t)
+
+    return load
+
+
+def mount_study(
+    app: FastAPI, store: StudyStore, *, demo_path: Callable[[int], Path] | None = None
+) -> None:
+    """Mount the router on ``app`` and configure its store (and demo-file lookup)."""
+    app.state.study_store = store
+    if demo_path is not None:
+        app.state.study_demo_stats = catalog_stats_loader(demo_path)
+    app.include_router(router)
+
+
+def _catalog_demo_path(app: FastAPI) -> Callable[[int], Path]:
+    """Demo file of a catalogue id through the running app's catalogue (``app.state.bm``)."""
+
+    def demo_path(demo_id: int) -> Path:
+        catalog = getattr(getattr(app.state, "bm", None), "catalog", None)
+        if catalog is None:
+            raise DemoStatsError("the demo catalogue is not running")
+        return catalog.path_of(catalog.get_demo(demo_id).file)
+
+    return demo_path
+
+
+def configure(app: FastAPI, db_path: Path) -> None:
+    """Hook called by ``server.app``: the store on ``db_path`` and demo stats via the catalogue."""
+    app.state.study_store = StudyStore(db_path)
+    app.state.study_demo_stats = catalog_stats_loader(_catalog_demo_path(app))
+
+
+Store = Annotated[StudyStore, Depends(get_study_store)]
+StudyId = Annotated[int, PathParam(ge=1, le=2**63 - 1, description="study id")]
+DemoId = Annotated[int, PathParam(ge=0, le=2**63 - 1, description="catalogue demo id")]
+
+# ---- request bodies ---------------------------------------------------------------------------
+_RATING_SCHEMA = {"minimum": 0, "maximum": 100, "multipleOf": 5}
+
+
+class ConditionIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    method: Method = Field(description="teaching method")
+    variant: Variant = Field("standard", description="dataset variant")
+
+
+class StudyIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    name: str = Field(min_length=1, max_length=100, description="unique study name")
+    description: str = Field("", max_length=500, description="free text, no e-mail addresses")
+    conditions: list[ConditionIn] = Field(
+        default_factory=lambda: [
+            ConditionIn(method="space_mouse"),
+            ConditionIn(method="kinesthetic"),
+        ],
+        min_length=1,
+        max_length=8,
+    )
+    trials_per_condition: int = Field(3, ge=1, le=100, description="recorded demos per condition")
+    practice_per_method: bool = Field(True, description="one unrecorded practice run per method")
+    weights_mode: Literal["once", "per_condition"] = Field(
+        "once", description="pairwise comparisons once per participant, or with every condition"
+    )
+    performance_scale: tlx.PerformanceScale = Field(
+        "good_to_poor", description="Performance endpoints: 0 = Good (standard) or 0 = Poor"
+    )
+    seed: int = Field(0, ge=0, le=2**31 - 1, description="seeds the comparison order")
+
+
+class ParticipantIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    # The pattern is documented, and enforced by ``check_code`` with a clearer message.
+    code: str = Field(
+        min_length=1,
+        max_length=32,
+        description="pseudonym such as P01 (letters, digits, '-', '_'; never an e-mail)",
+        json_schema_extra={"pattern": "^[A-Za-z0-9][A-Za-z0-9_-]*$"},
+    )
+
+
+class BlockIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    new_session: bool = Field(False, description="close the open session and start a new one")
+
+
+class DemoLinkIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    demo_id: int = Field(ge=0, le=2**63 - 1, description="demo id in the catalogue")
+
+
+class ComparisonIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    left: tlx.Subscale
+    right: tlx.Subscale
+    winner: tlx.Subscale
+    answered_at: float | None = Field(None, description="client time [s since epoch], finite")
+
+
+class RatingsIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    mental: int | float | None = Field(None, json_schema_extra=_RATING_SCHEMA)
+    physical: int | float | None = Field(None, json_schema_extra=_RATING_SCHEMA)
+    temporal: int | float | None = Field(None, json_schema_extra=_RATING_SCHEMA)
+    performance: int | float | None = Field(None, json_schema_extra=_RATING_SCHEMA)
+    effort: int | float | None = Field(None, json_schema_extra=_RATING_SCHEMA)
+    frustration: int | float | None = Field(None, json_schema_extra=_RATING_SCHEMA)
+
+
+class WeightsIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    comparisons: list[ComparisonIn] = Field(max_length=30)
+    started_at: float | None = Field(
+        None, description="when the form was shown [s since epoch], finite"
+    )
+
+
+class TlxIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    ratings: RatingsIn
+    comparisons: list[ComparisonIn] | None = Field(
+        None, max_length=30, description="only in per_condition studies"
+    )
+    started_at: float | None = Field(
+        None, description="when the form was shown [s since epoch], finite"
+    )
+
+
+def _finite(name: str, value: float | None) -> float | None:
+    """Time stamps must be finite (checked here: FastAPI cannot echo inf in a 422 body)."""
+    if value is not None and not math.isfinite(value):
+        raise HTTPException(422, f"{name} must be a finite time stamp [s since epoch], got {value}")
+    return value
+
+
+def _comparisons(items: list[ComparisonIn] | None) -> list[tlx.Comparison] | None:
+    if items is None:
+        return None
+    for i, c in enumerate(items, start=1):
+        _finite(f"comparison {i}: answered_at", c.answered_at)
+    return [
+        tlx.Comparison(left=c.left, right=c.right, winner=c.winner, answered_at=c.answered_at)
+        for c in items
+    ]
+
+
+def _guard(fn: Callable[[], Any]) -> Any:
+    try:
+        return fn()
+    except StudyError as exc:
+        raise HTTPException(exc.status, str(exc)) from exc
+    except (tlx.TlxValidationError, StudyDesignError, DemoStatsError) as exc:
+        raise HTTPException(422, str(exc)) from exc
+
+
+def _participant_json(store: StudyStore, study_id: int, code: str) -> dict:
+    cfg = store.study(study_id)["config"]
+    prog = store.progress(study_id, code)
+    return {
+        "code": code,
+        "order": prog.order,
+        "order_labels": [cfg.conditions[i].label for i in prog.order],
+        "steps_done": prog.steps_done,
+        "steps_total": prog.steps_total,
+        "next": store.describe(cfg, prog.current),
+        "next_kind": None if prog.current is None else prog.current.kind,
+        "block_started": prog.block_started,
+        "can_start_block": prog.current is not None and not prog.block_started,
+        "participant_page": f"/study/{study_id}/participant/{code}",
+    }
+
+
+def _study_json(store: StudyStore, study_id: int) -> dict:
+    info = store.study(study_id)
+    cfg = info["config"]
+    return {
+        "id": info["id"],
+        "name": info["name"],
+        "description": info["description"],
+        "config": cfg.to_json(),
+        "conditions": [{"label": c.label, "title": c.title} for c in cfg.conditions],
+        "participants": [
+            _participant_json(store, study_id, p["code"]) for p in store.participants(study_id)
+        ],
+    }
+
+
+# ---- API routes -------------------------------------------------------------------------------
+api = APIRouter(prefix="/api/studies", tags=["studies"])
+
+
+@api.get("")
+def list_studies(store: Store) -> list[dict]:
+    return store.list_studies()
+
+
+@api.post("", status_code=201)
+def create_study(body: StudyIn, store: Store) -> dict:
+    def run() -> dict:
+        cfg = StudyConfig(
+            conditions=tuple(
+                Condition(method=c.method, variant=c.variant) for c in body.conditions
+            ),
+            trials_per_condition=body.trials_per_condition,
+            practice_per_method=body.practice_per_method,
+            weights_mode=body.weights_mode,
+            performance_scale=body.performance_scale,
+            seed=body.seed,
+        )
+        sid = store.create_study(body.name, cfg, description=body.description)
+        return _study_json(store, sid)
+
+    return _guard(run)
+
+
+@api.get("/{study_id}")
+def get_study(study_id: StudyId, store: Store) -> dict:
+    return _guard(lambda: _study_json(store, study_id))
+
+
+@api.post("/{study_id}/participants", status_code=201)
+def add_participant(study_id: StudyId, body: ParticipantIn, store: Store) -> dict:
+    def run() -> dict:
+        store.add_participant(study_id, body.code)
+        return _participant_json(store, study_id, body.code)
+
+    return _guard(run)
+
+
+@api.get("/{study_id}/participants/{code}")
+def get_participant(study_id: StudyId, code: str, store: Store) -> dict:
+    return _guard(lambda: _participant_json(store, study_id, code))
+
+
+@api.post("/{study_id}/participants/{code}/blocks")
+def start_block(study_id: StudyId, code: str, body: BlockIn, store: Store) -> dict:
+    def run() -> dict:
+        store.start_next_block(study_id, code, new_session=body.new_session)
+        return _participant_json(store, study_id, code)
+
+    return _guard(run)
+
+
+@api.post("/{study_id}/participants/{code}/practice")
+def complete_practice(study_id: StudyId, code: str, store: Store) -> dict:
+    def run() -> dict:
+        store.complete_practice(study_id, code)
+        return _participant_json(store, study_id, code)
+
+    return _guard(run)
+
+
+@api.post("/{study_id}/participants/{code}/demos", status_code=201)
+def link_demo(
+    study_id: StudyId,
+    code: str,
+    body: DemoLinkIn,
+    store: Store,
+    loader: Annotated[DemoStatsLoader | None, Depends(get_demo_stats_loader)],
+) -> dict:
+    def run() -> dict:
+        stats, error = None, None
+        if loader is not None:
+            try:
+                stats = loader(body.demo_id)
+            except Exception as exc:  # any loader failure: link the demo without stats
+                error = f"statistics not computed: {exc}"
+        link = store.link_demo(study_id, code, body.demo_id, stats=stats)
+        return link | {"stats_computed": stats is not None, "stats_error": error}
+
+    return _guard(run)
+
+
+@api.delete("/{study_id}/participants/{code}/demos/{demo_id}")
+def unlink_demo(study_id: StudyId, code: str, demo_id: DemoId, store: Store) -> dict:
+    def run() -> dict:
+        store.unlink_demo(study_id, code, demo_id)
+        return _participant_json(store, study_id, code)
+
+    return _guard(run)
+
+
+@api.get("/{study_id}/participants/{code}/view")
+def participant_view(study_id: StudyId, code: str, store: Store) -> dict:
+    return _guard(lambda: forms.participant_view(store, study_id, code))
+
+
+@api.post("/{study_id}/participants/{code}/weights")
+def submit_weights(study_id: StudyId, code: str, body: WeightsIn, store: Store) -> dict:
+    def run() -> dict:
+        comps = _comparisons(body.comparisons) or []
+        weights = forms.submit_weights(
+            store, study_id, code, comps, started_at=_finite("started_at", body.started_at)
+        )
+        return {"weights": weights}
+
+    return _guard(run)
+
+
+@api.post("/{study_id}/participants/{code}/tlx")
+def submit_tlx(study_id: StudyId, code: str, body: TlxIn, store: Store) -> dict:
+    def run() -> dict:
+        sc = forms.submit_tlx(
+            store,
+            study_id,
+            code,
+            body.ratings.model_dump(),
+            comparisons=_comparisons(body.comparisons),
+            started_at=_finite("started_at", body.started_at),
+        )
+        return {
+            "ratings": sc.ratings,
+            "weights": sc.weights,
+            "weighted": sc.weighted,
+            "raw": sc.raw,
+        }
+
+    return _guard(run)
+
+
+@api.get("/{study_id}/summary")
+def get_summary(study_id: StudyId, store: Store) -> dict:
+    def run() -> dict:
+        summ = summary(store, study_id)
+        return summ | {"table": table_rows(summ)}
+
+    return _guard(run)
+
+
+@api.get(
+    "/{study_id}/report/{figure}.png",
+    response_class=Response,
+    responses={200: {"content": {"image/png": {}}}},
+)
+def get_figure(study_id: StudyId, figure: FigureName, store: Store) -> Response:
+    png = _guard(lambda: render_png(store, study_id, figure))
+    return Response(png, media_type="image/png", headers={"Cache-Control": "no-store"})
+
+
+# ---- pages ------------------------------------------------------------------------------------
+pages = APIRouter(prefix="/study", tags=["study pages"])
+
+
+@pages.get("/", response_class=FileResponse)
+def experimenter_page() -> FileResponse:
+    return FileResponse(STATIC_DIR / "experimenter.html", media_type="text/html")
+
+
+@pages.get("/{study_id}/participant/{code}", response_class=FileResponse)
+def participant_page(study_id: StudyId, code: str) -> FileResponse:
+    return FileResponse(STATIC_DIR / "participant.html", media_type="text/html")
+
+
+@pages.get("/static/{name}", response_class=FileResponse)
+def static_file(name: str) -> FileResponse:
+    if name not in STATIC_FILES:
+        raise HTTPException(404, f"no static file {name!r}")
+    return FileResponse(STATIC_DIR / name, media_type=STATIC_FILES[name])
+
+
+router = APIRouter()
+router.include_router(api)
+router.include_router(pages)
