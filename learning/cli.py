@@ -1,9 +1,114 @@
-"""Sub-commands of this package for the ``bimanual`` command line."""
+"""Sub-commands of this package for the ``bimanual`` command line.
+
+``bimanual eval``: train models and run closed-loop trials (see :mod:`learning.evaluate`);
+``bimanual model train``: fit one model on a demo file and save it (npz + JSON).
+"""
 
 from __future__ import annotations
 
 import argparse
+import sys
+
+_KINDS = ("enbip", "promp", "promp_dtw", "bc")
+_GROUPS = ("joints", "ft", "bracket")
+
+
+def _csv(choices: tuple[str, ...]):
+    def parse(text: str) -> tuple[str, ...]:
+        items = tuple(s.strip() for s in text.split(",") if s.strip())
+        bad = [s for s in items if s not in choices]
+        if bad or not items:
+            raise argparse.ArgumentTypeError(
+                f"expected a comma-separated subset of {','.join(choices)}, got {text!r}"
+            )
+        return items
+
+    return parse
+
+
+def _cmd_eval(args: argparse.Namespace) -> int:
+    from learning.errors import LearningError
+    from learning.evaluate import EvalConfig, evaluate
+
+    overrides = {}
+    if args.lookahead is not None:
+        overrides["lookahead"] = args.lookahead
+    if args.noise_scale is not None:
+        overrides["noise_scale"] = args.noise_scale
+    if args.velocity_range is not None:
+        lo, hi = (float(v) for v in args.velocity_range.split(","))
+        overrides["velocity_range"] = (lo, hi)
+    try:
+        config = EvalConfig(
+            scene=args.scene, models=args.models, trials=args.trials, seed=args.seed,
+            tolerance_mm=args.tolerance, disturbance=args.disturbance,
+            push_mean_n=args.push_mean, push_var_n2=args.push_var,
+            varied_start=args.varied_start, observe=args.observe, train_path=args.train,
+            n_demos=args.n_demos, n_basis=args.n_basis, workers=args.workers,
+            policy_hz=args.policy_hz, timeout_s=args.timeout, policy_overrides=overrides,
+        )  # fmt: skip
+        result = evaluate(config, args.out, progress=not args.no_progress)
+    except LearningError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"results written to {args.out}/results.json, results.csv, phase_*.png")
+    return 0 if result["trials"] else 1
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from learning.errors import LearningError
+    from learning.registry import train
+    from sim.dataset import DemoFileError, load_demos
+
+    try:
+        demos = [d for d in load_demos(args.demos) if bool(d.attrs.get("success", True))]
+        tm = train(args.kind, demos, observe=args.observe, seed=args.seed, n_basis=args.n_basis)
+        path = tm.save(args.out)
+    except (LearningError, DemoFileError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"{args.kind} model on {len(demos)} demos, observing {len(tm.observed)} dims → {path}")
+    return 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add this package's sub-commands to the ``bimanual`` parser."""
+    p = sub.add_parser("eval", help="evaluate learned policies in closed loop (paper Table II)")
+    p.add_argument("--scene", choices=("single", "bimanual"), default="single")
+    p.add_argument("--models", type=_csv(_KINDS), default=("enbip", "promp"),
+                   help="comma-separated model kinds")  # fmt: skip
+    p.add_argument("--trials", type=int, default=30)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--tolerance", type=float, default=None, metavar="MM",
+                   help="test bracket clearance [mm] (default: 5 single, 6 bimanual)")  # fmt: skip
+    p.add_argument("--disturbance", choices=("none", "push"), default="none")
+    p.add_argument("--push-mean", type=float, default=1.75, metavar="N", help="[N]")
+    p.add_argument("--push-var", type=float, default=0.5, metavar="N2",
+                   help="variance of the push magnitude [N²] (paper: 0.5)")  # fmt: skip
+    p.add_argument("--varied-start", action="store_true", help="bracket start within ±3 cm")
+    p.add_argument("--observe", type=_csv(_GROUPS), default=("joints", "ft"))
+    train_help = "demos to train on (default: 30 generated scripted 1 mm demos)"
+    p.add_argument("--train", default=None, metavar="DEMOS.hdf5", help=train_help)
+    p.add_argument("--n-demos", type=int, default=30)
+    p.add_argument("--n-basis", type=int, default=10)
+    p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    p.add_argument("--policy-hz", type=float, default=100.0)
+    p.add_argument("--timeout", type=float, default=25.0, help="per-trial timeout [s]")
+    p.add_argument("--lookahead", type=float, default=None, help="control lookahead [s]")
+    p.add_argument("--noise-scale", type=float, default=None, help="multiplier of R")
+    vr_help = "EnBIP phase-velocity bounds, multiples of the mean demo velocity"
+    p.add_argument("--velocity-range", default=None, metavar="LO,HI", help=vr_help)
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.set_defaults(func=_cmd_eval)
+
+    m = sub.add_parser("model", help="learned models")
+    msub = m.add_subparsers(dest="model_command", required=True, metavar="ACTION")
+    t = msub.add_parser("train", help="fit a model on a demo file and save it (npz + JSON)")
+    t.add_argument("--kind", choices=_KINDS, default="enbip")
+    t.add_argument("--demos", required=True, metavar="DEMOS.hdf5")
+    t.add_argument("--observe", type=_csv(_GROUPS), default=("joints", "ft"))
+    t.add_argument("--n-basis", type=int, default=10)
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--out", required=True, metavar="MODEL.npz")
+    t.set_defaults(func=_cmd_train)

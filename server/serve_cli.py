@@ -1,9 +1,73 @@
-"""Sub-commands of this package for the ``bimanual`` command line."""
+"""``bimanual serve``: run the app (REST, websockets, /viser/ proxy, static page) with uvicorn."""
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add this package's sub-commands to the ``bimanual`` parser."""
+    """Add ``serve`` to the ``bimanual`` parser."""
+    p = sub.add_parser(
+        "serve",
+        help="run the browser app (sim, teleoperation, recording, training, runs)",
+        description="Serve the Bimanual app; open http://HOST:PORT/ in a browser.",
+    )
+    p.add_argument("--host", default="127.0.0.1", help="interface to bind (default 127.0.0.1)")
+    p.add_argument("--port", type=int, default=8000, help="TCP port (default 8000)")
+    p.add_argument(
+        "--data",
+        type=Path,
+        default=Path("./bimanual-data"),
+        help="data folder: catalog.sqlite3, demos/, models/ (default ./bimanual-data)",
+    )
+    p.add_argument("--scene", choices=("bimanual", "single"), default="bimanual")
+    p.add_argument(
+        "--tolerance",
+        type=float,
+        default=None,
+        metavar="MM",
+        help="diametral grommet/peg clearance [mm] (default: 6 bimanual, 5 single)",
+    )
+    p.add_argument("--no-ui", action="store_true", help="do not start the viser 3D view")
+    p.add_argument(
+        "--token",
+        default=None,
+        help="access token required on every request (default: $BIMANUAL_TOKEN);"
+        " needed to bind a non-loopback --host",
+    )
+    p.set_defaults(func=_serve)
+
+
+def _token(args: argparse.Namespace) -> str | None:
+    """``--token``, else ``$BIMANUAL_TOKEN``; empty means none."""
+    import os
+
+    from server.security import TOKEN_ENV
+
+    token = getattr(args, "token", None) or os.environ.get(TOKEN_ENV, "")
+    return token or None
+
+
+def _serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from server.app import create_app
+    from server.settings import ServerSettings, SettingsError
+
+    try:
+        settings = ServerSettings(
+            host=args.host,
+            port=args.port,
+            data_dir=args.data,
+            scene=args.scene,
+            tolerance_mm=args.tolerance,
+            ui=not args.no_ui,
+            token=_token(args),
+        )
+    except SettingsError as exc:
+        print(f"bimanual serve: {exc}")
+        return 2
+    print(f"Bimanual: http://{settings.host}:{settings.port}/  (API docs at /docs)")
+    uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="info")
+    return 0

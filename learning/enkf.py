@@ -1,0 +1,263 @@
+"""Ensemble Kalman filter over the BIP state s = [φ, φ̇, w] (paper eqs. 1–7, Roth et al. 2017).
+
+The ensemble X has shape (E, S) with S = 2 + D·B: column 0 is the phase φ, column 1 the phase
+velocity φ̇ [1/s], then the basis weights. Internally the weight blocks are ordered observed
+dimensions first so that h(X) reads a contiguous view; :class:`PhaseEnKF` keeps the permutation.
+Everything is vectorised over the ensemble; the step costs a handful of small dense products and
+one Cholesky solve (LAPACK ``dposv``), no inverse and no loop per member.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg.lapack import dposv
+
+from learning.basis import BasisSpec
+from learning.errors import ConfigError, LearningError, ShapeError
+
+_BLAS_LIMITED = False
+
+
+def limit_blas_threads() -> None:
+    """Run BLAS single-threaded in this process (idempotent).
+
+    The filter's products are small (≤ 60 × 400); multi-threaded OpenBLAS spends more time waking
+    and spinning threads than computing, and on a loaded 2-core machine a single step then took
+    ~70 ms instead of ~0.2 ms (measured). Process-wide by nature (threadpoolctl).
+    """
+    global _BLAS_LIMITED
+    if _BLAS_LIMITED:
+        return
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - threadpoolctl ships with scikit-learn
+        return
+    threadpool_limits(limits=1, user_api="blas")
+    _BLAS_LIMITED = True
+
+
+class FilterDivergedError(LearningError, RuntimeError):
+    """The innovation covariance stopped being positive definite (non-finite ensemble)."""
+
+
+def constant_velocity_noise(q: float, dt: float) -> np.ndarray:
+    """Cholesky factor L (2, 2) of the white-acceleration process noise Q on [φ, φ̇].
+
+    Q = q [[dt³/3, dt²/2], [dt²/2, dt]] for spectral density q [1/s³] and step dt [s].
+    """
+    if not dt > 0:
+        raise ConfigError(f"dt: expected a positive step in seconds, got {dt!r}")
+    if q < 0:
+        raise ConfigError(f"phase process noise: expected >= 0, got {q!r}")
+    Q = q * np.array([[dt**3 / 3.0, dt**2 / 2.0], [dt**2 / 2.0, dt]])
+    if q == 0:
+        return np.zeros((2, 2))
+    return np.linalg.cholesky(Q)
+
+
+def perturbed_observations(
+    y: np.ndarray, R: np.ndarray, n_members: int, rng: np.random.Generator
+) -> np.ndarray:
+    """Perturbed observations y + ε_j with ε_j ~ N(0, diag(R)), shape (E, m).
+
+    R holds *variances* (shape (m,)), so the perturbation standard deviation is √R. (The public
+    intprim code scales the noise by R itself, i.e. treats the variance as a standard deviation.)
+    """
+    y = np.asarray(y, dtype=float)
+    return y + rng.standard_normal((n_members, y.shape[0])) * np.sqrt(R)
+
+
+class PhaseEnKF:
+    """The EnKF of a BIP: predict with g + ε_x, correct with h(x_j) = Φ(φ_j)ᵀ w_j on observed dims.
+
+    Parameters
+    ----------
+    X0: initial ensemble in *model* dimension order, shape (E, 2 + D·B).
+    spec: the basis Φ.
+    observed: indices of the observed dimensions, shape (m,), in the order of y.
+    R: observation noise variances of the observed dimensions, shape (m,).
+    q: phase process-noise spectral density [1/s³].
+    dt: default step [s].
+    rng: source of the process noise and observation perturbations.
+    clip_phase: keep every member's φ in [0, 1].
+    velocity_bounds: optional [lo, hi] clip of every member's φ̇ [1/s] after each update (keeps
+        a closed loop from running away; None = unbounded).
+    resolution: Φ is cached on a phase grid of this many cells per unit phase (nearest cell, so
+        h sees φ to within 0.5 / resolution).
+    """
+
+    _PAD = 0.01  # phase margin of the cached basis table beyond [0, 1]
+
+    def __init__(
+        self,
+        X0: np.ndarray,
+        *,
+        spec: BasisSpec,
+        observed: np.ndarray,
+        R: np.ndarray,
+        q: float,
+        dt: float,
+        rng: np.random.Generator,
+        clip_phase: bool = True,
+        resolution: int = 10_000,
+        velocity_bounds: tuple[float, float] | None = None,
+    ) -> None:
+        X0 = np.asarray(X0, dtype=float)
+        B = spec.n_basis
+        if X0.ndim != 2 or (X0.shape[1] - 2) % B or X0.shape[1] < 2 + B:
+            raise ShapeError(f"ensemble: expected shape (E, 2 + D·{B}), got {X0.shape}")
+        E, S = X0.shape
+        D = (S - 2) // B
+        if E < 2:
+            raise ConfigError(f"ensemble size: expected at least 2 members, got {E}")
+        observed = np.asarray(observed, dtype=int).reshape(-1)
+        if len(set(observed.tolist())) != observed.size or np.any((observed < 0) | (observed >= D)):
+            raise ShapeError(f"observed: expected distinct indices in [0, {D}), got {observed}")
+        R = np.asarray(R, dtype=float)
+        if R.shape != observed.shape or np.any(~(R > 0)):
+            raise ShapeError(f"R: expected {observed.size} positive variances, got {R}")
+        if not isinstance(resolution, int) or resolution < 100:
+            raise ConfigError(f"resolution: expected an integer >= 100, got {resolution!r}")
+        latent = np.setdiff1d(np.arange(D), observed)
+        self.dim_order = np.concatenate([observed, latent])  # internal block k = model dim order[k]
+        cols = (2 + self.dim_order[:, None] * B + np.arange(B)).ravel()
+        self.E, self.S, self.D, self.B, self.m = E, S, D, B, observed.size
+        # Two ensemble buffers: the update writes (I + T) X into the other one, then they swap.
+        self._bufs = [np.empty((E, S)), np.empty((E, S))]
+        self._bufs[0][:, :2] = X0[:, :2]
+        self._bufs[0][:, 2:] = X0[:, cols]
+        self._views = [b[:, 2 : 2 + self.m * B].reshape(E, self.m, B) for b in self._bufs]
+        self._cur = 0
+        self.R = R.copy()
+        self._c = 1.0 / (E - 1)
+        self._R_over_c = R / self._c
+        self._sqrtR = np.sqrt(R)
+        self._q, self._dt = float(q), float(dt)
+        self._L = constant_velocity_noise(q, dt)
+        self._rng = rng
+        self.clip_phase = clip_phase
+        if velocity_bounds is not None and not velocity_bounds[0] < velocity_bounds[1]:
+            raise ConfigError(f"velocity_bounds: expected lo < hi, got {velocity_bounds}")
+        self.velocity_bounds = velocity_bounds
+        self._noise = np.empty((0, E, 2 + self.m))
+        self._block = max(8, 20_000 // (E * (2 + self.m)))  # steps per refill
+        limit_blas_threads()
+        self._k = 0
+        # Cached basis table at phases k / resolution − PAD (nearest-cell lookup).
+        self._res = float(resolution)
+        grid = (np.arange(int((1 + 2 * self._PAD) * resolution) + 1) + 0.5) / resolution
+        self._table = spec.evaluate(grid - self._PAD)
+        self._F = np.eye(2)  # constant-velocity transition of [φ, φ̇]; F[0, 1] = Δt
+        self._P2 = np.empty((E, 2))
+        self._noise_maps: dict[float, np.ndarray] = {}
+        self._Rc = np.diag(self._R_over_c)
+        self._I = np.eye(E)
+        self._tmp = np.empty(E)
+        self._Phi = np.empty((E, B))
+        self._HX = np.empty((E, self.m))
+        self._Dy = np.empty((E, self.m))
+        self._C = np.eye(E) - 1.0 / E  # centring: C @ M subtracts the ensemble mean of M
+        self._mean_w = np.full(E, 1.0 / E)
+
+    @property
+    def X(self) -> np.ndarray:
+        """The current ensemble in internal order, shape (E, S) (a live buffer, do not keep)."""
+        return self._bufs[self._cur]
+
+    def cached_basis(self, phases: np.ndarray) -> np.ndarray:
+        """Φ from the cached table (what h uses) at the phases (shape (P,)), shape (P, B)."""
+        t = (np.asarray(phases, dtype=float) + self._PAD) * self._res
+        return np.take(self._table, t.astype(np.intp), axis=0, mode="clip")
+
+    def _draw(self) -> np.ndarray:
+        """Next step's pre-drawn noise: [:, :2] ε_x ~ N(0, Q), [:, 2:] ε_y ~ N(0, R); (E, 2 + m)."""
+        if self._k >= self._noise.shape[0]:
+            z = self._rng.standard_normal((self._block, self.E, 2 + self.m), dtype=np.float32)
+            z = z.astype(np.float64)
+            z[..., :2] = z[..., :2] @ self._L.T
+            z[..., 2:] *= self._sqrtR
+            self._noise, self._k = z, 0
+        self._k += 1
+        return self._noise[self._k - 1]
+
+    def _phase_noise_map(self, dt: float) -> np.ndarray:
+        """Matrix M (2, 2) turning default-step phase noise into noise for step dt [s]."""
+        M = self._noise_maps.get(dt)
+        if M is None:
+            if self._q == 0:
+                M = np.zeros((2, 2))
+            else:  # ε' = L' L⁻¹ ε has covariance Q(dt) when ε ~ N(0, Q(default dt))
+                L1 = constant_velocity_noise(self._q, dt)
+                M = np.linalg.solve(self._L.T, L1.T).T
+            self._noise_maps[dt] = M
+        return M
+
+    def step(self, y: np.ndarray, dt: float | None = None) -> tuple[float, float, np.ndarray]:
+        """One predict + correct cycle with observation y, shape (m,); dt [s] overrides the default.
+
+        Returns (phase mean, phase variance, mean state in internal order shape (S,)).
+        """
+        X, m = self._bufs[self._cur], self.m
+        nz = self._draw()
+        eps_x = nz[:, :2]
+        h = self._dt
+        if dt is not None and dt != h:
+            h = float(dt)
+            if not h > 0:
+                raise ConfigError(f"dt: expected a positive step in seconds, got {dt!r}")
+            eps_x = eps_x @ self._phase_noise_map(h).T
+        # Paper eq. 2: x_j ← g(x_j) + ε_x, constant velocity φ ← φ + Δt φ̇, noise on [φ, φ̇] only.
+        self._F[0, 1] = h
+        np.matmul(X[:, :2], self._F.T, out=self._P2)
+        np.add(self._P2, eps_x, out=X[:, :2])
+        if m:
+            # Paper eq. 3: H X = [h(x_1) … h(x_E)], h(x_j) = Φ(φ_j)ᵀ w_j with each member's own φ_j
+            # (Φ read from the cached table, cell k holds Φ((k + ½) / resolution − PAD)).
+            t = np.add(X[:, 0], self._PAD, out=self._tmp)
+            t *= self._res
+            Phi = np.take(self._table, t.astype(np.intp), axis=0, out=self._Phi, mode="clip")
+            HX = np.einsum("emb,eb->em", self._views[self._cur], Phi, out=self._HX)
+            HA = self._C @ HX  # paper eq. 4: deviations from the ensemble mean of h
+            # Paper eq. 5, W = 1/(E−1) HA (HA)ᵀ + R, kept as W' = (E−1) W = HAᵀHA + (E−1) R.
+            Wp = HA.T @ HA
+            Wp += self._Rc
+            # Innovation against perturbed observations y + ε_j, ε_j ~ N(0, R) (std √R).
+            Dy = np.subtract(y, HX, out=self._Dy)
+            Dy += nz[:, 2:]
+            # Paper eqs. 6–7, K = 1/(E−1) A (HA)ᵀ W⁻¹, applied in ensemble space: the update
+            # X ← X + Dy Kᵀ equals X ← X + T A with T = Dy W'⁻¹ HAᵀ (one Cholesky solve). The
+            # rows of T sum to zero (HA is centred), so T A = T X and A is never formed.
+            _, G, info = dposv(Wp, HA.T, lower=1)
+            if info != 0:
+                raise FilterDivergedError(
+                    f"innovation covariance: expected positive definite, got LAPACK info={info}"
+                )
+            T = Dy @ G
+            T += self._I
+            self._cur ^= 1
+            X = np.matmul(T, X, out=self._bufs[self._cur])
+        p = X[:, 0]
+        if self.clip_phase:
+            np.maximum(p, 0.0, out=p)
+            np.minimum(p, 1.0, out=p)
+        if self.velocity_bounds is not None:
+            np.clip(X[:, 1], *self.velocity_bounds, out=X[:, 1])
+        mean = self._mean_w @ X
+        mu = float(mean[0])
+        var = max(float(p @ p) - self.E * mu * mu, 0.0) * self._c
+        return mu, var, mean
+
+    def model_order_weights(self, mean_state: np.ndarray) -> np.ndarray:
+        """Mean weights back in model dimension order, shape (D, B)."""
+        W = np.empty((self.D, self.B))
+        W[self.dim_order] = mean_state[2:].reshape(self.D, self.B)
+        return W
+
+    def ensemble(self) -> np.ndarray:
+        """Copy of the ensemble in model dimension order, shape (E, 2 + D·B)."""
+        X = self.X
+        out = np.empty_like(X)
+        out[:, :2] = X[:, :2]
+        w = out[:, 2:].reshape(self.E, self.D, self.B)
+        w[:, self.dim_order] = X[:, 2:].reshape(self.E, self.D, self.B)
+        return out

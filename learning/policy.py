@@ -1,0 +1,118 @@
+"""The one policy interface of all models (EnBIP, ProMP, ProMP + DTW, behaviour cloning).
+
+A policy maps the observed dimensions (shape (len(observed),)) at each control tick to the next
+reference values (the ``ref_pose`` columns), and reports its phase estimate when it has one.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from learning.enbip import EnBIP, EnBIPFilter, PhaseEstimate
+from learning.errors import ConfigError, ShapeError
+
+
+@dataclass(frozen=True)
+class PolicyOutput:
+    """What a policy returns each tick."""
+
+    control: np.ndarray
+    """Next reference values, shape (n_controls,) (``ref_pose`` columns)."""
+    phase_mean: float
+    """Phase estimate in [0, 1]; nan for models without a phase."""
+    phase_var: float
+    """Phase variance; nan for models without a phase."""
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """Closed-loop policy: ``reset`` before a run, then ``act`` once per observation."""
+
+    name: str
+    observed: tuple[str, ...]
+    controls: tuple[str, ...]  # extension: the dimension names of PolicyOutput.control
+
+    def reset(self, *, seed: int) -> None: ...
+
+    def act(self, y: np.ndarray, dt: float) -> PolicyOutput: ...
+
+
+def check_step(name: str, y: np.ndarray, n: int, dt: float) -> np.ndarray:
+    """Validate one policy input; returns y as a float array of shape (n,)."""
+    y = np.asarray(y, dtype=float)
+    if y.shape != (n,):
+        raise ShapeError(f"{name}: expected an observation of shape ({n},), got {y.shape}")
+    if not np.isfinite(y).all():
+        raise ShapeError(f"{name}: expected finite observations, got {y}")
+    if not dt > 0:
+        raise ConfigError(f"{name}: expected a positive step dt [s], got {dt!r}")
+    return y
+
+
+class EnBIPPolicy:
+    """EnBIP as a policy: EnKF phase/weight inference, control = posterior mean at φ + Δφ.
+
+    ``lookahead`` [s] is converted to Δφ with the *prior* mean phase velocity (1 / mean demo
+    duration), not the filtered one: the reference then always leads the robot by the same
+    amount, so the closed loop cannot settle into "phase stalled because the robot waits for the
+    phase" at stationary parts of the demonstrations (observed with Δφ = 0).
+    """
+
+    name = "enbip"
+
+    def __init__(
+        self,
+        model: EnBIP,
+        *,
+        observed: Sequence[str],
+        controls: Sequence[str],
+        ensemble_size: int | None = None,
+        lookahead: float = 0.0,
+        noise_scale: float = 1.0,
+        velocity_range: tuple[float, float] | None = None,
+        phase_noise_scale: float = 1.0,
+        seed: int = 0,
+    ) -> None:
+        if lookahead < 0:
+            raise ConfigError(f"lookahead: expected >= 0 s, got {lookahead}")
+        self.model = model
+        self.observed = tuple(observed)
+        self.controls = tuple(controls)
+        self._ctrl = model.index(self.controls)
+        model.index(self.observed)
+        self.ensemble_size = ensemble_size
+        self.lookahead = float(lookahead)
+        self._dphi = self.lookahead / float(np.mean(model.durations))
+        self.noise_scale = float(noise_scale)
+        # velocity_range (lo, hi) bounds every member's φ̇ to [lo v̄, hi v̄], v̄ = mean prior φ̇.
+        v_bar = float(np.mean(1.0 / np.asarray(model.durations)))
+        self._vb = None
+        if velocity_range is not None:
+            self._vb = (velocity_range[0] * v_bar, velocity_range[1] * v_bar)
+        if not phase_noise_scale > 0:
+            raise ConfigError(f"phase_noise_scale: expected > 0, got {phase_noise_scale}")
+        self._q = model.phase_noise * phase_noise_scale
+        self.last_estimate: PhaseEstimate | None = None
+        self.reset(seed=seed)
+
+    def reset(self, *, seed: int) -> None:
+        """Start a fresh filter (ensemble from the demonstrations) seeded by ``seed``."""
+        self._filter: EnBIPFilter = self.model.filter(
+            observed=self.observed, ensemble_size=self.ensemble_size, seed=seed,
+            noise_scale=self.noise_scale, velocity_bounds=self._vb, phase_noise=self._q,
+        )  # fmt: skip
+        self.last_estimate = None
+
+    def act(self, y: np.ndarray, dt: float) -> PolicyOutput:
+        """Filter y (shape (len(observed),)) over dt [s]; control shape (len(controls),)."""
+        y = check_step(self.name, y, len(self.observed), dt)
+        est = self._filter.step(y, dt)
+        self.last_estimate = est
+        phi = est.phase_mean + self._dphi
+        Phi = self.model.spec.evaluate(min(max(phi, 0.0), 1.0))[0]
+        control = est.weights[self._ctrl] @ Phi + self.model.offset[self._ctrl]
+        return PolicyOutput(control=control, phase_mean=est.phase_mean, phase_var=est.phase_var)

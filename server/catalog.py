@@ -1,0 +1,354 @@
+"""SQLite catalogue of demos, models and runs under the data folder (stdlib ``sqlite3``, WAL).
+
+The API speaks catalogue ids only; file names are chosen here (``demos/demo_000007.hdf5``) and
+stored relative to the data folder, so no client-sent string ever becomes a path.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS demos (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    file TEXT NOT NULL UNIQUE,
+    created REAL NOT NULL,
+    operator TEXT,
+    scene TEXT NOT NULL,
+    tolerance_mm REAL,
+    mode TEXT NOT NULL,
+    n_samples INTEGER NOT NULL,
+    duration_s REAL NOT NULL,
+    success INTEGER NOT NULL
+);
+CREATE TABLE IF NOT EXISTS models (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    file TEXT NOT NULL UNIQUE,
+    created REAL NOT NULL,
+    kind TEXT NOT NULL,
+    observe TEXT NOT NULL,
+    demo_ids TEXT NOT NULL
+);
+CREATE TABLE IF NOT EXISTS runs (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    model_id INTEGER NOT NULL,
+    started REAL NOT NULL,
+    stopped REAL,
+    outcome TEXT
+);
+"""
+
+
+class NotFoundError(LookupError):
+    """A catalogue id does not exist."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class DemoRecord:
+    """One demo row; ``file`` is relative to the data folder."""
+
+    id: int
+    file: str
+    created: float  # UNIX time [s]
+    operator: str | None
+    scene: str
+    tolerance_mm: float | None
+    mode: str
+    n_samples: int
+    duration_s: float  # [s]
+    success: bool
+
+    def to_json(self) -> dict[str, object]:
+        """API view: everything except the file path."""
+        d = dict(self.__dict__)
+        d.pop("file")
+        return d
+
+
+@dataclass(frozen=True, kw_only=True)
+class ModelRecord:
+    """One trained-model row; ``file`` is relative to the data folder."""
+
+    id: int
+    file: str
+    created: float
+    kind: str
+    observe: tuple[str, ...]
+    demo_ids: tuple[int, ...]
+
+    def to_json(self) -> dict[str, object]:
+        """API view: everything except the file path."""
+        return {
+            "id": self.id,
+            "created": self.created,
+            "kind": self.kind,
+            "observe": list(self.observe),
+            "demo_ids": list(self.demo_ids),
+        }
+
+
+@dataclass(frozen=True, kw_only=True)
+class RunRecord:
+    """One policy run; ``stopped``/``outcome`` stay None while it runs."""
+
+    id: int
+    model_id: int
+    started: float
+    stopped: float | None
+    outcome: str | None
+
+    def to_json(self) -> dict[str, object]:
+        """API view."""
+        return dict(self.__dict__)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Reconciliation:
+    """What start-up found when comparing catalogue rows with files on disk."""
+
+    dropped_demos: tuple[int, ...]  # rows whose file was gone (removed from the catalogue)
+    dropped_models: tuple[int, ...]
+    orphan_demo_files: tuple[str, ...]  # files under demos/ no row points to (relative paths)
+    orphan_model_files: tuple[str, ...]
+
+
+class Catalog:
+    """Thread-safe catalogue: one connection, one lock, short transactions."""
+
+    def __init__(self, data_dir: Path) -> None:
+        self.data_dir = Path(data_dir)
+        (self.data_dir / "demos").mkdir(parents=True, exist_ok=True)
+        (self.data_dir / "models").mkdir(parents=True, exist_ok=True)
+        self._lock = threading.Lock()
+        self._db = sqlite3.connect(
+            self.data_dir / "catalog.sqlite3", check_same_thread=False, isolation_level=None
+        )
+        self._db.row_factory = sqlite3.Row
+        self._db.execute("PRAGMA journal_mode=WAL")
+        self._db.execute("PRAGMA foreign_keys=ON")
+        self._db.executescript(_SCHEMA)
+
+    def close(self) -> None:
+        """Close the connection (idempotent)."""
+        with self._lock:
+            self._db.close()
+
+    @contextmanager
+    def _tx(self) -> Iterator[sqlite3.Connection]:
+        with self._lock:
+            self._db.execute("BEGIN IMMEDIATE")
+            try:
+                yield self._db
+            except BaseException:
+                self._db.execute("ROLLBACK")
+                raise
+            self._db.execute("COMMIT")
+
+    def path_of(self, relative: str) -> Path:
+        """Absolute path of a catalogue file (built from catalogue data, never from user input)."""
+        return self.data_dir / relative
+
+    # ----------------------------------------------------------------- demos
+    def add_demo(
+        self,
+        *,
+        operator: str | None,
+        scene: str,
+        tolerance_mm: float | None,
+        mode: str,
+        n_samples: int,
+        duration_s: float,
+        success: bool,
+        file: str | None = None,
+    ) -> DemoRecord:
+        """Insert a demo row; the file name defaults to ``demos/demo_<id>.hdf5``."""
+        with self._tx() as db:
+            placeholder = file or f"demos/.pending-{time.monotonic_ns()}"
+            cur = db.execute(
+                "INSERT INTO demos (file, created, operator, scene, tolerance_mm, mode, n_samples,"
+                " duration_s, success) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (
+                    placeholder,
+                    time.time(),
+                    operator,
+                    scene,
+                    tolerance_mm,
+                    mode,
+                    int(n_samples),
+                    float(duration_s),
+                    int(success),
+                ),
+            )
+            demo_id = int(cur.lastrowid or 0)
+            if file is None:
+                db.execute(
+                    "UPDATE demos SET file = ? WHERE id = ?",
+                    (f"demos/demo_{demo_id:06d}.hdf5", demo_id),
+                )
+        return self.get_demo(demo_id)
+
+    def get_demo(self, demo_id: int) -> DemoRecord:
+        """Return one demo row or raise ``NotFoundError``."""
+        with self._lock:
+            row = self._db.execute("SELECT * FROM demos WHERE id = ?", (demo_id,)).fetchone()
+        if row is None:
+            raise NotFoundError(f"no demo with id {demo_id}")
+        return _demo(row)
+
+    def list_demos(self) -> list[DemoRecord]:
+        """All demos, oldest first."""
+        with self._lock:
+            rows = self._db.execute("SELECT * FROM demos ORDER BY id").fetchall()
+        return [_demo(r) for r in rows]
+
+    def set_demo_success(self, demo_id: int, success: bool) -> DemoRecord:
+        """Mark a demo successful or not."""
+        with self._tx() as db:
+            cur = db.execute("UPDATE demos SET success = ? WHERE id = ?", (int(success), demo_id))
+        if cur.rowcount == 0:
+            raise NotFoundError(f"no demo with id {demo_id}")
+        return self.get_demo(demo_id)
+
+    def delete_demo(self, demo_id: int) -> DemoRecord:
+        """Remove the row and its file; returns the removed record."""
+        record = self.get_demo(demo_id)
+        with self._tx() as db:
+            db.execute("DELETE FROM demos WHERE id = ?", (demo_id,))
+        self.path_of(record.file).unlink(missing_ok=True)
+        return record
+
+    # ---------------------------------------------------------------- models
+    def add_model(
+        self, *, kind: str, observe: tuple[str, ...], demo_ids: tuple[int, ...], suffix: str
+    ) -> ModelRecord:
+        """Insert a model row; its file is ``models/model_<id><suffix>``."""
+        with self._tx() as db:
+            cur = db.execute(
+                "INSERT INTO models (file, created, kind, observe, demo_ids)"
+                " VALUES (?, ?, ?, ?, ?)",
+                (
+                    f"models/.pending-{time.monotonic_ns()}",
+                    time.time(),
+                    kind,
+                    json.dumps(list(observe)),
+                    json.dumps([int(i) for i in demo_ids]),
+                ),
+            )
+            model_id = int(cur.lastrowid or 0)
+            db.execute(
+                "UPDATE models SET file = ? WHERE id = ?",
+                (f"models/model_{model_id:06d}{suffix}", model_id),
+            )
+        return self.get_model(model_id)
+
+    def get_model(self, model_id: int) -> ModelRecord:
+        """Return one model row or raise ``NotFoundError``."""
+        with self._lock:
+            row = self._db.execute("SELECT * FROM models WHERE id = ?", (model_id,)).fetchone()
+        if row is None:
+            raise NotFoundError(f"no model with id {model_id}")
+        return _model(row)
+
+    def list_models(self) -> list[ModelRecord]:
+        """All models, oldest first."""
+        with self._lock:
+            rows = self._db.execute("SELECT * FROM models ORDER BY id").fetchall()
+        return [_model(r) for r in rows]
+
+    def delete_model(self, model_id: int) -> ModelRecord:
+        """Remove the row and its file (or directory)."""
+        record = self.get_model(model_id)
+        with self._tx() as db:
+            db.execute("DELETE FROM models WHERE id = ?", (model_id,))
+        _remove(self.path_of(record.file))
+        return record
+
+    # ------------------------------------------------------------------ runs
+    def add_run(self, model_id: int) -> RunRecord:
+        """Open a run row for a model."""
+        with self._tx() as db:
+            cur = db.execute(
+                "INSERT INTO runs (model_id, started) VALUES (?, ?)", (model_id, time.time())
+            )
+        return self.get_run(int(cur.lastrowid or 0))
+
+    def finish_run(self, run_id: int, outcome: str) -> RunRecord:
+        """Close a run with its outcome (``stopped``, ``success``, ``reset: ...``)."""
+        with self._tx() as db:
+            db.execute(
+                "UPDATE runs SET stopped = ?, outcome = ? WHERE id = ? AND stopped IS NULL",
+                (time.time(), outcome, run_id),
+            )
+        return self.get_run(run_id)
+
+    def get_run(self, run_id: int) -> RunRecord:
+        """Return one run row or raise ``NotFoundError``."""
+        with self._lock:
+            row = self._db.execute("SELECT * FROM runs WHERE id = ?", (run_id,)).fetchone()
+        if row is None:
+            raise NotFoundError(f"no run with id {run_id}")
+        return RunRecord(**dict(row))
+
+    def list_runs(self) -> list[RunRecord]:
+        """All runs, oldest first."""
+        with self._lock:
+            rows = self._db.execute("SELECT * FROM runs ORDER BY id").fetchall()
+        return [RunRecord(**dict(r)) for r in rows]
+
+    # -------------------------------------------------------------- start-up
+    def reconcile(self) -> Reconciliation:
+        """Drop rows whose files are gone; list files no row points to (they are left on disk)."""
+        demos = self.list_demos()
+        models = self.list_models()
+        dropped_demos = tuple(d.id for d in demos if not self.path_of(d.file).exists())
+        dropped_models = tuple(m.id for m in models if not self.path_of(m.file).exists())
+        with self._tx() as db:
+            db.executemany("DELETE FROM demos WHERE id = ?", [(i,) for i in dropped_demos])
+            db.executemany("DELETE FROM models WHERE id = ?", [(i,) for i in dropped_models])
+        known = {d.file for d in demos} | {m.file for m in models}
+        orphans: dict[str, list[str]] = {"demos": [], "models": []}
+        for sub, found in orphans.items():
+            for p in sorted((self.data_dir / sub).iterdir()):
+                rel = f"{sub}/{p.name}"
+                if rel not in known and not p.name.startswith("."):
+                    found.append(rel)
+        return Reconciliation(
+            dropped_demos=dropped_demos,
+            dropped_models=dropped_models,
+            orphan_demo_files=tuple(orphans["demos"]),
+            orphan_model_files=tuple(orphans["models"]),
+        )
+
+
+def _demo(row: sqlite3.Row) -> DemoRecord:
+    d = dict(row)
+    d["success"] = bool(d["success"])
+    return DemoRecord(**d)
+
+
+def _model(row: sqlite3.Row) -> ModelRecord:
+    d = dict(row)
+    return ModelRecord(
+        id=d["id"],
+        file=d["file"],
+        created=d["created"],
+        kind=d["kind"],
+        observe=tuple(json.loads(d["observe"])),
+        demo_ids=tuple(int(i) for i in json.loads(d["demo_ids"])),
+    )
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir():
+        for child in sorted(path.rglob("*"), reverse=True):
+            child.rmdir() if child.is_dir() else child.unlink()
+        path.rmdir()
+    else:
+        path.unlink(missing_ok=True)

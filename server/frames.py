@@ -1,0 +1,208 @@
+"""Telemetry frames and command validation shared by the session and the web layers."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, Literal, get_args
+
+import numpy as np
+
+ClientMode = Literal["idle", "space_mouse", "kinesthetic"]
+"""Modes a driving client may select; ``policy``/``scripted`` are entered through runs/scripts."""
+CLIENT_MODES: tuple[str, ...] = get_args(ClientMode)
+PUSH_TARGETS: tuple[str, ...] = ("ur5_gripper", "ur10_gripper", "bracket")
+
+
+class InvalidCommandError(ValueError):
+    """A command was malformed: the message says what was expected and what was got."""
+
+
+class NotDriverError(PermissionError):
+    """A client that does not hold the driver lock tried to drive."""
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One immutable telemetry snapshot published by the sim thread."""
+
+    t: float  # sim time [s]
+    mode: str
+    driver: str | None
+    recording: bool
+    n_samples: int  # samples in the recording so far
+    rec_duration: float  # [s]
+    phase_mean: float | None  # policy phase estimate, None without a phase-aware run
+    phase_var: float | None
+    rtf: float  # real-time factor over the last ~1 s
+    last_reset_reason: str | None
+    wrench: np.ndarray  # (n_arms, 6) world frame [N, N m]
+    tcp: np.ndarray  # (n_arms, 7)
+    bracket: np.ndarray  # (7,)
+    xpos: np.ndarray  # (nbody, 3) for rendering
+    xquat: np.ndarray  # (nbody, 4)
+    # Extensions (added, not in the original contract):
+    seq: int = 0  # publish counter, increases by one per frame
+    grasped: bool = False
+    inserted: bool = False  # all grommets seated
+    success: bool = False  # inserted and released
+    run_id: int | None = None  # catalogue id of the running policy run
+    last_error: str | None = None  # last server-side problem (e.g. a policy that raised)
+    twist_cmd: np.ndarray | None = None  # (6,) twist the world is applying [m/s, rad/s]
+
+    def to_json(self) -> dict[str, object]:
+        """Everything but ``xpos``/``xquat`` as plain JSON values (NaN → None)."""
+        return {
+            "seq": self.seq,
+            "t": _num(self.t),
+            "mode": self.mode,
+            "driver": self.driver,
+            "recording": self.recording,
+            "n_samples": self.n_samples,
+            "rec_duration": _num(self.rec_duration),
+            "phase_mean": _num(self.phase_mean),
+            "phase_var": _num(self.phase_var),
+            "rtf": _num(self.rtf),
+            "last_reset_reason": self.last_reset_reason,
+            "wrench": _list(self.wrench),
+            "tcp": _list(self.tcp),
+            "bracket": _list(self.bracket),
+            "grasped": self.grasped,
+            "inserted": self.inserted,
+            "success": self.success,
+            "run_id": self.run_id,
+            "last_error": self.last_error,
+            "twist_cmd": None if self.twist_cmd is None else _list(self.twist_cmd),
+        }
+
+
+def _num(x: float | None) -> float | None:
+    if x is None:
+        return None
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def _list(a: np.ndarray) -> list:
+    a = np.asarray(a, dtype=float)
+    return np.where(np.isfinite(a), a, np.nan).round(6).tolist() if a.size else []
+
+
+def finite_vector(
+    value: object, *, length: int, name: str, max_abs: float | None = None
+) -> np.ndarray:
+    """Return ``value`` as a finite float vector of ``length`` or raise ``InvalidCommandError``."""
+    if isinstance(value, str | bytes) or not isinstance(value, Sequence | np.ndarray):
+        raise InvalidCommandError(
+            f"{name} must be a list of {length} numbers, got {type(value).__name__}"
+        )
+    if len(value) != length:
+        raise InvalidCommandError(f"{name} must have {length} numbers, got {len(value)}")
+    try:
+        arr = np.array([float(v) for v in value], dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidCommandError(f"{name} must contain only numbers ({exc})") from None
+    if not np.all(np.isfinite(arr)):
+        raise InvalidCommandError(f"{name} must be finite, got {arr.tolist()}")
+    if max_abs is not None and float(np.max(np.abs(arr))) > max_abs:
+        raise InvalidCommandError(
+            f"{name} entries must be within ±{max_abs}, got max |x| = {float(np.max(np.abs(arr)))}"
+        )
+    return arr
+
+
+def validate_twist(value: object, *, max_linear: float, max_angular: float) -> np.ndarray:
+    """(6,) twist [m/s, rad/s]: finite, linear norm <= max_linear, angular norm <= max_angular."""
+    v = finite_vector(value, length=6, name="twist")
+    lin, ang = float(np.linalg.norm(v[:3])), float(np.linalg.norm(v[3:]))
+    if lin > max_linear:
+        raise InvalidCommandError(f"twist linear speed must be <= {max_linear} m/s, got {lin:.4g}")
+    if ang > max_angular:
+        raise InvalidCommandError(
+            f"twist angular speed must be <= {max_angular} rad/s, got {ang:.4g}"
+        )
+    return v
+
+
+def validate_pose(value: object, *, max_abs_m: float = 5.0) -> np.ndarray:
+    """(7,) pose [x, y, z, qw, qx, qy, qz]: finite, position within ±max_abs_m, quaternion unit."""
+    p = finite_vector(value, length=7, name="pose")
+    if float(np.max(np.abs(p[:3]))) > max_abs_m:
+        raise InvalidCommandError(f"pose position must be within ±{max_abs_m} m, got {p[:3]}")
+    n = float(np.linalg.norm(p[3:]))
+    if not 0.5 < n < 1.5:
+        raise InvalidCommandError(f"pose quaternion must be (near) unit length, got norm {n:.4g}")
+    p[3:] /= n
+    return p
+
+
+def validate_mode(value: object) -> ClientMode:
+    """A mode a client may select, else ``InvalidCommandError`` listing the allowed ones."""
+    if not isinstance(value, str) or value not in CLIENT_MODES:
+        raise InvalidCommandError(f"mode must be one of {list(CLIENT_MODES)}, got {value!r}")
+    return value  # type: ignore[return-value]
+
+
+def validate_push(
+    target: object, force_n: float, duration_s: float, *, max_n: float, max_s: float
+) -> None:
+    """A push on a known target with force in [0, max_n] N for (0, max_s] s."""
+    if target not in PUSH_TARGETS:
+        raise InvalidCommandError(f"target must be one of {list(PUSH_TARGETS)}, got {target!r}")
+    if not (math.isfinite(force_n) and 0.0 <= force_n <= max_n):
+        raise InvalidCommandError(f"force_n must be in [0, {max_n}] N, got {force_n}")
+    if not (math.isfinite(duration_s) and 0.0 < duration_s <= max_s):
+        raise InvalidCommandError(f"duration_s must be in (0, {max_s}] s, got {duration_s}")
+
+
+def build_frame(
+    world: Any,
+    *,
+    seq: int,
+    driver: str | None,
+    recorder: Any,
+    phase: tuple[float | None, float | None],
+    run_id: int | None,
+    rtf: float,
+    last_reset_reason: str | None,
+    last_error: str | None,
+) -> Frame:
+    """Snapshot ``world`` (call under the world lock) into an immutable ``Frame``."""
+    obs = world.observe()
+    inserted = bool(world.inserted())
+    recording = bool(recorder.recording)
+    return Frame(
+        t=float(obs.t),
+        mode=str(obs.mode),
+        driver=driver,
+        recording=recording,
+        n_samples=recorder.n_samples if recording else 0,
+        rec_duration=recorder.duration if recording else 0.0,
+        phase_mean=phase[0],
+        phase_var=phase[1],
+        rtf=rtf,
+        last_reset_reason=last_reset_reason,
+        wrench=_wrench_world(obs),
+        tcp=np.array(obs.tcp, dtype=float),
+        bracket=np.array(obs.bracket, dtype=float),
+        xpos=world.data.xpos.copy(),
+        xquat=world.data.xquat.copy(),
+        seq=seq,
+        grasped=bool(obs.grasped),
+        inserted=inserted,
+        success=inserted and bool(world.success()),
+        run_id=run_id,
+        last_error=last_error,
+        twist_cmd=np.array(obs.twist_cmd, dtype=float),
+    )
+
+
+def _wrench_world(obs: Any) -> np.ndarray:
+    """(n_arms, 6) world-frame wrench; the world provides it as ``wrench_w``."""
+    wrench_w = getattr(obs, "wrench_w", None)
+    if wrench_w is not None and np.shape(wrench_w) == np.shape(obs.wrench):
+        return np.array(wrench_w, dtype=float)
+    from server.simloop import wrench_to_world
+
+    return wrench_to_world(obs.wrench, obs.tcp)

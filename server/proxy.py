@@ -1,0 +1,134 @@
+"""Reverse proxy for the internal viser server under ``/viser/`` (HTTP and websocket).
+
+viser has no ASGI app: it runs its own websocket server (which also serves its built client over
+HTTP). The browser only ever talks to the FastAPI origin; this router relays GETs and the
+websocket, including the ``Sec-WebSocket-Protocol`` header (``viser-v<version>``) that viser
+uses for its version check.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from collections.abc import Callable
+
+import httpx
+import websockets
+import websockets.asyncio.client
+from fastapi import APIRouter, Request, WebSocket
+from fastapi.responses import RedirectResponse, Response
+from starlette.websockets import WebSocketDisconnect
+from websockets.typing import Subprotocol
+
+log = logging.getLogger(__name__)
+
+# Not forwarded: hop-by-hop headers and those the ASGI server recomputes.
+_HOP = frozenset(
+    {
+        "connection",
+        "keep-alive",
+        "proxy-authenticate",
+        "proxy-authorization",
+        "te",
+        "trailer",
+        "transfer-encoding",
+        "upgrade",
+        "host",
+        "content-length",
+    }
+)
+
+
+def viser_proxy_router(
+    get_port: Callable[[], int | None], *, prefix: str = "/viser", timeout_s: float = 10.0
+) -> APIRouter:
+    """Router relaying ``prefix`` + ``/...`` to ``127.0.0.1:get_port()`` (None → 503)."""
+    router = APIRouter(tags=["viser"])
+
+    @router.get(prefix, include_in_schema=False)
+    async def viser_root_redirect(request: Request) -> Response:
+        query = f"?{request.url.query}" if request.url.query else ""
+        return RedirectResponse(f"{prefix}/{query}", status_code=307)
+
+    @router.get(prefix + "/{path:path}", summary="viser client (proxied)")
+    async def viser_http(path: str, request: Request) -> Response:
+        """Relay a GET to the internal viser server (its built client and assets)."""
+        port = get_port()
+        if port is None:
+            return Response("the 3D view is not running", status_code=503)
+        url = f"http://127.0.0.1:{port}/{path}"
+        headers = {k: v for k, v in request.headers.items() if k.lower() not in _HOP}
+        try:
+            async with httpx.AsyncClient(timeout=timeout_s) as client:
+                req = client.build_request("GET", url, params=request.query_params, headers=headers)
+                upstream = await client.send(req, stream=True)
+                try:
+                    body = b"".join([chunk async for chunk in upstream.aiter_raw()])
+                finally:
+                    await upstream.aclose()
+        except httpx.HTTPError as exc:
+            return Response(f"viser server unreachable: {exc}", status_code=502)
+        out_headers = {k: v for k, v in upstream.headers.items() if k.lower() not in _HOP}
+        return Response(content=body, status_code=upstream.status_code, headers=out_headers)
+
+    async def relay(websocket: WebSocket) -> None:
+        port = get_port()
+        if port is None:
+            await websocket.close(code=1013, reason="the 3D view is not running")
+            return
+        offered = [Subprotocol(p) for p in websocket.scope.get("subprotocols", [])]
+        try:
+            upstream = await websockets.asyncio.client.connect(
+                f"ws://127.0.0.1:{port}/",
+                subprotocols=offered or None,
+                max_size=None,
+                compression=None,
+                open_timeout=timeout_s,
+            )
+        except (OSError, websockets.exceptions.WebSocketException, TimeoutError) as exc:
+            await websocket.close(code=1011, reason=f"viser unreachable: {exc}"[:120])
+            return
+        await websocket.accept(subprotocol=upstream.subprotocol)
+
+        async def client_to_upstream() -> None:
+            while True:
+                msg = await websocket.receive()
+                if msg["type"] == "websocket.disconnect":
+                    return
+                data = msg.get("bytes")
+                await upstream.send(data if data is not None else msg.get("text") or "")
+
+        async def upstream_to_client() -> None:
+            async for data in upstream:
+                if isinstance(data, bytes):
+                    await websocket.send_bytes(data)
+                else:
+                    await websocket.send_text(data)
+
+        tasks = [
+            asyncio.ensure_future(client_to_upstream()),
+            asyncio.ensure_future(upstream_to_client()),
+        ]
+        try:
+            await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            for t in tasks:
+                t.cancel()
+            for t in tasks:
+                with contextlib.suppress(
+                    asyncio.CancelledError,
+                    WebSocketDisconnect,
+                    websockets.exceptions.ConnectionClosed,
+                    RuntimeError,
+                ):
+                    await t
+            await upstream.close()
+            code = upstream.close_code or 1000
+            reason = upstream.close_reason or ""
+            with contextlib.suppress(RuntimeError, WebSocketDisconnect):
+                await websocket.close(code=code if code != 1006 else 1011, reason=reason[:120])
+
+    router.add_api_websocket_route(prefix, relay)
+    router.add_api_websocket_route(prefix + "/", relay)
+    return router

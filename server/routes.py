@@ -1,0 +1,198 @@
+"""REST routes under ``/api`` (see docs/architecture.md, "Server ⇄ web contract").
+
+Handlers are plain ``def`` so FastAPI runs them on its thread pool: they may wait for the world
+lock without blocking the event loop that serves the websockets.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import TYPE_CHECKING, Annotated
+
+from fastapi import APIRouter, Path, Request
+from fastapi.responses import FileResponse
+
+from server import schemas as s
+from server.catalog import NotFoundError
+from server.jobs import ProgressFn
+from server.recording import load_demo
+
+if TYPE_CHECKING:
+    from server.app import AppState
+
+Id = Annotated[int, Path(ge=1, le=2**62, description="catalogue id")]
+_ERRORS: dict[int | str, dict] = {404: {"model": s.ErrorBody}, 409: {"model": s.ErrorBody}}
+
+
+def _st(request: Request) -> AppState:
+    return request.app.state.bm
+
+
+def api_router() -> APIRouter:
+    """All REST endpoints."""
+    r = APIRouter(prefix="/api", responses=_ERRORS)
+
+    @r.get("/health", response_model=s.Health, tags=["session"])
+    def health(request: Request) -> dict:
+        st = _st(request)
+        f = st.session.latest()
+        return {
+            "status": "ok",
+            "sim_running": st.session.running,
+            "t": f.t,
+            "rtf": f.rtf,
+            "scene": st.session.config.scene.scene,
+            "ui_port": st.ui_port(),
+        }
+
+    @r.get("/scene", response_model=s.Scene, tags=["session"])
+    def get_scene(request: Request) -> dict:
+        c = _st(request).session.config.scene
+        return {
+            "scene": c.scene,
+            "tolerance_mm": c.resolved_tolerance_mm(),
+            "start_margin_m": c.start_margin_m,
+            "seed": c.seed,
+        }
+
+    @r.put("/scene", response_model=s.Scene, tags=["session"])
+    def put_scene(body: s.Scene, request: Request) -> dict:
+        st = _st(request)
+        current = st.session.config.scene
+        scene = replace(
+            current,
+            scene=body.scene,
+            tolerance_mm=body.tolerance_mm,
+            start_margin_m=body.start_margin_m,
+            seed=body.seed,
+        )
+        scene.validate()
+        st.change_scene(scene)
+        return get_scene(request)
+
+    @r.post("/reset", response_model=s.Ok, tags=["session"])
+    def reset(request: Request, body: s.ResetRequest | None = None) -> dict:
+        _st(request).session.reset(None if body is None else body.seed)
+        return {"ok": True}
+
+    # ---------------------------------------------------------------- demos
+    @r.get("/demos", response_model=list[s.Demo], tags=["demos"])
+    def list_demos(request: Request) -> list[dict]:
+        return [d.to_json() for d in _st(request).catalog.list_demos()]
+
+    @r.get("/demos/{demo_id}", response_model=s.Demo, tags=["demos"])
+    def get_demo(demo_id: Id, request: Request) -> dict:
+        return _st(request).catalog.get_demo(demo_id).to_json()
+
+    @r.get(
+        "/demos/{demo_id}/file",
+        tags=["demos"],
+        response_class=FileResponse,
+        responses={200: {"content": {"application/x-hdf5": {}}}},
+    )
+    def demo_file(demo_id: Id, request: Request) -> FileResponse:
+        cat = _st(request).catalog
+        record = cat.get_demo(demo_id)
+        if not cat.path_of(record.file).is_file():
+            raise NotFoundError(f"demo {demo_id}: its file is missing from the data folder")
+        return FileResponse(
+            cat.path_of(record.file),
+            media_type="application/x-hdf5",
+            filename=f"demo_{record.id:06d}.hdf5",
+        )
+
+    @r.delete("/demos/{demo_id}", response_model=s.Demo, tags=["demos"])
+    def delete_demo(demo_id: Id, request: Request) -> dict:
+        return _st(request).catalog.delete_demo(demo_id).to_json()
+
+    @r.patch("/demos/{demo_id}", response_model=s.Demo, tags=["demos"])
+    def patch_demo(demo_id: Id, body: s.DemoPatch, request: Request) -> dict:
+        return _st(request).catalog.set_demo_success(demo_id, body.success).to_json()
+
+    # ------------------------------------------------------------ recording
+    @r.post("/recording/start", response_model=s.RecordingState, tags=["recording"])
+    def start_recording(request: Request, body: s.RecordingStart | None = None) -> dict:
+        session = _st(request).session
+        session.start_recording(None if body is None else body.operator)
+        f = session.latest()
+        return {"recording": True, "n_samples": f.n_samples, "rec_duration": f.rec_duration}
+
+    @r.post("/recording/stop", response_model=s.Demo, tags=["recording"])
+    def stop_recording(request: Request) -> dict:
+        return _st(request).session.stop_recording().to_json()
+
+    @r.post("/recording/discard", response_model=s.Ok, tags=["recording"])
+    def discard_recording(request: Request) -> dict:
+        _st(request).session.discard_recording()
+        return {"ok": True}
+
+    # --------------------------------------------------------------- models
+    @r.get("/models", response_model=list[s.Model], tags=["models"])
+    def list_models(request: Request) -> list[dict]:
+        return [m.to_json() for m in _st(request).catalog.list_models()]
+
+    @r.post("/models", response_model=s.JobRef, status_code=202, tags=["models"])
+    def train_model(body: s.TrainRequest, request: Request) -> dict:
+        st = _st(request)
+        demo_ids = tuple(dict.fromkeys(body.demo_ids))
+        for i in demo_ids:
+            st.catalog.get_demo(i)  # 404 now rather than a failed job later
+        observe = tuple(dict.fromkeys(body.observe))
+
+        def job(progress: ProgressFn) -> int:
+            from learning.registry import train
+
+            demos = [load_demo(st.catalog, i) for i in demo_ids]
+            progress(0.05)
+            model = train(
+                body.kind, demos, observe=observe, progress=lambda p: progress(0.05 + 0.9 * p)
+            )
+            record = st.catalog.add_model(
+                kind=body.kind, observe=observe, demo_ids=demo_ids, suffix=".npz"
+            )
+            try:
+                model.save(st.catalog.path_of(record.file))
+            except BaseException:
+                st.catalog.delete_model(record.id)
+                raise
+            return record.id
+
+        return {"job_id": st.jobs.submit(job).id}
+
+    @r.get("/jobs/{job_id}", response_model=s.JobState, tags=["models"])
+    def get_job(job_id: Id, request: Request) -> dict:
+        return _st(request).jobs.get(job_id).to_json()
+
+    @r.delete("/models/{model_id}", response_model=s.Model, tags=["models"])
+    def delete_model(model_id: Id, request: Request) -> dict:
+        st = _st(request)
+        if st.session.run_model_id == model_id:
+            st.stop_run()
+        return st.catalog.delete_model(model_id).to_json()
+
+    # ----------------------------------------------------------------- runs
+    @r.post("/runs", response_model=s.Run, tags=["runs"])
+    def start_run(body: s.RunRequest, request: Request) -> dict:
+        return _st(request).start_run(body.model_id).to_json()
+
+    @r.post("/runs/stop", response_model=s.Run | None, tags=["runs"])
+    def stop_run(request: Request) -> dict | None:
+        record = _st(request).stop_run()
+        return None if record is None else record.to_json()
+
+    @r.get("/runs", response_model=list[s.Run], tags=["runs"])
+    def list_runs(request: Request) -> list[dict]:
+        return [x.to_json() for x in _st(request).catalog.list_runs()]
+
+    # ---------------------------------------------------------- disturbance
+    @r.post("/disturbance/push", response_model=s.Ok, tags=["disturbance"])
+    def push(body: s.PushRequest, request: Request) -> dict:
+        _st(request).session.push(body.target, force_n=body.force_n, duration_s=body.duration_s)
+        return {"ok": True}
+
+    @r.post("/disturbance/obstruction", response_model=s.Ok, tags=["disturbance"])
+    def obstruction(body: s.ObstructionRequest, request: Request) -> dict:
+        _st(request).session.set_obstruction(body.enabled)
+        return {"ok": True}
+
+    return r

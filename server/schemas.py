@@ -1,0 +1,119 @@
+"""Pydantic request/response models of the REST API (they make the OpenAPI schema precise)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+ModelKind = Literal["enbip", "promp", "promp_dtw", "bc"]
+ObserveGroup = Literal["joints", "ft", "bracket"]
+PushTarget = Literal["ur5_gripper", "ur10_gripper", "bracket"]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+class Health(BaseModel):
+    status: Literal["ok"]
+    sim_running: bool
+    t: float = Field(description="sim time [s]")
+    rtf: float = Field(description="real-time factor over the last ~1 s")
+    scene: Literal["bimanual", "single"]
+    ui_port: int | None = Field(description="internal viser port (proxied under /viser/)")
+
+
+class Scene(_Strict):
+    scene: Literal["bimanual", "single"] = "bimanual"
+    tolerance_mm: float | None = Field(
+        default=None, ge=0.2, le=10.0, description="diametral clearance [mm]; null → default"
+    )
+    start_margin_m: float = Field(default=0.01, ge=0.0, le=0.05, description="start box [m]")
+    seed: int = Field(default=0, ge=0, le=2**31 - 1)
+
+
+class ResetRequest(_Strict):
+    seed: int | None = Field(default=None, ge=0, le=2**31 - 1)
+
+
+class Demo(BaseModel):
+    id: int
+    created: float = Field(description="UNIX time [s]")
+    operator: str | None
+    scene: str
+    tolerance_mm: float | None
+    mode: str
+    n_samples: int
+    duration_s: float
+    success: bool
+
+
+class DemoPatch(_Strict):
+    success: bool
+
+
+class RecordingStart(_Strict):
+    operator: str | None = Field(default=None, min_length=1, max_length=64, pattern=r"^[\w .@+-]+$")
+
+
+class RecordingState(BaseModel):
+    recording: bool
+    n_samples: int
+    rec_duration: float
+
+
+class TrainRequest(_Strict):
+    kind: ModelKind
+    demo_ids: list[int] = Field(min_length=1, max_length=500)
+    observe: list[ObserveGroup] = Field(min_length=1, max_length=3)
+
+
+class JobRef(BaseModel):
+    job_id: int
+
+
+class JobState(BaseModel):
+    job_id: int
+    status: Literal["queued", "running", "done", "failed"]
+    progress: float = Field(ge=0.0, le=1.0)
+    model_id: int | None = None
+    error: str | None = None
+
+
+class Model(BaseModel):
+    id: int
+    created: float
+    kind: str
+    observe: list[str]
+    demo_ids: list[int]
+
+
+class RunRequest(_Strict):
+    model_id: int
+
+
+class Run(BaseModel):
+    id: int
+    model_id: int
+    started: float
+    stopped: float | None
+    outcome: str | None
+
+
+class PushRequest(_Strict):
+    target: PushTarget
+    force_n: float = Field(default=5.0, ge=0.0, le=50.0, description="[N]")
+    duration_s: float = Field(default=1.0, gt=0.0, le=5.0, description="[s]")
+
+
+class ObstructionRequest(_Strict):
+    enabled: bool
+
+
+class Ok(BaseModel):
+    ok: Literal[True] = True
+
+
+class ErrorBody(BaseModel):
+    detail: str

@@ -1,0 +1,437 @@
+"""The running session: one ``World``, one lock around it, a real-time sim thread, the recorder,
+the running policy and the driver lock. The web layers never step the sim; they enqueue commands
+and read published ``Frame``s.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
+from dataclasses import replace
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from server.driver import DriverSeat
+from server.frames import (
+    Frame,
+    InvalidCommandError,
+    NotDriverError,
+    build_frame,
+    validate_mode,
+    validate_pose,
+    validate_push,
+    validate_twist,
+)
+from server.inputs import OperatorInputs
+from server.recording import demo_states, scene_attrs, store_demo
+from server.runs import PolicyLike, PolicyRun
+from server.settings import SessionConfig
+from server.simloop import RealTimeClock
+from sim.recorder import Recorder
+
+if TYPE_CHECKING:
+    import mujoco
+
+    from server.catalog import Catalog, DemoRecord, RunRecord
+    from sim.scene import SceneConfig
+    from sim.world import World
+
+__all__ = ["Frame", "InvalidCommandError", "NotDriverError", "Session", "SessionConfig"]
+log = logging.getLogger(__name__)
+
+
+class SessionStateError(RuntimeError):
+    """An action does not fit the session's state (e.g. stop recording while not recording)."""
+
+
+class Session:
+    """Owns the world and its lock; see docs/architecture.md, "Server ⇄ web contract"."""
+
+    def __init__(
+        self,
+        config: SessionConfig,
+        *,
+        catalog: Catalog | None = None,
+        world_factory: Callable[[SceneConfig, float], World] | None = None,
+    ) -> None:
+        self.config = config
+        self.catalog = catalog
+        self._factory = world_factory or _default_world
+        self.lock = threading.Lock()
+        self.world: World = self._factory(config.scene, config.control_hz)
+        self.world.on_reset.append(self._on_world_reset)
+        self._recorder = Recorder(self.world, rate_hz=config.record_hz)
+        self._rec_ticks = 0
+        self._subs: list[Callable[[Frame], None]] = []
+        self._subs_lock = threading.Lock()
+        self._pending: deque[Callable[[World], None]] = deque()
+        self._inputs = OperatorInputs()
+        self.seat = DriverSeat()
+        self.on_driver_change = self.seat.on_change
+        self._run: PolicyRun | None = None
+        self._reset_reason: str | None = None
+        self._world_reset_flag: str | None = None
+        self._last_error: str | None = None
+        self._rng = np.random.default_rng(config.seed)
+        self._clock = RealTimeClock(control_hz=config.control_hz)
+        self._seq = 0
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        with self.lock:
+            self.world.reset(config.scene.seed, pick_up=config.pick_up)
+            self._world_reset_flag = None
+            self._latest = self._make_frame()
+
+    # ------------------------------------------------------------ properties
+    @property
+    def model(self) -> mujoco.MjModel:
+        """Read-only for renderers (replaced when the scene changes)."""
+        return self.world.model
+
+    @property
+    def arms(self) -> tuple[str, ...]:
+        return tuple(self.world.arms)
+
+    @property
+    def driver(self) -> str | None:
+        """Client id of the driver, or None."""
+        return self.seat.holder
+
+    @property
+    def rtf(self) -> float:
+        """Real-time factor over the last ~1 s."""
+        return self._clock.rtf
+
+    @property
+    def running(self) -> bool:
+        """True while the sim thread runs."""
+        return self._thread is not None and self._thread.is_alive()
+
+    # ------------------------------------------------------------- lifecycle
+    def start(self) -> None:
+        """Start the real-time sim thread (idempotent)."""
+        if self._thread is not None and self._thread.is_alive():
+            return
+        self._stop.clear()
+        self._clock.restart(self.world.time)
+        self._thread = threading.Thread(target=self._loop, name="bimanual-sim", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Stop the sim thread and wait for it."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+        self._thread = None
+
+    def latest(self) -> Frame:
+        """Most recent published frame (immutable)."""
+        return self._latest
+
+    def subscribe(self, cb: Callable[[Frame], None]) -> Callable[[], None]:
+        """Call ``cb(frame)`` on the sim thread per publish; returns the unsubscribe function."""
+        with self._subs_lock:
+            self._subs = [*self._subs, cb]
+
+        def unsubscribe() -> None:
+            with self._subs_lock:
+                self._subs = [s for s in self._subs if s is not cb]
+
+        return unsubscribe
+
+    # ---------------------------------------------------------------- driver
+    def claim_driver(self, client_id: str) -> bool:
+        """First claimant drives; True if ``client_id`` now drives."""
+        return self.seat.claim(client_id)
+
+    def release_driver(self, client_id: str) -> None:
+        """Release the seat if ``client_id`` holds it; its twist and drag are dropped."""
+        if self.seat.release(client_id):
+            self._inputs.clear()
+
+    # -------------------------------------------------------------- commands
+    def set_mode(self, client_id: str, mode: str) -> None:
+        """Driver selects idle / space_mouse / kinesthetic."""
+        m = validate_mode(mode)
+        self.seat.require(client_id)
+        if self._run is not None:
+            raise InvalidCommandError("a policy run is active; stop it before changing the mode")
+        self._inputs.clear()
+        self._pending.append(lambda w: w.set_mode(m))
+
+    def command_twist(self, client_id: str, twist: Sequence[float]) -> None:
+        """(6,) bracket-frame twist [m/s, rad/s]; held for ``twist_timeout_s``."""
+        v = validate_twist(
+            twist, max_linear=self.config.max_linear_mps, max_angular=self.config.max_angular_rps
+        )
+        self.seat.require(client_id)
+        self._inputs.set_twist(v)
+
+    def set_drag_target(self, client_id: str, pose: Sequence[float] | None) -> None:
+        """Kinesthetic: spring toward ``pose`` (7,) each tick; None releases."""
+        p = None if pose is None else validate_pose(pose)
+        self.seat.require(client_id)
+        self._inputs.set_drag(p)
+
+    def push(self, target: str, *, force_n: float = 5.0, duration_s: float = 1.0) -> None:
+        """Horizontal push of random (seeded) direction on a gripper or the bracket."""
+        validate_push(
+            target, force_n, duration_s, max_n=self.config.max_push_n, max_s=self.config.max_push_s
+        )
+        ang = float(self._rng.uniform(0.0, 2.0 * np.pi))
+        f = np.array([np.cos(ang), np.sin(ang), 0.0]) * float(force_n)
+        self._pending.append(lambda w: w.add_push(target, f, w.time, w.time + float(duration_s)))
+
+    def set_obstruction(self, enabled: bool) -> None:
+        """Place or remove the obstruction."""
+        flag = bool(enabled)
+        self._pending.append(lambda w: w.set_obstruction(flag))
+
+    def reset(self, seed: int | None = None) -> None:
+        """Reset the world (stops a run and discards a recording)."""
+        self._end_run("stopped: reset")
+        with self.lock:
+            self._recorder.discard()
+            self._pending.clear()
+            self._inputs.clear()
+            self.world.reset(seed, pick_up=self.config.pick_up)
+            self._reset_reason = None
+            self._world_reset_flag = None
+            self._clock.restart(self.world.time)
+            self._publish_locked()
+
+    def set_scene(self, scene: SceneConfig) -> None:
+        """Replace the world by one built from ``scene`` (the model may change)."""
+        world = self._factory(scene, self.config.control_hz)
+        world.reset(scene.seed, pick_up=self.config.pick_up)
+        world.on_reset.append(self._on_world_reset)
+        self._end_run("stopped: scene change")
+        with self.lock:
+            self._recorder.close()
+            self._pending.clear()
+            self._inputs.clear()
+            self.world = world
+            self._recorder = Recorder(world, rate_hz=self.config.record_hz)
+            self.config = replace(self.config, scene=scene)
+            self._reset_reason = None
+            self._clock.restart(world.time)
+            self._publish_locked()
+
+    # ------------------------------------------------------------- recording
+    def start_recording(self, operator: str | None = None) -> None:
+        """Start sampling the world at ``record_hz``."""
+        with self.lock:
+            if self._recorder.recording:
+                raise SessionStateError("already recording; stop or discard first")
+            self._recorder.start(operator=operator or "", **scene_attrs(self.config.scene))
+            self._rec_ticks = 0
+
+    def discard_recording(self) -> None:
+        """Drop the current recording."""
+        with self.lock:
+            if not self._recorder.discard():
+                raise SessionStateError(self._not_recording())
+
+    def _not_recording(self) -> str:
+        why = self._recorder.last_discard_reason
+        return "not recording" + (f" (last recording discarded: {why})" if why else "")
+
+    def stop_recording(self) -> DemoRecord:
+        """Stop, write the demo atomically under ``DATA/demos/`` and catalogue it."""
+        if self.catalog is None:
+            raise SessionStateError("this session has no catalogue to store demos in")
+        with self.lock:
+            if not self._recorder.recording:
+                raise SessionStateError(self._not_recording())
+            if self._recorder.n_samples < 2:
+                self._recorder.discard()
+                raise SessionStateError("recording too short to store (< 2 samples); discarded")
+            demo = self._recorder.stop()
+        return store_demo(self.catalog, demo)
+
+    def load_demo_states(self, demo_id: int) -> tuple[np.ndarray, np.ndarray]:
+        """(t (N,), qpos (N, nq)) of a catalogued demo, for replay."""
+        if self.catalog is None:
+            raise SessionStateError("this session has no catalogue")
+        record = self.catalog.get_demo(demo_id)
+        return demo_states(self.catalog.path_of(record.file), self.model)
+
+    # ------------------------------------------------------------------ runs
+    def start_run(
+        self, policy: PolicyLike, *, run_id: int, model_id: int, observed: Sequence[str]
+    ) -> None:
+        """Hand the sim thread a policy; it is queried at ``policy_hz``."""
+        with self.lock:
+            if self._run is not None:
+                raise SessionStateError(f"run {self._run.run_id} is active; stop it first")
+            policy.reset(seed=self.config.seed)
+            self._inputs.clear()
+            self.world.set_mode("policy")
+            self._run = PolicyRun(
+                run_id=run_id, model_id=model_id, policy=policy, observed=tuple(observed)
+            )
+            self._last_error = None
+
+    def stop_run(self) -> RunRecord | None:
+        """Stop the running policy (mode back to idle); returns the closed run record."""
+        return self._end_run("stopped")
+
+    @property
+    def run_id(self) -> int | None:
+        """Catalogue id of the active run, or None."""
+        run = self._run
+        return None if run is None else run.run_id
+
+    @property
+    def run_model_id(self) -> int | None:
+        """Model id of the active run, or None."""
+        run = self._run
+        return None if run is None else run.model_id
+
+    def _end_run(self, outcome: str) -> RunRecord | None:
+        with self.lock:
+            run, self._run = self._run, None
+            if run is None:
+                return None
+            self.world.set_mode("idle")
+        if self.catalog is None:
+            return None
+        return self.catalog.finish_run(run.run_id, outcome)
+
+    # --------------------------------------------------------------- sim loop
+    def _on_world_reset(self, reason: str) -> None:
+        self._world_reset_flag = reason
+
+    def _loop(self) -> None:
+        cfg = self.config
+        publish_every = 1.0 / cfg.publish_hz
+        next_publish = time.monotonic()
+        while not self._stop.is_set():
+            now = time.monotonic()
+            due = self._clock.due_ticks(now)
+            budget = max(1, int(cfg.control_hz * publish_every))
+            if due > 0:
+                try:
+                    self._advance(min(due, budget))
+                except Exception as exc:  # never let the sim thread die
+                    log.exception("sim step failed")
+                    self._last_error = f"sim error: {exc}"
+                    with self.lock:
+                        self.world.reset(None, pick_up=False)
+                    self._world_reset_flag = f"error: {type(exc).__name__}: {exc}"
+            if now >= next_publish:
+                with self.lock:
+                    frame = self._publish_locked()
+                self._fanout(frame)
+                next_publish = max(next_publish + publish_every, now)
+            self._after_reset()
+            wake = min(next_publish, self._clock.next_tick_wall())
+            delay = wake - time.monotonic()
+            if delay > 0:
+                self._stop.wait(delay)
+
+    def _advance(self, n: int) -> None:
+        cfg = self.config
+        pol_every = max(1, round(cfg.control_hz / cfg.policy_hz))
+        rec_every = max(1, round(cfg.control_hz / cfg.record_hz))
+        rec = self._recorder
+        with self.lock:
+            w = self.world
+            while self._pending:
+                try:
+                    self._pending.popleft()(w)
+                except Exception as exc:
+                    self._last_error = f"command failed: {exc}"
+            inputs = self._inputs
+            inputs.apply_twist(w, cfg)
+            done = 0
+            while done < n:
+                chunk = n - done
+                if self._run is not None:
+                    k = self._clock.ticks % pol_every
+                    if k == 0:
+                        self._policy_tick(w, 1.0 / cfg.policy_hz)
+                    chunk = min(chunk, pol_every - k)
+                cap = inputs.apply_drag(w, cfg)
+                if cap is not None:
+                    chunk = min(chunk, cap)
+                if rec.recording:
+                    chunk = min(chunk, rec_every - self._rec_ticks % rec_every)
+                w.step(chunk)
+                self._clock.advance(chunk)
+                done += chunk
+                if rec.recording:
+                    self._rec_ticks += chunk
+                    rec.tick()
+                if self._world_reset_flag is not None:
+                    break
+
+    def _policy_tick(self, w: World, dt: float) -> None:
+        run = self._run
+        assert run is not None
+        try:
+            run.tick(w, dt)
+        except Exception as exc:  # a failing policy ends its run, never the sim thread
+            log.warning("policy run %s failed: %s", run.run_id, exc)
+            self._last_error = f"policy failed: {exc}"
+            self._run = None
+            w.set_mode("idle")
+            if self.catalog is not None:
+                self.catalog.finish_run(run.run_id, f"error: {exc}")
+
+    def _after_reset(self) -> None:
+        """After a divergence reset inside ``World.step``: pick the bracket up again, keep why."""
+        if self._world_reset_flag is None:  # cheap unlocked check; decided under the lock
+            return
+        with self.lock:
+            reason, self._world_reset_flag = self._world_reset_flag, None
+            if reason is None:  # an explicit reset() got there first and cleared it
+                return
+            log.warning("world reset itself: %s", reason)
+            run, self._run = self._run, None
+            self._inputs.clear()
+            self._pending.clear()
+            if self.config.pick_up:
+                self.world.reset(None, pick_up=True)
+            self.world.set_mode("idle")
+            self._world_reset_flag = None
+            self._reset_reason = reason
+            self._clock.restart(self.world.time)
+        if run is not None and self.catalog is not None:
+            self.catalog.finish_run(run.run_id, f"reset: {reason}")
+
+    def _publish_locked(self) -> Frame:
+        self._seq += 1
+        self._latest = self._make_frame()
+        return self._latest
+
+    def _fanout(self, frame: Frame) -> None:
+        for cb in self._subs:
+            try:
+                cb(frame)
+            except Exception:
+                log.exception("frame subscriber failed")
+
+    def _make_frame(self) -> Frame:
+        run, rec = self._run, self._recorder
+        return build_frame(
+            self.world,
+            seq=self._seq,
+            driver=self.seat.holder,
+            recorder=rec,
+            phase=(None, None) if run is None else (run.phase_mean, run.phase_var),
+            run_id=None if run is None else run.run_id,
+            rtf=self._clock.rtf,
+            last_reset_reason=self._reset_reason,
+            last_error=self._last_error,
+        )
+
+
+def _default_world(scene: SceneConfig, control_hz: float) -> World:
+    from sim.world import World
+
+    return World(scene, control_hz=control_hz)

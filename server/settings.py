@@ -1,0 +1,129 @@
+"""Server settings: one frozen dataclass shared by ``bimanual serve``, ``create_app`` and tests."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Literal
+
+if TYPE_CHECKING:
+    from sim.scene import SceneConfig
+
+SceneName = Literal["bimanual", "single"]
+
+
+class SettingsError(ValueError):
+    """A server setting is out of range; the message names the setting, the expected and the got."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class ServerSettings:
+    """Everything the running server needs to know at start-up."""
+
+    host: str = "127.0.0.1"
+    """Interface to bind; loopback by default, never a public address unless asked."""
+    port: int = 8000
+    """TCP port of the FastAPI app (REST, websockets, /viser/ proxy)."""
+    data_dir: Path = field(default_factory=lambda: Path("./bimanual-data"))
+    """Data folder: ``catalog.sqlite3``, ``demos/*.hdf5``, ``models/``."""
+    scene: SceneName = "bimanual"
+    """Scene the session starts with."""
+    tolerance_mm: float | None = None
+    """Diametral grommet/peg clearance [mm]; None → the scene's default."""
+    start_margin_m: float = 0.01
+    """Half-width of the randomised start box [m]."""
+    seed: int = 0
+    """Seed of the first reset."""
+    control_hz: float = 500.0
+    """Control tick rate of the world [Hz]."""
+    publish_hz: float = 60.0
+    """Telemetry frame rate published by the sim thread [Hz]; >= 50 by requirement."""
+    policy_hz: float = 50.0
+    """Rate at which a running policy is queried [Hz] (its output is held between queries)."""
+    record_hz: float = 50.0
+    """Sampling rate of demonstrations [Hz]."""
+    pick_up: bool = True
+    """Run the waypoint pick-up planner on reset (tests may skip it for speed)."""
+    ui: bool = True
+    """Start the viser UI (``web.ui.start_ui``) on an internal port and proxy it under /viser/."""
+    viser_port: int = 0
+    """Internal viser port; 0 → an ephemeral port chosen by the OS."""
+    client_queue: int = 8
+    """Frames buffered per telemetry client before the oldest is dropped."""
+    token: str | None = field(default=None, repr=False)
+    """Access token checked on every request (``server.security``); required off loopback."""
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.port <= 65535:
+            raise SettingsError(f"port must be in 0..65535, got {self.port}")
+        if not 0 <= self.viser_port <= 65535:
+            raise SettingsError(f"viser_port must be in 0..65535, got {self.viser_port}")
+        if self.tolerance_mm is not None and not (
+            math.isfinite(self.tolerance_mm) and 0.2 <= self.tolerance_mm <= 10.0
+        ):
+            raise SettingsError(f"tolerance_mm must be in [0.2, 10] mm, got {self.tolerance_mm}")
+        if not (math.isfinite(self.start_margin_m) and 0.0 <= self.start_margin_m <= 0.05):
+            raise SettingsError(f"start_margin_m must be in [0, 0.05] m, got {self.start_margin_m}")
+        for name in ("control_hz", "publish_hz", "policy_hz", "record_hz"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise SettingsError(f"{name} must be a positive finite rate [Hz], got {value}")
+        if self.publish_hz > self.control_hz:
+            raise SettingsError(
+                f"publish_hz ({self.publish_hz}) cannot exceed control_hz ({self.control_hz})"
+            )
+        if self.client_queue < 1:
+            raise SettingsError(f"client_queue must be >= 1, got {self.client_queue}")
+        from server.security import check_bind  # lazy: server.security imports this module
+
+        check_bind(self.host, self.token)
+
+    @property
+    def catalog_path(self) -> Path:
+        """``DATA/catalog.sqlite3``."""
+        return self.data_dir / "catalog.sqlite3"
+
+    @property
+    def demos_dir(self) -> Path:
+        """``DATA/demos/``: one HDF5 file per demo."""
+        return self.data_dir / "demos"
+
+    @property
+    def models_dir(self) -> Path:
+        """``DATA/models/``: one saved model per catalogue row."""
+        return self.data_dir / "models"
+
+
+@dataclass(frozen=True, kw_only=True)
+class SessionConfig:
+    """Rates and limits of the running session."""
+
+    scene: SceneConfig
+    """Scene of the world the session owns."""
+    control_hz: float = 500.0
+    """World control tick rate [Hz]."""
+    publish_hz: float = 60.0
+    """Frame publish rate [Hz]."""
+    policy_hz: float = 50.0
+    """Policy query rate [Hz]."""
+    record_hz: float = 50.0
+    """Recording sample rate [Hz]."""
+    pick_up: bool = True
+    """Run the pick-up planner on reset."""
+    max_linear_mps: float = 0.25
+    """Largest accepted twist linear speed [m/s]."""
+    max_angular_rps: float = 1.5
+    """Largest accepted twist angular speed [rad/s]."""
+    twist_timeout_s: float = 0.3
+    """A twist not refreshed within this wall time decays to zero (dead-man) [s]."""
+    drag_stiffness: tuple[float, float] = (300.0, 15.0)
+    """Kinesthetic spring (translational [N/m], rotational [N m/rad])."""
+    drag_max: tuple[float, float] = (60.0, 6.0)
+    """Saturation of the drag wrench (force [N], torque [N m])."""
+    max_push_n: float = 50.0
+    """Largest accepted push force [N]."""
+    max_push_s: float = 5.0
+    """Longest accepted push [s]."""
+    seed: int = 0
+    """Seed of push directions."""

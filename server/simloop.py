@@ -1,0 +1,125 @@
+"""Pieces of the real-time sim loop that need no world: the wall-clock pacer and the drag spring."""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from typing import Protocol
+
+import numpy as np
+
+
+class RealTimeClock:
+    """Tracks how many control ticks are due so sim time follows wall time.
+
+    If the sim falls more than ``max_lag_s`` behind (slow machine, long reset) the backlog is
+    dropped instead of being replayed in a burst; ``rtf`` then shows the shortfall.
+    """
+
+    def __init__(self, *, control_hz: float, max_lag_s: float = 0.1, window_s: float = 1.0) -> None:
+        self.dt = 1.0 / control_hz
+        self.max_lag_s = max_lag_s
+        self.window_s = window_s
+        self.ticks = 0  # ticks stepped since restart
+        self.dropped_s = 0.0  # backlog dropped since construction [s]
+        self._anchor = time.monotonic()
+        self._samples: deque[tuple[float, float]] = deque()
+        self._sim_time = 0.0
+
+    def restart(self, sim_time: float) -> None:
+        """Re-anchor at the current wall time (after a reset or a scene change)."""
+        self._anchor = time.monotonic()
+        self.ticks = 0
+        self._sim_time = sim_time
+        self._samples.clear()
+        self._samples.append((self._anchor, 0.0))
+
+    def due_ticks(self, now: float) -> int:
+        """Ticks to step now to catch up with wall time."""
+        behind = (now - self._anchor) - self.ticks * self.dt
+        if behind > self.max_lag_s:
+            self.dropped_s += behind - self.dt
+            self._anchor += behind - self.dt
+            behind = self.dt
+        return max(0, int(behind / self.dt + 1e-9))
+
+    def next_tick_wall(self) -> float:
+        """Wall time at which the next tick becomes due."""
+        return self._anchor + (self.ticks + 1) * self.dt
+
+    def advance(self, n: int) -> None:
+        """Record that ``n`` ticks were stepped."""
+        self.ticks += n
+        now = time.monotonic()
+        self._samples.append((now, self.ticks * self.dt))
+        while len(self._samples) > 2 and now - self._samples[1][0] > self.window_s:
+            self._samples.popleft()
+
+    @property
+    def rtf(self) -> float:
+        """Sim seconds per wall second over the last ``window_s`` (0 before any step)."""
+        if len(self._samples) < 2:
+            return 0.0
+        (w0, s0), (w1, s1) = self._samples[0], self._samples[-1]
+        wall = max(w1, time.monotonic()) - w0
+        return float((s1 - s0) / wall) if wall > 1e-6 else 0.0
+
+
+class _DragConfig(Protocol):
+    drag_stiffness: tuple[float, float]
+    drag_max: tuple[float, float]
+
+
+def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of wxyz quaternions."""
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ]
+    )
+
+
+def quat_to_mat(q: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation matrix of a wxyz quaternion (normalised first)."""
+    w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def drag_wrench(bracket: np.ndarray, target: np.ndarray, cfg: _DragConfig) -> np.ndarray:
+    """(6,) world wrench [N, N m]: saturated spring pulling pose ``bracket`` toward ``target``."""
+    kp, kr = cfg.drag_stiffness
+    fmax, tmax = cfg.drag_max
+    force = kp * (target[:3] - bracket[:3])
+    q_cur = bracket[3:] * np.array([1.0, -1.0, -1.0, -1.0])  # conjugate
+    q_err = quat_mul(target[3:], q_cur)
+    if q_err[0] < 0:
+        q_err = -q_err
+    torque = kr * 2.0 * q_err[1:]  # small-angle axis * angle
+    fn, tn = float(np.linalg.norm(force)), float(np.linalg.norm(torque))
+    if fn > fmax:
+        force *= fmax / fn
+    if tn > tmax:
+        torque *= tmax / tn
+    return np.concatenate([force, torque])
+
+
+def wrench_to_world(wrench_s: np.ndarray, frames: np.ndarray) -> np.ndarray:
+    """(n, 6) sensor-frame wrenches rotated to the world by the (n, 7) poses of their frames."""
+    wrench_s = np.asarray(wrench_s, dtype=float)
+    out = np.empty_like(wrench_s)
+    for i, (w, pose) in enumerate(zip(wrench_s, np.asarray(frames, dtype=float), strict=True)):
+        R = quat_to_mat(pose[3:])
+        out[i, :3] = R @ w[:3]
+        out[i, 3:] = R @ w[3:]
+    return out

@@ -1,0 +1,218 @@
+"""Websockets: ``/ws/telemetry`` (frames to every viewer) and ``/ws/control`` (the driver seat).
+
+Frames reach the event loop through one ``call_soon_threadsafe`` per frame; each client has a
+bounded queue that drops its oldest frame when full, so a stalled client never stalls the sim
+thread nor other clients.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import logging
+import uuid
+from typing import TYPE_CHECKING
+
+from fastapi import APIRouter, WebSocket
+from starlette.websockets import WebSocketDisconnect, WebSocketState
+
+from server.frames import Frame, InvalidCommandError, NotDriverError
+
+if TYPE_CHECKING:
+    from server.session import Session
+
+log = logging.getLogger(__name__)
+MAX_MESSAGE_CHARS = 4096
+"""Control messages longer than this are rejected unparsed."""
+
+
+class Hub:
+    """Per-client bounded queues fed from the sim thread (frames) and from driver changes."""
+
+    def __init__(self, session: Session, loop: asyncio.AbstractEventLoop, *, queue_size: int):
+        self.session = session
+        self.loop = loop
+        self.queue_size = queue_size
+        self.dropped = 0  # frames dropped for slow viewers, all clients together
+        self._viewers: set[asyncio.Queue[str]] = set()
+        self._controls: dict[str, asyncio.Queue[str]] = {}
+        self._unsubscribe = session.subscribe(self._on_frame)
+        session.on_driver_change.append(self._on_driver)
+
+    def close(self) -> None:
+        """Detach from the session."""
+        self._unsubscribe()
+        with contextlib.suppress(ValueError):
+            self.session.on_driver_change.remove(self._on_driver)
+
+    # sim thread → loop
+    def _on_frame(self, frame: Frame) -> None:
+        if self._viewers:
+            with contextlib.suppress(RuntimeError):  # loop closed during shutdown
+                self.loop.call_soon_threadsafe(self._deliver, frame)
+
+    def _deliver(self, frame: Frame) -> None:
+        text = json.dumps({"type": "frame", **frame.to_json()})
+        for q in self._viewers:
+            self.put(q, text)
+
+    def put(self, q: asyncio.Queue[str], text: str) -> None:
+        if q.full():
+            q.get_nowait()
+            self.dropped += 1
+        q.put_nowait(text)
+
+    def _on_driver(self, driver: str | None) -> None:
+        with contextlib.suppress(RuntimeError):
+            self.loop.call_soon_threadsafe(self._broadcast_driver, driver)
+
+    def _broadcast_driver(self, driver: str | None) -> None:
+        for client_id, q in self._controls.items():
+            self.put(q, driver_message(driver, client_id))
+
+    # clients
+    def add_viewer(self) -> asyncio.Queue[str]:
+        q: asyncio.Queue[str] = asyncio.Queue(maxsize=self.queue_size)
+        self._viewers.add(q)
+        return q
+
+    def remove_viewer(self, q: asyncio.Queue[str]) -> None:
+        self._viewers.discard(q)
+
+    def add_control(self, client_id: str) -> asyncio.Queue[str]:
+        q: asyncio.Queue[str] = asyncio.Queue(maxsize=self.queue_size)
+        self._controls[client_id] = q
+        return q
+
+    def remove_control(self, client_id: str) -> None:
+        self._controls.pop(client_id, None)
+
+    @property
+    def n_viewers(self) -> int:
+        return len(self._viewers)
+
+
+def driver_message(driver: str | None, client_id: str) -> str:
+    """``{"type": "driver", "driver": id|null, "you": bool}``."""
+    return json.dumps({"type": "driver", "driver": driver, "you": driver == client_id})
+
+
+def error_message(message: str, *, request: str | None = None) -> str:
+    """``{"type": "error", "message": ...}`` (``request`` names the offending message type)."""
+    return json.dumps({"type": "error", "message": message, "request": request})
+
+
+async def _pump(ws: WebSocket, q: asyncio.Queue[str]) -> None:
+    while True:
+        await ws.send_text(await q.get())
+
+
+async def _until_disconnect(ws: WebSocket) -> None:
+    while (await ws.receive())["type"] != "websocket.disconnect":
+        pass
+
+
+def handle_control(session: Session, client_id: str, raw: str) -> str | None:
+    """Apply one control message; returns the reply to send (None = no reply)."""
+    if len(raw) > MAX_MESSAGE_CHARS:
+        return error_message(f"message too long: expected <= {MAX_MESSAGE_CHARS} chars")
+    try:
+        msg = json.loads(raw)
+    except json.JSONDecodeError as exc:
+        return error_message(f"malformed JSON: {exc.msg} at char {exc.pos}")
+    if not isinstance(msg, dict) or not isinstance(msg.get("type"), str):
+        return error_message('expected a JSON object with a string "type"')
+    kind: str = msg["type"]
+    try:
+        # A change of driver is broadcast to every control client (this one included); a
+        # claim/release that changes nothing is answered directly.
+        if kind == "claim":
+            before = session.driver
+            if not session.claim_driver(client_id):
+                return error_message(f"driver seat taken by {session.driver!r}", request=kind)
+            return driver_message(client_id, client_id) if before == client_id else None
+        if kind == "release":
+            before = session.driver
+            session.release_driver(client_id)
+            return None if before == client_id else driver_message(session.driver, client_id)
+        if kind == "twist":
+            if "v" not in msg:
+                return error_message('twist needs "v": [6 numbers]', request=kind)
+            session.command_twist(client_id, msg["v"])
+            return None
+        if kind == "mode":
+            session.set_mode(client_id, msg.get("mode"))  # type: ignore[arg-type]
+            return None
+        if kind == "drag":
+            if "pose" not in msg:
+                return error_message('drag needs "pose": [7 numbers] or null', request=kind)
+            session.set_drag_target(client_id, msg["pose"])
+            return None
+    except (InvalidCommandError, NotDriverError) as exc:
+        return error_message(str(exc), request=kind)
+    return error_message(
+        f"unknown type {kind!r}: expected claim, release, twist, mode or drag", request=kind
+    )
+
+
+def ws_router() -> APIRouter:
+    """The two websockets; the hub is read from ``app.state.hub``."""
+    router = APIRouter()
+
+    @router.websocket("/ws/telemetry")
+    async def telemetry(ws: WebSocket) -> None:
+        hub: Hub = ws.app.state.hub
+        await ws.accept()
+        q = hub.add_viewer()
+        hub.put(q, json.dumps({"type": "frame", **hub.session.latest().to_json()}))
+        await _serve(ws, q)
+        hub.remove_viewer(q)
+
+    @router.websocket("/ws/control")
+    async def control(ws: WebSocket) -> None:
+        hub: Hub = ws.app.state.hub
+        session = hub.session
+        client_id = uuid.uuid4().hex[:12]
+        await ws.accept()
+        q = hub.add_control(client_id)
+        hello = {"type": "hello", "client_id": client_id, "driver": session.driver}
+        await ws.send_text(json.dumps(hello))
+        pump = asyncio.ensure_future(_pump(ws, q))
+        try:
+            while True:
+                msg = await ws.receive()
+                if msg["type"] == "websocket.disconnect":
+                    break
+                text = msg.get("text")
+                if text is None:
+                    reply = error_message("expected a text (JSON) message, got binary")
+                else:
+                    reply = handle_control(session, client_id, text)
+                if reply is not None:
+                    hub.put(q, reply)
+        except WebSocketDisconnect:
+            pass
+        finally:
+            hub.remove_control(client_id)
+            session.release_driver(client_id)
+            pump.cancel()
+            with contextlib.suppress(asyncio.CancelledError, WebSocketDisconnect, RuntimeError):
+                await pump
+
+    return router
+
+
+async def _serve(ws: WebSocket, q: asyncio.Queue[str]) -> None:
+    tasks = [asyncio.ensure_future(_pump(ws, q)), asyncio.ensure_future(_until_disconnect(ws))]
+    try:
+        await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        for t in tasks:
+            t.cancel()
+        for t in tasks:
+            with contextlib.suppress(asyncio.CancelledError, WebSocketDisconnect, RuntimeError):
+                await t
+        if ws.client_state == WebSocketState.CONNECTED:
+            with contextlib.suppress(RuntimeError, WebSocketDisconnect):
+                await ws.close()

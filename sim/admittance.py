@@ -1,0 +1,236 @@
+"""Cartesian admittance control (paper eq. 5–6), one controller state per arm, stacked.
+
+Virtual dynamics (eq. 5): M p̃'' + D p̃' + K p̃ = f_ext, p̃ = p − p_d, target velocity ṗ_d = 0.
+Solved for the acceleration (eq. 6): p'' = −M⁻¹(D p̃' + K p̃) + M⁻¹ f_ext, and integrated at
+the control rate with backward (implicit) Euler, which is unconditionally stable and keeps a
+critically damped setting (D = 2√(KM)) free of overshoot:
+
+    (M + dt D + dt² K) ṗₙ₊₁ = M ṗₙ + dt (f_ext − K p̃ₙ),   pₙ₊₁ = pₙ ⊕ dt ṗₙ₊₁.
+
+The orientation part of p̃ is the world-frame rotation vector log(q q_d⁻¹); poses integrate on
+the quaternion manifold (q ← exp(dt ω) q). Wrenches are [force [N], torque [N m]] at the TCP.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from sim.ik import pose_error, pose_inv, pose_mul, quat_exp, quat_mul, quat_to_mat
+
+GRAVITY_W = np.array([0.0, 0.0, -9.81])
+"""Gravity in the world frame [m/s²]."""
+
+
+class AdmittanceError(ValueError):
+    """Bad admittance parameters or inputs."""
+
+
+def _diag(values: Sequence[float]) -> np.ndarray:
+    return np.diag(np.asarray(values, dtype=float))
+
+
+@dataclass(frozen=True, kw_only=True)
+class AdmittanceParams:
+    """Virtual inertia, damping and stiffness of one arm, each shape (6, 6) [linear; angular]."""
+
+    M: np.ndarray = field(default_factory=lambda: _diag([4.0] * 3 + [0.08] * 3))
+    """Virtual inertia [kg, kg m²]."""
+    D: np.ndarray = field(default_factory=lambda: _diag([160.0] * 3 + [3.2] * 3))
+    """Virtual damping [N s/m, N m s/rad]."""
+    K: np.ndarray = field(default_factory=lambda: _diag([1600.0] * 3 + [32.0] * 3))
+    """Virtual stiffness [N/m, N m/rad]."""
+
+    def __post_init__(self) -> None:
+        for name in ("M", "D", "K"):
+            value = np.asarray(getattr(self, name), dtype=float)
+            if value.shape != (6, 6) or not np.all(np.isfinite(value)):
+                raise AdmittanceError(
+                    f"expected {name} to be a finite 6x6 matrix, got shape {value.shape}"
+                )
+            object.__setattr__(self, name, value)
+        if np.any(np.linalg.eigvalsh(0.5 * (self.M + self.M.T)) <= 0):
+            raise AdmittanceError("expected M positive definite, got a non-positive eigenvalue")
+
+    @classmethod
+    def critically_damped(
+        cls, *, mass: float, inertia: float, k_lin: float, k_rot: float
+    ) -> AdmittanceParams:
+        """Diagonal parameters with ζ = 1, i.e. D = 2√(K M) per axis."""
+        m = np.array([mass] * 3 + [inertia] * 3)
+        k = np.array([k_lin] * 3 + [k_rot] * 3)
+        return cls(M=np.diag(m), D=np.diag(2 * np.sqrt(k * m)), K=np.diag(k))
+
+
+DEFAULT_PARAMS: dict[str, AdmittanceParams] = {
+    "ur5": AdmittanceParams.critically_damped(mass=3.0, inertia=0.06, k_lin=1200.0, k_rot=25.0),
+    "ur10": AdmittanceParams.critically_damped(mass=5.0, inertia=0.1, k_lin=2000.0, k_rot=40.0),
+}
+"""Per-arm defaults (paper: different hyper-parameters per robot); the UR10 is heavier/stiffer."""
+
+
+def wrench_to_world(wrench_s: np.ndarray, R_ws: np.ndarray) -> np.ndarray:
+    """Rotate sensor-frame wrenches to the world frame, shapes (n, 6), (n, 3, 3) → (n, 6)."""
+    f = np.einsum("nij,nj->ni", R_ws, wrench_s[:, :3])
+    t = np.einsum("nij,nj->ni", R_ws, wrench_s[:, 3:])
+    return np.concatenate((f, t), axis=1)
+
+
+def shift_wrench(wrench_w: np.ndarray, p_from: np.ndarray, p_to: np.ndarray) -> np.ndarray:
+    """Express world wrenches about another point: τ_to = τ_from + (p_from − p_to) × f.
+
+    Shapes (n, 6), (n, 3), (n, 3) → (n, 6).
+    """
+    f = wrench_w[:, :3]
+    t = wrench_w[:, 3:] + np.cross(p_from - p_to, f)
+    return np.concatenate((f, t), axis=1)
+
+
+def payload_wrench_s(mass: np.ndarray, com_s: np.ndarray, R_ws: np.ndarray) -> np.ndarray:
+    """Sensor reading a static payload produces, in the sensor frame, shape (n, 6).
+
+    ``mass`` shape (n,) [kg], ``com_s`` payload centre of mass in the sensor frame, shape (n, 3)
+    [m]. The flange holds the payload up: f = −m g, τ = c × f (both rotated into the sensor frame).
+    """
+    g_s = np.einsum("nji,j->ni", R_ws, GRAVITY_W)
+    f_s = -mass[:, None] * g_s
+    return np.concatenate((f_s, np.cross(com_s, f_s)), axis=1)
+
+
+class AdmittanceController:
+    """Stacked admittance controllers, one per arm, integrated at ``dt`` [s].
+
+    State per arm: commanded pose ``pose`` (n, 7) and velocity ``vel`` (n, 6); the reference p_d
+    is ``ref`` (n, 7). ``update(f_ext)`` advances one tick and returns the new commanded poses.
+    """
+
+    def __init__(self, params: Sequence[AdmittanceParams], dt: float) -> None:
+        if dt <= 0:
+            raise AdmittanceError(f"expected a positive control period dt, got {dt}")
+        self.params = tuple(params)
+        self.dt = float(dt)
+        n = len(self.params)
+        M = np.stack([p.M for p in self.params])
+        D = np.stack([p.D for p in self.params])
+        K = np.stack([p.K for p in self.params])
+        A_inv = np.linalg.inv(M + dt * D + dt * dt * K)
+        # ṗₙ₊₁ = [A⁻¹M | dt A⁻¹ | −dt A⁻¹K] · [ṗₙ; f_ext; p̃ₙ]  (backward Euler of eq. 6)
+        self._G = np.concatenate((A_inv @ M, dt * A_inv, -dt * A_inv @ K), axis=2)
+        self.pose = np.zeros((n, 7))
+        self.pose[:, 3] = 1.0
+        self.ref = self.pose.copy()
+        # In-place work buffers and views, created once: per-tick code then needs few calls.
+        self._stack = np.zeros((n, 18, 1))  # [ṗₙ; f_ext; p̃ₙ] per arm
+        self._vel_col = np.zeros((n, 6, 1))
+        self.vel = self._vel_col[..., 0]  # view: the matmul writes the new velocity here
+        self._s_vel = self._stack[:, :6]
+        self._s_f = self._stack[:, 6:12, 0]
+        self._s_ep = self._stack[:, 12:15, 0]
+        self._pose_p, self._ref_p, self._vel_p = self.pose[:, :3], self.ref[:, :3], self.vel[:, :3]
+        self._dp = np.zeros((n, 3))
+        self._wtmp = np.zeros((n, 3))
+        self._dq = np.zeros((n, 4))
+        self._rows = [
+            (
+                self.pose[i, 3:],
+                self.ref[i, 3:],
+                self._wtmp[i],
+                self._dq[i],
+                self._stack[i, 15:, 0],
+                self.vel[i, 3:],
+            )
+            for i in range(n)
+        ]
+
+    @property
+    def n_arms(self) -> int:
+        """Number of stacked controllers."""
+        return len(self.params)
+
+    def reset(self, pose: np.ndarray) -> None:
+        """Set commanded pose and reference to ``pose`` (n, 7), velocity to zero."""
+        pose = np.asarray(pose, dtype=float)
+        if pose.shape != (self.n_arms, 7):
+            raise AdmittanceError(f"expected poses of shape ({self.n_arms}, 7), got {pose.shape}")
+        self.pose[:] = pose
+        self.ref[:] = pose
+        self.vel[:] = 0.0
+
+    def error(self) -> np.ndarray:
+        """Pose error p̃ = p − p_d (world-frame rotation vector for orientation), shape (n, 6)."""
+        return -pose_error(self.ref, self.pose)
+
+    def update(self, f_ext: np.ndarray) -> np.ndarray:
+        """Advance one tick with external wrenches ``f_ext`` (n, 6) at the TCP, world frame.
+
+        Returns the commanded poses p, shape (n, 7) (the array is the controller's own state;
+        ``pose``, ``vel`` and ``ref`` are updated in place).
+        """
+        self._s_vel[:] = self._vel_col
+        self._s_f[:] = f_ext
+        np.subtract(self._pose_p, self._ref_p, out=self._s_ep)
+        for q, q_d, tmp, _, e_rot, _ in self._rows:
+            mujoco.mju_subQuat(tmp, q, q_d)  # q_d exp(w_local) = q
+            mujoco.mju_rotVecQuat(e_rot, tmp, q_d)  # world frame: log(q q_d⁻¹)
+        np.matmul(self._G, self._stack, out=self._vel_col)  # backward Euler of eq. 6
+        dt = self.dt
+        np.multiply(self._vel_p, dt, out=self._dp)
+        self._pose_p += self._dp
+        self._dq[:] = (1.0, 0.0, 0.0, 0.0)
+        for q, _, _, dq, _, w in self._rows:
+            mujoco.mju_quatIntegrate(dq, w, dt)  # exp(dt ω)
+            mujoco.mju_mulQuat(q, dq, q)  # world-frame ω: q ← exp(dt ω) q
+            mujoco.mju_normalize4(q)
+        return self.pose
+
+
+class BracketReference:
+    """References p_d of arms rigidly sharing the bracket (space-mouse / scripted inputs).
+
+    Holds the bracket reference T_wb (7,) and each arm's fixed grasp transform T_bt, shape
+    (n, 7); each arm's reference is T_wt = T_wb · T_bt (paper: "through a fixed transformation
+    from the bracket's pose"), written into ``ref`` (n, 7), the admittance reference array.
+    """
+
+    def __init__(self, ref: np.ndarray) -> None:
+        n = ref.shape[0]
+        self.ref = ref
+        self.T_bt = np.zeros((n, 7))
+        self.T_bt[:, 3] = 1.0
+        self.T_wb = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+        # Views created once (all arrays are updated in place).
+        self._rows = [
+            (ref[i, :3], ref[i, 3:], self.T_bt[i, :3], self.T_bt[i, 3:]) for i in range(n)
+        ]
+        self._wb = (self.T_wb[:3], self.T_wb[3:])
+
+    def set_grasp(self, T_wb: np.ndarray, T_wt: np.ndarray) -> None:
+        """Fix the grasp transforms from a bracket pose (7,) and TCP poses (n, 7)."""
+        self.T_bt[:] = pose_mul(pose_inv(np.broadcast_to(T_wb, T_wt.shape)), T_wt)
+        self.T_wb[:] = T_wb
+
+    def set(self, T_wb: np.ndarray) -> None:
+        """New bracket reference (7,) (unit quaternion); writes the arm references."""
+        self.T_wb[:] = T_wb
+        self.write()
+
+    def write(self) -> None:
+        """Write the arm references T_wb · T_bt into ``ref`` in place."""
+        p_wb, q_wb = self._wb
+        for p, q, p_bt, q_bt in self._rows:
+            mujoco.mju_mulPose(p, q, p_wb, q_wb, p_bt, q_bt)
+
+    def implied_by_ref(self) -> np.ndarray:
+        """Bracket pose implied by the first arm's current reference, shape (7,)."""
+        return pose_mul(self.ref[0], pose_inv(self.T_bt[0]))
+
+    def integrate_twist(self, twist_b: np.ndarray, dt: float) -> None:
+        """T_wb ← T_wb · exp(dt [v, ω]) for a bracket-frame twist (6,) [m/s, rad/s]; writes."""
+        T = self.T_wb
+        T[:3] += dt * (quat_to_mat(T[3:]) @ twist_b[:3])
+        q = quat_mul(T[3:], quat_exp(dt * twist_b[3:]))
+        T[3:] = q / np.linalg.norm(q)
+        self.write()

@@ -1,0 +1,455 @@
+"""Demonstrations in the robomimic HDF5 layout: the in-memory `Demo` and `save_demos`/`load_demos`.
+
+File layout (what robomimic's ``get_dataset_info.py`` and ``SequenceDataset`` read)::
+
+    data/                      attrs: total (int), env_args (JSON: env_name, type, env_kwargs)
+      demo_<i>/                attrs: num_samples, mode, operator, success, action_scale, ...
+        obs/<key>              (N, D) float32, keys `OBS_KEYS` (+ extras)
+        next_obs/<key>         (N, D) float32, obs shifted one sample, last sample repeated
+        actions                (N, A) float32 in [-1, 1], normalised reference deltas
+        rewards, dones         (N,) float64
+        states                 (N, S) float64 from ``mj_getState`` (mjSTATE_FULLPHYSICS)
+    mask/<filter_key>          (M,) bytes demo names, e.g. ``mask/successful``
+
+Files are written with ``libver="latest"`` (so robomimic's SWMR open works) and Fletcher-32
+checksums on every dataset, so truncation and flipped bytes are detected on load. This module never
+imports MuJoCo.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import secrets
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+OBS_KEYS: tuple[str, ...] = (
+    "joint_pos", "joint_vel", "ft", "tcp_pose", "bracket_pose",
+    "ref_pose", "twist_cmd", "user_wrench", "phase", "time",
+)  # fmt: skip
+"""Observation keys every demo holds (extra keys are allowed and kept)."""
+PER_ARM_DIMS: dict[str, int] = {
+    "joint_pos": 6, "joint_vel": 6, "ft": 6, "tcp_pose": 7, "ref_pose": 7,
+}  # fmt: skip
+"""Columns per arm of the multi-arm keys (arms concatenated in ``World.arms`` order)."""
+FIXED_DIMS: dict[str, int] = {
+    "bracket_pose": 7, "twist_cmd": 6, "user_wrench": 6, "phase": 1, "time": 1,
+}  # fmt: skip
+REQUIRED_ATTRS: dict[str, type] = {"mode": str, "operator": str, "success": bool}
+ENV_NAME = "BimanualInsertion"
+ENV_TYPE = 101
+"""`env_args["type"]`: deliberately no robomimic ``EnvType`` (robomimic reads, cannot rebuild)."""
+_RESERVED_ATTRS = ("num_samples", "json_attrs")
+_DEMO_NAME = re.compile(r"demo_(\d+)")
+
+
+class DemoFileError(Exception):
+    """A demo file is missing, corrupt, truncated or does not follow the schema."""
+
+    def __init__(self, path: str | os.PathLike[str], problem: str) -> None:
+        super().__init__(f"{os.fspath(path)}: {problem}")
+        self.path = Path(path)
+        self.problem = problem
+
+
+class InvalidDemoError(ValueError):
+    """An in-memory `Demo` breaks the schema (shapes, dtypes, attrs)."""
+
+
+@dataclass
+class Demo:
+    """One demonstration, N samples at a fixed rate.
+
+    `actions` row t maps back to ``ref_pose[t+1] - ref_pose[t]`` through attrs ``action_scale`` and
+    ``action_offset`` (see `actions_to_deltas`); the last row is zero.
+    """
+
+    obs: dict[str, np.ndarray]
+    """key -> shape (N, D)."""
+    actions: np.ndarray
+    """shape (N, A), A = 7 n_arms, values in [-1, 1]."""
+    states: np.ndarray
+    """shape (N, S) flattened MuJoCo states."""
+    attrs: dict[str, object] = field(default_factory=dict)
+    """mode, operator, success, action_scale, action_offset, scene, tolerance_mm, ..."""
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples N."""
+        return int(self.actions.shape[0])
+
+    @property
+    def n_arms(self) -> int:
+        """Arms in the demo, from the ``joint_pos`` width."""
+        return int(np.shape(self.obs["joint_pos"])[1]) // PER_ARM_DIMS["joint_pos"]
+
+    def validate(self) -> None:
+        """Raise `InvalidDemoError` naming the first schema violation."""
+        problem = _schema_problem(self.obs, self.actions, self.states, self.attrs)
+        if problem is not None:
+            raise InvalidDemoError(problem)
+
+
+@dataclass(frozen=True)
+class DemoFile:
+    """The content of one demo file; iterate, ``len()``, index by position or demo name."""
+
+    path: Path
+    names: tuple[str, ...]
+    """Demo group names in increasing index order, e.g. ``("demo_0", "demo_1")``."""
+    demos: tuple[Demo, ...]
+    env_args: dict[str, object]
+    """``{"env_name": str, "type": int, "env_kwargs": dict}``."""
+    masks: dict[str, tuple[str, ...]]
+    """Filter key -> demo names (``mask/successful`` always present)."""
+
+    def __len__(self) -> int:
+        return len(self.demos)
+
+    def __iter__(self) -> Iterator[Demo]:
+        return iter(self.demos)
+
+    def __getitem__(self, key: int | str) -> Demo:
+        if isinstance(key, str):
+            if key not in self.names:
+                raise KeyError(f"no demo named {key!r} in {self.path}; have {list(self.names)}")
+            return self.demos[self.names.index(key)]
+        return self.demos[key]
+
+    def subset(self, filter_key: str) -> tuple[Demo, ...]:
+        """Demos listed under ``mask/<filter_key>``."""
+        if filter_key not in self.masks:
+            raise KeyError(f"no filter key {filter_key!r} in {self.path}; have {list(self.masks)}")
+        return tuple(self[name] for name in self.masks[filter_key])
+
+
+# --- actions -------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class ActionBounds:
+    """Nominal per-sample bounds of reference deltas that map to ±1 (widened if exceeded)."""
+
+    linear_m: float = 0.01
+    """Position delta per sample that maps to 1 [m] (1 m/s at 100 Hz)."""
+    quat: float = 0.05
+    """Quaternion-component delta per sample that maps to 1 [-]."""
+
+
+DEFAULT_ACTION_BOUNDS = ActionBounds()
+
+
+def reference_actions(
+    ref: np.ndarray, *, bounds: ActionBounds = DEFAULT_ACTION_BOUNDS
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Normalised actions from reference poses.
+
+    Args:
+        ref: reference poses, shape (N, 7 n_arms).
+        bounds: nominal scale; a column whose deltas exceed it gets its scale widened so that
+            every action stays in [-1, 1] and the mapping back stays exact.
+
+    Returns:
+        actions shape (N, 7 n_arms) float32, scale shape (7 n_arms,), offset shape (7 n_arms,).
+    """
+    ref = np.asarray(ref, dtype=np.float64)
+    if ref.ndim != 2 or ref.shape[1] % 7 != 0 or ref.shape[0] < 1:
+        raise InvalidDemoError(f"ref must have shape (N>=1, 7*n_arms), got {ref.shape}")
+    delta = np.zeros_like(ref)
+    delta[:-1] = np.diff(ref, axis=0)
+    nominal = np.tile([bounds.linear_m] * 3 + [bounds.quat] * 4, ref.shape[1] // 7)
+    scale = np.maximum(nominal, np.abs(delta).max(axis=0) * (1.0 + 1e-6))
+    offset = np.zeros_like(scale)
+    actions = np.clip((delta - offset) / scale, -1.0, 1.0).astype(np.float32)
+    return actions, scale, offset
+
+
+def actions_to_deltas(actions: np.ndarray, scale: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """Reference deltas shape (N, A) from actions shape (N, A) and attrs scale/offset shape (A,)."""
+    return np.asarray(actions, np.float64) * np.asarray(scale) + np.asarray(offset)
+
+
+def state_qpos(demo: Demo) -> np.ndarray:
+    """Joint positions shape (N, nq) out of ``mjSTATE_FULLPHYSICS`` states (time comes first)."""
+    nq = demo.attrs.get("nq")
+    if not isinstance(nq, int) or demo.states.shape[1] < 1 + nq:
+        raise InvalidDemoError(f"demo needs attr nq (int) and states with > nq columns, got {nq!r}")
+    return demo.states[:, 1 : 1 + nq]
+
+
+# --- schema --------------------------------------------------------------------------------------
+
+
+def _schema_problem(
+    obs: Mapping[str, np.ndarray], actions: np.ndarray, states: np.ndarray, attrs: Mapping
+) -> str | None:
+    """The first schema violation of a demo's arrays and attrs, or None."""
+    missing = [k for k in OBS_KEYS if k not in obs]
+    if missing:
+        return f"obs is missing keys {missing} (expected {list(OBS_KEYS)})"
+    jp = np.shape(obs["joint_pos"])
+    if len(jp) != 2 or jp[1] not in (6, 12):
+        return f"obs/joint_pos must have shape (N, 6) or (N, 12), got {jp}"
+    n, n_arms = jp[0], jp[1] // 6
+    if n < 1:
+        return "demo has no samples (N = 0)"
+    dims = {k: d * n_arms for k, d in PER_ARM_DIMS.items()} | FIXED_DIMS
+    for key, value in obs.items():
+        width = dims.get(key)
+        shape = np.shape(value)
+        if len(shape) != 2 or shape[0] != n or (width is not None and shape[1] != width):
+            return f"obs/{key} must have shape ({n}, {width or 'D'}), got {shape}"
+        if np.asarray(value).dtype != np.float32:
+            return f"obs/{key} must be float32, got {np.asarray(value).dtype}"
+    t = np.asarray(obs["time"])[:, 0]
+    if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+        return "obs/time must be finite and strictly increasing"
+    a_width = 7 * n_arms
+    if np.shape(actions) != (n, a_width) or np.asarray(actions).dtype != np.float32:
+        return f"actions must be float32 shape ({n}, {a_width}), got {_describe(actions)}"
+    if not np.all(np.abs(actions) <= 1.0):
+        return "actions must be finite and within [-1, 1]"
+    if np.ndim(states) != 2 or np.shape(states)[0] != n or np.asarray(states).dtype != np.float64:
+        return f"states must be float64 shape ({n}, S), got {_describe(states)}"
+    for key, kind in REQUIRED_ATTRS.items():
+        if not isinstance(attrs.get(key), kind):
+            return f"attr {key!r} must be {kind.__name__}, got {attrs.get(key)!r}"
+    for key in ("action_scale", "action_offset"):
+        if np.shape(attrs.get(key)) != (a_width,):
+            return f"attr {key!r} must have shape ({a_width},), got {_describe(attrs.get(key))}"
+    if not np.all(np.asarray(attrs["action_scale"]) > 0):
+        return "attr 'action_scale' must be positive"
+    bad = [k for k in attrs if k in _RESERVED_ATTRS]
+    return f"attrs {bad} are reserved (written by save_demos)" if bad else None
+
+
+def _describe(value: object) -> str:
+    return f"{getattr(value, 'dtype', type(value).__name__)} shape {np.shape(value)}"
+
+
+# --- writing -------------------------------------------------------------------------------------
+
+
+def _write_str_attr(attrs: h5py.AttributeManager, key: str, value: str) -> None:
+    """Fixed-length UTF-8 string, kept in the checksummed object header (vlen lives in a heap)."""
+    raw = value.encode("utf-8") or b"\x00"
+    attrs.create(key, data=raw, dtype=h5py.string_dtype("utf-8", len(raw)))
+
+
+def _write_attrs(group: h5py.Group, attrs: Mapping[str, object]) -> None:
+    as_json: list[str] = []
+    for key, value in attrs.items():
+        if isinstance(value, str):
+            _write_str_attr(group.attrs, key, value)
+        elif isinstance(value, bool | np.bool_):
+            group.attrs[key] = np.bool_(value)
+        elif isinstance(value, int | float | np.number) or (
+            isinstance(value, np.ndarray) and value.dtype.kind in "biuf"
+        ):
+            group.attrs[key] = value
+        else:
+            try:
+                _write_str_attr(group.attrs, key, json.dumps(value))
+            except TypeError as exc:
+                kind = type(value).__name__
+                raise InvalidDemoError(f"attr {key!r}: cannot store a {kind}") from exc
+            as_json.append(key)
+    _write_str_attr(group.attrs, "json_attrs", json.dumps(as_json))
+
+
+def _dataset(group: h5py.Group, name: str, data: np.ndarray) -> None:
+    chunks = tuple(max(1, s) for s in data.shape)
+    maxshape = (None, *data.shape[1:])
+    group.create_dataset(name, data=data, chunks=chunks, maxshape=maxshape, fletcher32=True)
+
+
+def save_demos(
+    path: str | os.PathLike[str],
+    demos: Sequence[Demo],
+    *,
+    env_kwargs: Mapping[str, object] | None = None,
+    masks: Mapping[str, Sequence[int]] | None = None,
+) -> Path:
+    """Write demos atomically (temp file in the same folder, fsync, ``os.replace``).
+
+    Args:
+        path: target ``.hdf5`` file; replaced whole or left untouched.
+        demos: at least one demo; they are named ``demo_0 .. demo_<n-1>``.
+        env_kwargs: stored in ``env_args``; None takes scene, tolerance_mm and start_margin_m from
+            the first demo's attrs.
+        masks: extra filter keys -> demo indices; ``successful`` is always written from the
+            demos' ``success`` attr.
+
+    Raises:
+        InvalidDemoError: a demo breaks the schema (nothing is written).
+    """
+    path = Path(path)
+    if not demos:
+        raise InvalidDemoError("save_demos needs at least one demo, got 0")
+    for i, demo in enumerate(demos):
+        problem = _schema_problem(demo.obs, demo.actions, demo.states, demo.attrs)
+        if problem is not None:
+            raise InvalidDemoError(f"demo {i}: {problem}")
+    if env_kwargs is None:
+        keys = ("scene", "tolerance_mm", "start_margin_m")
+        env_kwargs = {k: demos[0].attrs[k] for k in keys if k in demos[0].attrs}
+    names = [f"demo_{i}" for i in range(len(demos))]
+    all_masks = {"successful": [i for i, d in enumerate(demos) if d.attrs["success"]]}
+    all_masks.update(masks or {})
+    for key, indices in all_masks.items():
+        if any(not 0 <= i < len(demos) for i in indices):
+            n = len(demos)
+            raise InvalidDemoError(f"mask {key!r}: indices must be in [0, {n}), got {indices}")
+    env_args = {"env_name": ENV_NAME, "type": ENV_TYPE, "env_kwargs": dict(env_kwargs)}
+    tmp = path.parent / f".{path.name}.{secrets.token_hex(6)}.tmp"
+    os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))  # umask applies
+    try:
+        with h5py.File(tmp, "w", libver="latest") as f:
+            data = f.create_group("data")
+            data.attrs["total"] = int(sum(d.n_samples for d in demos))
+            _write_str_attr(data.attrs, "env_args", json.dumps(env_args))
+            for name, demo in zip(names, demos, strict=True):
+                _write_demo(data.create_group(name), demo)
+            mask = f.create_group("mask")
+            for key, indices in all_masks.items():
+                _dataset(mask, key, np.array([names[i].encode() for i in indices], dtype="S16"))
+        with open(tmp, "rb") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    dir_fd = os.open(path.parent, os.O_RDONLY)
+    try:
+        os.fsync(dir_fd)
+    finally:
+        os.close(dir_fd)
+    return path
+
+
+def _write_demo(group: h5py.Group, demo: Demo) -> None:
+    group.attrs["num_samples"] = demo.n_samples
+    _write_attrs(group, demo.attrs)
+    obs, next_obs = group.create_group("obs"), group.create_group("next_obs")
+    for key, value in demo.obs.items():
+        _dataset(obs, key, value)
+        _dataset(next_obs, key, np.concatenate([value[1:], value[-1:]], axis=0))
+    _dataset(group, "actions", demo.actions)
+    _dataset(group, "states", demo.states)
+    success = bool(demo.attrs["success"])
+    rewards = np.zeros(demo.n_samples)
+    rewards[-1] = float(success)
+    dones = np.zeros(demo.n_samples)
+    dones[-1] = 1.0
+    _dataset(group, "rewards", rewards)
+    _dataset(group, "dones", dones)
+
+
+# --- reading -------------------------------------------------------------------------------------
+
+
+def _read_attr(value: object) -> object:
+    if isinstance(value, bytes):
+        return value.rstrip(b"\x00").decode("utf-8")
+    return value.item() if isinstance(value, np.bool_ | np.number) else value
+
+
+def _read_attrs(group: h5py.Group) -> dict[str, object]:
+    raw = {k: _read_attr(v) for k, v in group.attrs.items()}
+    as_json = json.loads(str(raw.pop("json_attrs", "[]")))
+    raw.pop("num_samples", None)
+    return {k: json.loads(v) if k in as_json else v for k, v in raw.items()}
+
+
+def load_demos(path: str | os.PathLike[str]) -> DemoFile:
+    """Read and validate a demo file.
+
+    Raises:
+        DemoFileError: naming the file and the problem (unreadable, truncated, checksum mismatch,
+            missing key, wrong dtype or shape).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise DemoFileError(path, "no such file")
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise DemoFileError(path, f"not a readable HDF5 file ({exc})") from exc
+    try:
+        with f:
+            return _read_file(path, f)
+    except DemoFileError:
+        raise
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
+        raise DemoFileError(path, f"corrupt or unreadable content ({exc})") from exc
+
+
+def _need(path: Path, ok: bool, problem: str) -> None:
+    if not ok:
+        raise DemoFileError(path, problem)
+
+
+def _read_file(path: Path, f: h5py.File) -> DemoFile:
+    _need(path, isinstance(f.get("data"), h5py.Group), "missing group 'data'")
+    data = f["data"]
+    for name in data:
+        ok = bool(_DEMO_NAME.fullmatch(name))
+        _need(path, ok, f"unexpected member 'data/{name}' (want demo_<int>)")
+    _need(path, len(data) > 0, "group 'data' holds no demos")
+    names = sorted(data, key=lambda n: int(n[5:]))
+    try:
+        env_args = json.loads(_read_attr(data.attrs["env_args"]))
+    except (KeyError, ValueError, TypeError, AttributeError):
+        raise DemoFileError(path, "data.attrs['env_args'] missing or not JSON") from None
+    kinds = {"env_name": str, "type": int, "env_kwargs": dict}
+    ok = isinstance(env_args, dict) and all(
+        isinstance(env_args.get(k), t) for k, t in kinds.items()
+    )
+    _need(path, ok, "env_args must hold env_name (str), type (int) and env_kwargs (object)")
+    demos = tuple(_read_demo(path, data[name], name) for name in names)
+    total, n_total = _read_attr(data.attrs.get("total")), sum(d.n_samples for d in demos)
+    _need(
+        path,
+        total == n_total,
+        f"data.attrs['total'] is {total!r}, the demos hold {n_total} samples",
+    )
+    masks: dict[str, tuple[str, ...]] = {}
+    for key, ds in f["mask"].items() if "mask" in f else ():
+        ok = isinstance(ds, h5py.Dataset) and ds.dtype.kind == "S"
+        _need(path, ok, f"mask/{key} must be bytes")
+        masks[key] = tuple(x.decode() for x in ds[()])
+        unknown = sorted(set(masks[key]) - set(names))
+        _need(path, not unknown, f"mask/{key} names unknown demos {unknown}")
+    _need(path, "successful" in masks, "missing dataset 'mask/successful'")
+    return DemoFile(path=path, names=tuple(names), demos=demos, env_args=env_args, masks=masks)
+
+
+def _read_demo(path: Path, group: h5py.Group, name: str) -> Demo:
+    def array(key: str) -> np.ndarray:
+        ds = group.get(key)
+        _need(path, isinstance(ds, h5py.Dataset), f"missing dataset 'data/{name}/{key}'")
+        return ds[()]
+
+    for sub in ("obs", "next_obs"):
+        ok = isinstance(group.get(sub), h5py.Group)
+        _need(path, ok, f"missing group 'data/{name}/{sub}'")
+    obs = {key: array(f"obs/{key}") for key in group["obs"]}
+    demo = Demo(obs=obs, actions=array("actions"), states=array("states"), attrs=_read_attrs(group))
+    problem = _schema_problem(demo.obs, demo.actions, demo.states, demo.attrs)
+    _need(path, problem is None, f"data/{name}: {problem}")
+    n = demo.n_samples
+    ok = group.attrs.get("num_samples") == n
+    _need(path, ok, f"data/{name} attr num_samples != {n} samples")
+    for key, value in obs.items():
+        nxt = array(f"next_obs/{key}")
+        ok = nxt.shape == value.shape and nxt.dtype == value.dtype
+        _need(path, ok, f"data/{name}/next_obs/{key} must match obs/{key}")
+    for key in ("rewards", "dones"):
+        _need(path, array(key).shape == (n,), f"data/{name}/{key} must have shape ({n},)")
+    return demo

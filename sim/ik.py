@@ -1,0 +1,304 @@
+"""Damped-least-squares differential IK to joint position targets, plus the pose maths it needs.
+
+Poses are 7-vectors ``[x, y, z, qw, qx, qy, qz]`` (MuJoCo wxyz quaternions); all quaternion
+helpers broadcast over leading axes, shape (..., 4). The IK works on its own scratch ``MjData``
+so it evaluates the kinematics at the *commanded* joint positions, not the measured ones.
+
+DLS step (Wampler / Nakamura): Δq = Jᵀ (J Jᵀ + λ² I)⁻¹ e, with e = [p_t − p, log(q_t q⁻¹)].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+
+class IKError(ValueError):
+    """Bad input to the IK (wrong shapes or non-finite targets)."""
+
+
+def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product a ⊗ b, shapes (..., 4) → (..., 4)."""
+    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    return np.stack(
+        (
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ),
+        axis=-1,
+    )
+
+
+def quat_conj(q: np.ndarray) -> np.ndarray:
+    """Conjugate (inverse of a unit quaternion), shape (..., 4)."""
+    return q * np.array([1.0, -1.0, -1.0, -1.0])
+
+
+def quat_log(q: np.ndarray) -> np.ndarray:
+    """Rotation vector θ·axis (shortest arc) of unit quaternions, (..., 4) → (..., 3) [rad]."""
+    q = np.where(q[..., :1] < 0, -q, q)
+    v = q[..., 1:]
+    s = np.linalg.norm(v, axis=-1, keepdims=True)
+    theta = 2.0 * np.arctan2(s, q[..., :1])
+    scale = np.where(s > 1e-12, theta / np.maximum(s, 1e-12), 2.0)
+    return v * scale
+
+
+def quat_exp(w: np.ndarray) -> np.ndarray:
+    """Unit quaternion of a rotation vector, shape (..., 3) [rad] → (..., 4)."""
+    theta = np.linalg.norm(w, axis=-1, keepdims=True)
+    half = 0.5 * theta
+    k = np.where(theta > 1e-12, np.sin(half) / np.maximum(theta, 1e-12), 0.5)
+    return np.concatenate((np.cos(half), w * k), axis=-1)
+
+
+def quat_to_mat(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices of unit quaternions, shape (..., 4) → (..., 3, 3)."""
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    R = np.stack(
+        (
+            1 - 2 * (y * y + z * z),
+            2 * (x * y - w * z),
+            2 * (x * z + w * y),
+            2 * (x * y + w * z),
+            1 - 2 * (x * x + z * z),
+            2 * (y * z - w * x),
+            2 * (x * z - w * y),
+            2 * (y * z + w * x),
+            1 - 2 * (x * x + y * y),
+        ),
+        axis=-1,
+    )
+    return R.reshape((*q.shape[:-1], 3, 3))
+
+
+def pose_mul(T_ab: np.ndarray, T_bc: np.ndarray) -> np.ndarray:
+    """Compose poses T_ac = T_ab · T_bc, shapes (..., 7) → (..., 7)."""
+    R_ab = quat_to_mat(T_ab[..., 3:])
+    p = T_ab[..., :3] + np.einsum("...ij,...j->...i", R_ab, T_bc[..., :3])
+    return np.concatenate((p, quat_mul(T_ab[..., 3:], T_bc[..., 3:])), axis=-1)
+
+
+def pose_inv(T_ab: np.ndarray) -> np.ndarray:
+    """Inverse pose T_ba, shape (..., 7) → (..., 7)."""
+    q_ba = quat_conj(T_ab[..., 3:])
+    R_ba = quat_to_mat(q_ba)
+    p = -np.einsum("...ij,...j->...i", R_ba, T_ab[..., :3])
+    return np.concatenate((p, q_ba), axis=-1)
+
+
+def pose_error(T_target: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """World-frame twist-like error [p_t − p, log(q_t q⁻¹)], shapes (..., 7) → (..., 6) [m, rad]."""
+    dp = T_target[..., :3] - T[..., :3]
+    dr = quat_log(quat_mul(T_target[..., 3:], quat_conj(T[..., 3:])))
+    return np.concatenate((dp, dr), axis=-1)
+
+
+@dataclass(frozen=True, kw_only=True)
+class IKParams:
+    """Differential-IK settings."""
+
+    damping: float = 0.02
+    """DLS damping λ [m] (regularises near singularities)."""
+    max_step_rad: float = 0.05
+    """Largest joint change per call, per joint [rad]."""
+    q_min: float = -2 * np.pi
+    """Lower joint limit [rad]."""
+    q_max: float = 2 * np.pi
+    """Upper joint limit [rad]."""
+    refresh_every: int = 10
+    """Control ticks per full DLS step; in between, ``rate_step`` reuses the pseudo-inverse."""
+
+
+class DifferentialIK:
+    """DLS IK for several arms of one model at once (one scratch-kinematics call per solve).
+
+    ``site_ids`` shape (n_arms,), ``qpos_adr``/``dof_adr`` shape (n_arms, 6): the controlled
+    site per arm and its arm joints.
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        site_ids: np.ndarray,
+        qpos_adr: np.ndarray,
+        dof_adr: np.ndarray,
+        *,
+        params: IKParams | None = None,
+    ) -> None:
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.site_ids = np.asarray(site_ids, dtype=int)
+        self.qpos_adr = np.asarray(qpos_adr, dtype=int)
+        self.dof_adr = np.asarray(dof_adr, dtype=int)
+        self.params = params or IKParams()
+        n = len(self.site_ids)
+        nj = self.qpos_adr.shape[1]
+        if not np.all(np.diff(self.dof_adr, axis=1) == 1):
+            raise IKError(f"expected each arm's dofs to be contiguous, got {self.dof_adr.tolist()}")
+        self._jac = np.zeros((n, 6, model.nv))
+        self._J = np.zeros((n, 6, nj))
+        self._lam2I = self.params.damping**2 * np.eye(6)
+        self._e = np.zeros((n, 6))
+        self._quat = np.zeros((n, 4))
+        self._tmp = np.zeros((n, 3))
+        self._qa_flat = self.qpos_adr.ravel()
+        self._qpos = self.data.qpos  # cached buffer views: property access is not free
+        # Fancy index picking each arm's 6 dof columns out of the full Jacobians: (n, 6, nj).
+        self._ix = (
+            np.arange(n)[:, None, None],
+            np.arange(6)[None, :, None],
+            self.dof_adr[:, None, :],
+        )
+        # If the site is not rotated in its body, the body's xquat is the site quaternion.
+        site_xpos, site_xmat, xquat = self.data.site_xpos, self.data.site_xmat, self.data.xquat
+        self._rows = []
+        for i in range(n):
+            sid = int(self.site_ids[i])
+            same = bool(np.allclose(model.site_quat[sid], [1, 0, 0, 0]))
+            self._rows.append(
+                (
+                    sid,
+                    self._jac[i, :3],
+                    self._jac[i, 3:],
+                    site_xpos[sid],
+                    site_xmat[sid],
+                    xquat[model.site_bodyid[sid]] if same else None,
+                    self._quat[i],
+                    self._tmp[i],
+                    self._e[i, :3],
+                    self._e[i, 3:],
+                )
+            )
+        self._e_col = self._e[..., None]
+        self.J_pinv = np.zeros((n, nj, 6))
+        """DLS pseudo-inverse from the last full step, shape (n, 6, 6) (``rate_step`` uses it)."""
+        self._target: np.ndarray | None = None
+        self._target_rows: list[tuple[np.ndarray, np.ndarray]] = []
+
+    @property
+    def n_arms(self) -> int:
+        """Number of arms handled."""
+        return len(self.site_ids)
+
+    def _check_q(self, q: np.ndarray) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        if q.shape != self.qpos_adr.shape:
+            raise IKError(f"expected joint positions of shape {self.qpos_adr.shape}, got {q.shape}")
+        return q
+
+    def _kinematics(self, q: np.ndarray) -> None:
+        self.data.qpos[self.qpos_adr.ravel()] = q.ravel()
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_comPos(self.model, self.data)
+
+    def _site_poses(self) -> np.ndarray:
+        T = np.empty((self.n_arms, 7))
+        T[:, :3] = self.data.site_xpos[self.site_ids]
+        for i, s in enumerate(self.site_ids):
+            mujoco.mju_mat2Quat(T[i, 3:], self.data.site_xmat[s])
+        return T
+
+    def forward(self, q: np.ndarray) -> np.ndarray:
+        """Site poses at joint positions ``q`` (n_arms, 6) [rad] → shape (n_arms, 7)."""
+        self._kinematics(self._check_q(q))
+        return self._site_poses()
+
+    def jacobian(self, q: np.ndarray) -> np.ndarray:
+        """World-frame site Jacobians [linear; angular] at ``q``, shape (n_arms, 6, 6)."""
+        self._kinematics(self._check_q(q))
+        self._fill_jacobian()
+        return self._J.copy()
+
+    def _fill_jacobian(self) -> None:
+        for sid, jacp, jacr, *_ in self._rows:
+            mujoco.mj_jacSite(self.model, self.data, jacp, jacr, sid)
+        self._J[:] = self._jac[self._ix]
+
+    def step(self, q: np.ndarray, T_target: np.ndarray) -> np.ndarray:
+        """One DLS step from ``q`` (n_arms, 6) toward site poses ``T_target`` (n_arms, 7).
+
+        Returns new joint targets, shape (n_arms, 6) [rad]: the step is scaled down (direction
+        kept) so no joint moves more than ``max_step_rad``; results stay within joint limits.
+        """
+        q = self._check_q(q)
+        if T_target.shape != (self.n_arms, 7) or not np.all(np.isfinite(T_target)):
+            raise IKError(
+                f"expected finite target poses of shape ({self.n_arms}, 7), got "
+                f"shape {T_target.shape}"
+            )
+        return np.clip(self.step_unchecked(q, T_target), self.params.q_min, self.params.q_max)
+
+    def step_unchecked(self, q: np.ndarray, T_target: np.ndarray) -> np.ndarray:
+        """``step`` without input checks or joint-limit clamping (the per-tick hot path).
+
+        The UR joint ranges (±2π, elbow ±π) are far from the task's configurations and MuJoCo
+        enforces them physically; same shapes as ``step``.
+        """
+        m, d = self.model, self.data
+        self._qpos[self._qa_flat] = q.ravel()
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        if T_target is not self._target:  # per-arm target views, made once per array
+            self._target = T_target
+            self._target_rows = [(T_target[i, :3], T_target[i, 3:]) for i in range(self.n_arms)]
+        for (sid, jacp, jacr, xpos, xmat, xquat, quat, tmp, e_pos, e_rot), (p_t, q_t) in zip(
+            self._rows, self._target_rows, strict=True
+        ):
+            mujoco.mj_jacSite(m, d, jacp, jacr, sid)
+            mujoco.mju_sub3(e_pos, p_t, xpos)
+            if xquat is None:
+                mujoco.mju_mat2Quat(quat, xmat)
+                xquat = quat
+            mujoco.mju_subQuat(tmp, q_t, xquat)  # q exp(w_local) = q_t
+            mujoco.mju_mulMatVec3(e_rot, xmat, tmp)  # world frame: log(q_t q⁻¹)
+        J = self._jac[self._ix]  # (n, 6, 6), contiguous
+        Jt = J.transpose(0, 2, 1)
+        A = np.matmul(J, Jt)
+        A += self._lam2I
+        self.J_pinv = np.matmul(Jt, np.linalg.inv(A))  # DLS pseudo-inverse Jᵀ (J Jᵀ + λ² I)⁻¹
+        dq = np.matmul(self.J_pinv, self._e_col).reshape(self.qpos_adr.shape)
+        p = self.params
+        step = float(np.abs(dq).max())
+        if step > p.max_step_rad:  # scale the whole step down, keeping its direction
+            dq *= p.max_step_rad / step
+        dq += q
+        return dq
+
+    def rate_step(self, q: np.ndarray, twist_w: np.ndarray, dt: float) -> np.ndarray:
+        """Resolved-rate step Δq = J⁺ [v; ω] dt with the pseudo-inverse of the last full step.
+
+        ``q`` (n_arms, 6) [rad], ``twist_w`` world-frame target twists (n_arms, 6) [m/s, rad/s],
+        ``dt`` [s]. First-order exact between the full DLS steps that refresh J⁺ and remove the
+        drift (every ``refresh_every`` ticks in the world); returns shape (n_arms, 6) [rad].
+        """
+        dq = np.matmul(self.J_pinv, twist_w[..., None]).reshape(q.shape)
+        dq *= dt
+        dq += q
+        return dq
+
+    def solve(
+        self,
+        q0: np.ndarray,
+        T_target: np.ndarray,
+        *,
+        iterations: int = 300,
+        tol: float = 1e-5,
+    ) -> tuple[np.ndarray, float]:
+        """Iterate ``step`` from ``q0`` until the pose error norm is below ``tol``.
+
+        Returns (joint positions (n_arms, 6) [rad], final max error norm [m or rad]).
+        """
+        q = self._check_q(q0).copy()
+        err = np.inf
+        for _ in range(iterations):
+            err = float(np.max(np.abs(pose_error(T_target, self.forward(q)))))
+            if err < tol:
+                break
+            q = self.step(q, T_target)
+        return q, err

@@ -1,0 +1,238 @@
+"""Waypoint pick-up planner and the scripted (Bézier) approach + insertion.
+
+Pick-up (not learned): descend onto the handles, close the fingers, engage the grasp, lift the
+bracket straight up to the approach start pose. Scripted demo (what the policy learns): a cubic
+Bézier path for the bracket reference from the approach start to above the pegs, with randomised
+inner control points that alter the curvature (paper, "Data Collection"), then a straight descent
+to seat depth, release, and the grippers backing off. Segments are time-scaled with the
+minimum-jerk profile s(τ) = 10τ³ − 15τ⁴ + 6τ⁵.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from sim.bracket import PLATE_THICKNESS_M, BracketLayout
+from sim.ik import pose_mul
+
+if TYPE_CHECKING:
+    from sim.world import World
+
+TickCallback = Callable[["World"], None]
+
+APPROACH_LIFT_M = 0.12
+"""Height of the bracket frame above its table pose at the approach start [m]."""
+
+
+class PlannerError(RuntimeError):
+    """A planned motion could not be executed (e.g. the grasp did not close)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class InsertionTiming:
+    """Time split of a scripted insertion of total ``duration_s``."""
+
+    approach: float
+    """Bézier approach to above the pegs [s]."""
+    descent: float
+    """Straight descent to seat depth [s]."""
+    hold: float = 0.3
+    """Pause at seat depth before release [s]."""
+    release: float = 0.4
+    """Fingers opening [s]."""
+    retreat: float = 0.4
+    """Grippers backing off upwards [s]."""
+
+    @classmethod
+    def for_duration(cls, duration_s: float) -> InsertionTiming:
+        """Split ``duration_s`` [s]: 1.1 s for hold/release/retreat, the rest 70/30."""
+        if not duration_s >= 3.0:
+            raise PlannerError(f"expected duration_s >= 3 s, got {duration_s}")
+        active = duration_s - 1.1
+        return cls(approach=0.7 * active, descent=0.3 * active)
+
+
+def min_jerk(tau: np.ndarray | float) -> np.ndarray:
+    """Minimum-jerk time scaling of τ ∈ [0, 1] (clipped), same shape."""
+    t = np.clip(tau, 0.0, 1.0)
+    return t**3 * (10 - 15 * t + 6 * t * t)
+
+
+def _min_jerk1(tau: float) -> float:
+    """``min_jerk`` for one float (no NumPy overhead in per-tick code)."""
+    t = min(max(tau, 0.0), 1.0)
+    return t * t * t * (10.0 - 15.0 * t + 6.0 * t * t)
+
+
+def bezier_coefficients(P: np.ndarray) -> np.ndarray:
+    """Power-basis coefficients C (4, 3) with bezier(P, s) = C₀ + s C₁ + s² C₂ + s³ C₃."""
+    return np.stack(
+        (P[0], 3 * (P[1] - P[0]), 3 * (P[2] - 2 * P[1] + P[0]), P[3] - 3 * P[2] + 3 * P[1] - P[0])
+    )
+
+
+def bezier(P: np.ndarray, s: np.ndarray | float) -> np.ndarray:
+    """Cubic Bézier through control points ``P`` (4, 3) at s ∈ [0, 1], shape (..., 3)."""
+    s = np.asarray(s, dtype=float)[..., None]
+    u = 1.0 - s
+    return u**3 * P[0] + 3 * u * u * s * P[1] + 3 * u * s * s * P[2] + s**3 * P[3]
+
+
+def _run(
+    world: World,
+    seconds: float,
+    before: Callable[[float], None] | None = None,
+    on_tick: TickCallback | None = None,
+) -> None:
+    n = max(1, round(seconds / world.control_dt))
+    for k in range(n):
+        if before is not None:
+            before((k + 1) / n)
+        world.step(1)
+        if on_tick is not None:
+            on_tick(world)
+
+
+def grasp_tcp_poses(layout: BracketLayout, T_wb: np.ndarray) -> np.ndarray:
+    """Nominal TCP poses grasping the handles of a bracket at ``T_wb`` (7,), shape (n_arms, 7).
+
+    Tool z points down (TCP 22 mm below the handle top), fingers close along bracket y.
+    """
+    T_bt = np.zeros((len(layout.handle_x), 7))
+    T_bt[:, 0] = layout.handle_x
+    T_bt[:, 2] = layout.handle_top_offset_m - 0.022
+    T_bt[:, 3:] = [0.0, 0.0, 1.0, 0.0]
+    return pose_mul(np.broadcast_to(T_wb, T_bt.shape), T_bt)
+
+
+def approach_start_pose(world: World) -> np.ndarray:
+    """Bracket pose where the pick-up ends: straight above the bracket's table pose, (7,)."""
+    T = world.bracket_pose()
+    T[2] = PLATE_THICKNESS_M / 2 + APPROACH_LIFT_M
+    T[3:] = [1.0, 0.0, 0.0, 0.0]
+    return T
+
+
+def pick_up(
+    world: World,
+    *,
+    descend_s: float = 0.3,
+    close_s: float = 0.25,
+    lift_s: float = 0.6,
+    settle_s: float = 0.15,
+) -> None:
+    """Grasp the bracket on the table and lift it to the approach start (≈1.3 s sim time)."""
+    world.set_mode("scripted")
+    T0 = world.admittance.ref.copy()
+    T1 = grasp_tcp_poses(world.scene.layout, world.bracket_pose())
+
+    def descend(tau: float) -> None:
+        s = _min_jerk1(tau)
+        T = T0.copy()
+        T[:, :3] = (1 - s) * T0[:, :3] + s * T1[:, :3]
+        T[:, 3:] = T1[:, 3:]
+        world.set_references(T)
+
+    _run(world, descend_s, descend)
+    _run(world, 0.05)
+    world.grippers.close()
+    n_close = max(1, round(close_s / world.control_dt))
+    for _ in range(n_close):
+        world.step(1)
+        if world.grippers.gripping():
+            break
+    world.grasp()
+    B0 = world.bracket_pose()
+    B1 = approach_start_pose(world)
+
+    def lift(tau: float) -> None:
+        s = _min_jerk1(tau)
+        T = B1.copy()
+        T[:3] = (1 - s) * B0[:3] + s * B1[:3]
+        world.set_bracket_reference(T)
+
+    _run(world, lift_s, lift)
+    _run(world, settle_s)
+
+
+def insertion_path(
+    world: World, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Bézier control points (4, 3), above-peg point (3,) and seat point (3,) for the bracket.
+
+    The inner control points are randomised (±4 cm sideways, 2–8 cm up) to vary the curvature.
+    """
+    L = world.scene.layout
+    P0 = world.bracket_reference()[:3]
+    above = np.array([*L.fixture_xy, L.peg_tip_z_m + PLATE_THICKNESS_M / 2 + 0.025])
+    seat = np.array([*L.fixture_xy, L.seated_z_m - 0.004])
+    P1 = (
+        P0 + (above - P0) * 0.33 + np.array([*rng.uniform(-0.04, 0.04, 2), rng.uniform(0.02, 0.08)])
+    )
+    P2 = above + np.array([*rng.uniform(-0.03, 0.03, 2), rng.uniform(0.01, 0.05)])
+    return np.stack((P0, P1, P2, above)), above, seat
+
+
+def scripted_insertion(
+    world: World,
+    rng: np.random.Generator,
+    *,
+    duration_s: float = 9.0,
+    on_tick: TickCallback | None = None,
+) -> bool:
+    """Run the scripted approach + insertion + release from the post-pick-up pose.
+
+    Calls ``on_tick(world)`` after every control tick; sets ``world.phase_gt`` (0 → 1 over the
+    approach + descent, 1 afterwards). Returns ``world.success()`` at the end (False if the
+    world reset itself on the way).
+    """
+    timing = InsertionTiming.for_duration(duration_s)
+    reset_seen: list[str] = []
+    world.on_reset.append(reset_seen.append)
+    try:
+        world.set_mode("scripted")
+        P, above, seat = insertion_path(world, rng)
+        T_active = timing.approach + timing.descent
+        # Per-tick maths on plain floats; the reference goes straight to the (validated once)
+        # bracket reference, skipping the per-call checks of World.set_bracket_reference.
+        c0, c1, c2, c3 = (tuple(map(float, c)) for c in bezier_coefficients(P))
+        a0, s0 = tuple(map(float, above)), tuple(map(float, seat))
+        T_ref = world.bracket_reference()
+        T_ref[3:] = [1.0, 0.0, 0.0, 0.0]  # level bracket, no yaw
+        world.set_bracket_reference(T_ref)
+        follow = world.bracket_ref.set
+
+        def approach(tau: float) -> None:
+            world.phase_gt = tau * timing.approach / T_active
+            s = _min_jerk1(tau)
+            # Horner form of the Bézier, per coordinate.
+            T_ref[:3] = [c0[k] + s * (c1[k] + s * (c2[k] + s * c3[k])) for k in range(3)]
+            follow(T_ref)
+
+        def descend(tau: float) -> None:
+            world.phase_gt = (timing.approach + tau * timing.descent) / T_active
+            s = _min_jerk1(tau)
+            T_ref[:3] = [(1 - s) * a0[k] + s * s0[k] for k in range(3)]
+            follow(T_ref)
+
+        _run(world, timing.approach, approach, on_tick)
+        _run(world, timing.descent, descend, on_tick)
+        world.phase_gt = 1.0
+        _run(world, timing.hold, None, on_tick)
+        world.release()
+        _run(world, timing.release, None, on_tick)
+        T0 = world.admittance.ref.copy()
+
+        def retreat(tau: float) -> None:
+            T = T0.copy()
+            T[:, 2] += 0.05 * _min_jerk1(tau)
+            world.set_references(T)
+
+        _run(world, timing.retreat, retreat, on_tick)
+        return (not reset_seen) and world.success()
+    finally:
+        world.on_reset.remove(reset_seen.append)

@@ -1,0 +1,437 @@
+"""``World``: the simulated cell behind one API (docs/architecture.md).
+
+Each control tick (500 Hz, one 2 ms physics step):
+  1. read the wrist F/T sensors, remove the payload (gripper + held bracket share) and turn the
+     reading into the external wrench on the tool, rotated to the world frame about the TCP;
+  2. update references according to the input mode (space-mouse twist on the bracket frame,
+     kinesthetic: references reset to the sensed TCP poses, policy/scripted: as set);
+  3. run each arm's admittance controller (paper eq. 5–6) and one DLS IK step to joint targets;
+  4. step the physics, then check for divergence (NaN/inf, velocity blow-up) and reset if so.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Literal, get_args
+
+import mujoco
+import numpy as np
+
+from sim.admittance import (
+    DEFAULT_PARAMS,
+    AdmittanceController,
+    AdmittanceParams,
+    BracketReference,
+)
+from sim.bracket import (
+    ExternalForces,
+    Push,
+    all_seated,
+    grommet_offsets,
+    obstruction_active_pos,
+    obstruction_hidden_pos,
+    start_pose,
+)
+from sim.grippers import Grippers, WristSensors
+from sim.ik import DifferentialIK
+from sim.planner import grasp_tcp_poses
+from sim.planner import pick_up as pick_up_bracket
+from sim.scene import SceneConfig, build_scene
+
+InputMode = Literal["idle", "space_mouse", "kinesthetic", "policy", "scripted"]
+PushTarget = Literal["ur5_gripper", "ur10_gripper", "bracket"]
+
+MAX_QVEL = 100.0
+"""Any |qvel| above this [rad/s or m/s] counts as divergence."""
+
+
+class WorldError(ValueError):
+    """A command to the world was malformed (wrong shape, non-finite, unknown name)."""
+
+
+@dataclass(frozen=True)
+class Observation:
+    """One snapshot of the world (arrays stacked in ``World.arms`` order)."""
+
+    t: float
+    """Simulation time [s]."""
+    mode: str
+    """Input mode."""
+    grasped: bool
+    """Whether the grasp welds hold the bracket."""
+    q: np.ndarray
+    """Joint positions, shape (n_arms, 6) [rad]."""
+    dq: np.ndarray
+    """Joint velocities, shape (n_arms, 6) [rad/s]."""
+    wrench: np.ndarray
+    """Payload-compensated external wrench on the tool, sensor frame, shape (n_arms, 6) [N, N m]."""
+    tcp: np.ndarray
+    """Measured TCP poses, shape (n_arms, 7)."""
+    ref: np.ndarray
+    """Admittance reference poses p_d, shape (n_arms, 7)."""
+    bracket: np.ndarray
+    """Bracket pose, shape (7,)."""
+    twist_cmd: np.ndarray
+    """Space-mouse twist command, bracket frame, shape (6,) [m/s, rad/s]."""
+    user_wrench: np.ndarray
+    """Kinesthetic user wrench at the bracket, world frame, shape (6,) [N, N m]."""
+    phase_gt: float
+    """Ground-truth phase of a scripted demo in [0, 1], nan otherwise."""
+    wrench_w: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
+    """Same wrench as ``wrench`` rotated to the world frame, shape (n_arms, 6) [N, N m]."""
+
+
+def _finite(x: np.ndarray, shape: tuple[int, ...], what: str) -> np.ndarray:
+    """``x`` as a new float array of ``shape`` with only finite entries, else ``WorldError``."""
+    arr = np.array(x, dtype=float)
+    if arr.shape != shape:
+        raise WorldError(f"expected {what} of shape {shape}, got {arr.shape}")
+    if not math.isfinite(arr.sum()):
+        raise WorldError(f"expected finite {what}, got {arr.tolist()}")
+    return arr
+
+
+def _unit_quats(poses: np.ndarray) -> np.ndarray:
+    """Normalise the quaternion part of poses (7,) or (n, 7) in place and return them."""
+    for q in poses.reshape(-1, 7)[:, 3:]:
+        if not mujoco.mju_normalize4(q) > 1e-9:
+            raise WorldError("expected non-zero quaternions in poses, got a zero quaternion")
+    return poses
+
+
+class World:
+    """The simulated cell: build once, ``reset`` (with pick-up), ``step``, ``observe``.
+
+    Construction builds the scene and resets without pick-up (bracket on the table, arms above
+    it); call ``reset()`` to pick it up.
+    """
+
+    def __init__(
+        self,
+        config: SceneConfig,
+        *,
+        control_hz: float = 500.0,
+        admittance: dict[str, AdmittanceParams] | None = None,
+    ) -> None:
+        self.config = config
+        self.scene = build_scene(config)
+        self.model: mujoco.MjModel = self.scene.model
+        self.data: mujoco.MjData = mujoco.MjData(self.model)
+        self.arms: tuple[str, ...] = self.scene.arms
+        if not 1.0 <= control_hz <= 1.0 / self.model.opt.timestep:
+            raise WorldError(
+                f"expected control_hz in [1, {1.0 / self.model.opt.timestep:g}], got {control_hz}"
+            )
+        self.n_substeps = max(1, round(1.0 / (control_hz * self.model.opt.timestep)))
+        self.control_dt: float = self.n_substeps * self.model.opt.timestep
+        params = {**DEFAULT_PARAMS, **(admittance or {})}
+        self.admittance = AdmittanceController([params[a] for a in self.arms], self.control_dt)
+        s = self.scene
+        self.ik = DifferentialIK(self.model, s.tcp_site, s.qpos_adr, s.dof_adr)
+        self.on_reset: list[Callable[[str], None]] = []
+        self.last_reset_reason: str | None = None
+        self.phase_gt: float = math.nan
+        self.mode: InputMode = "idle"
+        self.seed: int = config.seed
+        n = len(self.arms)
+        self._qa = s.qpos_adr.ravel()
+        self._da = s.dof_adr.ravel()
+        self._act = s.act_ids.ravel()
+        self.grippers = Grippers(
+            self.model,
+            self.data,
+            finger_act=np.concatenate(s.finger_act_ids),
+            finger_qpos=np.concatenate(s.finger_qpos_adr),
+            weld_eq=s.weld_eq,
+        )
+        self._b_q = s.bracket_qpos_adr
+        self._b_body = s.bracket_body
+        self.sensors = WristSensors(
+            self.model,
+            self.data,
+            ft_site=s.ft_site,
+            tcp_site=s.tcp_site,
+            ft_body=s.ft_body,
+            sensor_adr=s.ft_sensor_adr,
+        )
+        self._q_cmd = np.zeros((n, 6))
+        self.bracket_ref = BracketReference(self.admittance.ref)
+        self._twist_b = np.zeros(6)
+        self.forces = ExternalForces(
+            self.data, bodies=np.array([self._b_body, *s.gripper_body]), bracket_body=self._b_body
+        )
+        self._obstruction = False
+        T_nominal = grasp_tcp_poses(s.layout, start_pose(s.layout, 0.0, 0))
+        T_nominal[:, 2] += 0.06
+        q_home = np.tile([0.0, -1.9, 1.9, -1.57, -1.57, 0.0], (n, 1))  # elbow up, tool down
+        self._q_nominal, _ = self.ik.solve(q_home, T_nominal, iterations=400, tol=1e-9)
+        W = mujoco.mjtWarning
+        self._warn = [
+            self.data.warning[int(w)]
+            for w in (W.mjWARN_BADQACC, W.mjWARN_BADQVEL, W.mjWARN_BADQPOS)
+        ]
+        self._ctrl = self.data.ctrl  # cached buffer views: property access is not free
+        self._qvel = self.data.qvel
+        self._t_before = 0.0
+        self._reset_state(self.seed)
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def time(self) -> float:
+        """Simulation time [s]."""
+        return float(self.data.time)
+
+    @property
+    def grasped(self) -> bool:
+        """Whether the grasp welds are engaged."""
+        return self.grippers.grasped
+
+    @property
+    def obstruction(self) -> bool:
+        """Whether the obstruction block is in place."""
+        return self._obstruction
+
+    # ------------------------------------------------------------------ reset
+    def _reset_state(self, seed: int) -> None:
+        m, d, s = self.model, self.data, self.scene
+        mujoco.mj_resetData(m, d)
+        T_wb = start_pose(s.layout, self.config.start_margin_m, seed)
+        d.qpos[self._b_q : self._b_q + 7] = T_wb
+        T_pre = grasp_tcp_poses(s.layout, T_wb)
+        T_pre[:, 2] += 0.06
+        # Warm start from the nominal pre-grasp solution: fast, and the same for the same seed.
+        q, err = self.ik.solve(self._q_nominal, T_pre, iterations=200, tol=1e-7)
+        if err > 1e-4:
+            raise WorldError(f"expected the pre-grasp pose to be reachable, IK error {err:.3g}")
+        d.qpos[self._qa] = q.ravel()
+        d.ctrl[self._act] = q.ravel()
+        self.grippers.release()
+        d.mocap_pos[s.obstruction_mocap] = (
+            obstruction_active_pos(s.layout)
+            if self._obstruction
+            else obstruction_hidden_pos(s.layout)
+        )
+        mujoco.mj_forward(m, d)
+        self._q_cmd = q.copy()
+        self._ik_countdown = 0
+        self.sensors.set_payload(np.zeros(len(self.arms)), np.zeros((len(self.arms), 3)))
+        self.admittance.reset(self.tcp_poses())
+        self.bracket_ref.set_grasp(T_wb, T_pre)
+        self._twist_b[:] = 0.0
+        self.forces.clear()
+        self.sensors.clear()
+        self.phase_gt = math.nan
+        self.mode = "idle"
+        self._warn_counts = [w.number for w in self._warn]
+
+    def reset(self, seed: int | None = None, *, pick_up: bool = True) -> None:
+        """Reset the cell; with ``pick_up`` the waypoint planner grasps and lifts the bracket.
+
+        ``seed`` randomises the bracket start (None keeps the current seed). The pick-up stops
+        at the approach start pose; mode is ``idle`` afterwards.
+        """
+        if seed is not None:
+            self.seed = int(seed)
+        self._reset_state(self.seed)
+        if pick_up:
+            pick_up_bracket(self)
+            self.mode = "idle"
+        self._announce_reset(f"reset (seed={self.seed}, pick_up={pick_up})")
+
+    def _announce_reset(self, reason: str) -> None:
+        self.last_reset_reason = reason
+        for cb in list(self.on_reset):
+            with contextlib.suppress(Exception):  # a faulty listener must not break the sim loop
+                cb(reason)
+
+    # ------------------------------------------------------------------ measurements
+    def tcp_poses(self) -> np.ndarray:
+        """Measured TCP poses, shape (n_arms, 7)."""
+        s, d = self.scene, self.data
+        T = np.empty((len(self.arms), 7))
+        T[:, :3] = d.site_xpos[s.tcp_site]
+        for i, sid in enumerate(s.tcp_site):
+            mujoco.mju_mat2Quat(T[i, 3:], d.site_xmat[sid])
+        return T
+
+    def joint_targets(self) -> np.ndarray:
+        """Joint position targets sent to the servos (IK output), shape (n_arms, 6) [rad]."""
+        return self._q_cmd.copy()
+
+    def bracket_pose(self) -> np.ndarray:
+        """Bracket pose, shape (7,)."""
+        return self.data.qpos[self._b_q : self._b_q + 7].copy()
+
+    # ------------------------------------------------------------------ commands
+    def set_mode(self, mode: InputMode) -> None:
+        """Switch input mode; space-mouse and kinesthetic start from the current poses."""
+        if mode not in get_args(InputMode):
+            raise WorldError(f"expected mode in {get_args(InputMode)}, got {mode!r}")
+        if mode == "space_mouse":
+            self.bracket_ref.T_wb[:] = self.bracket_reference()
+        if mode != self.mode:
+            self._twist_b[:] = 0.0
+            self.forces.user_wrench_w = np.zeros(6)
+            self.forces.active = True
+        self.mode = mode
+
+    def command_twist(self, twist_b: np.ndarray) -> None:
+        """Space-mouse twist on the bracket frame, shape (6,) [m/s, rad/s]."""
+        self._twist_b = _finite(twist_b, (6,), "twist").copy()
+
+    def apply_user_wrench(self, wrench_w: np.ndarray) -> None:
+        """Kinesthetic user wrench at the bracket frame origin, world frame, (6,) [N, N m]."""
+        self.forces.user_wrench_w = _finite(wrench_w, (6,), "user wrench")
+        self.forces.active = True
+
+    def set_references(self, poses: np.ndarray) -> None:
+        """Admittance reference poses p_d per arm, shape (n_arms, 7)."""
+        p = _unit_quats(_finite(poses, (len(self.arms), 7), "reference poses"))
+        self.admittance.ref[:] = p
+
+    def set_bracket_reference(self, pose: np.ndarray) -> None:
+        """Bracket reference (7,); each arm's reference follows via its grasp transform."""
+        T_wb = _unit_quats(_finite(pose, (7,), "bracket pose"))
+        self.bracket_ref.set(T_wb)
+
+    def bracket_reference(self) -> np.ndarray:
+        """Bracket pose implied by the first arm's reference and grasp transform, shape (7,).
+
+        Equals the last ``set_bracket_reference`` pose while references follow the bracket,
+        and stays consistent after ``set_references`` or kinesthetic guidance.
+        """
+        return self.bracket_ref.implied_by_ref()
+
+    def add_push(
+        self, target: PushTarget, force_w: np.ndarray, t_start: float, t_end: float
+    ) -> None:
+        """Push ``target`` with a constant world force (3,) [N] during [t_start, t_end) [s]."""
+        names = {"bracket": self._b_body}
+        for i, a in enumerate(self.arms):
+            names[f"{a}_gripper"] = int(self.scene.gripper_body[i])
+        if target not in names:
+            raise WorldError(f"expected push target in {sorted(names)}, got {target!r}")
+        f = _finite(force_w, (3,), "push force")
+        if not t_end > t_start:
+            raise WorldError(f"expected t_end > t_start, got t_start={t_start}, t_end={t_end}")
+        push = Push(body=names[target], force_w=f, t_start=float(t_start), t_end=float(t_end))
+        self.forces.pushes.append(push)
+        self.forces.active = True
+
+    def set_obstruction(self, enabled: bool) -> None:
+        """Put (or remove) a block on the fixture between two pegs, in the bracket's way."""
+        self._obstruction = bool(enabled)
+        L = self.scene.layout
+        pos = obstruction_active_pos(L) if self._obstruction else obstruction_hidden_pos(L)
+        self.data.mocap_pos[self.scene.obstruction_mocap] = pos
+
+    def grasp(self) -> None:
+        """Close fingers and engage the grasp welds at the current relative poses."""
+        self.grippers.close()
+        self.grippers.engage()
+        n = len(self.arms)
+        T_wb = self.bracket_pose()
+        self.bracket_ref.set_grasp(T_wb, self.tcp_poses())
+        # Payload: each arm carries an equal share of the bracket at the bracket's CoM.
+        share = np.full(n, float(self.model.body_mass[self._b_body]) / n)
+        self.sensors.set_payload(share, np.tile(self.data.xipos[self._b_body], (n, 1)))
+
+    def release(self) -> None:
+        """Disengage the grasp welds and open the fingers."""
+        self.grippers.release()
+        self.sensors.set_payload(np.zeros(len(self.arms)), np.zeros((len(self.arms), 3)))
+
+    # ------------------------------------------------------------------ stepping
+    def _tick(self) -> None:
+        """One control tick: sense, update references, admittance, IK, physics."""
+        self.sensors.read()
+        mode = self.mode
+        if mode == "space_mouse":
+            self.bracket_ref.integrate_twist(self._twist_b, self.control_dt)
+        elif mode == "kinesthetic":
+            self.admittance.ref[:] = self.tcp_poses()
+        if self.forces.active:
+            self.forces.apply(user=mode == "kinesthetic")
+        T_cmd = self.admittance.update(self.sensors.f_tcp_w)
+        self._ik_countdown -= 1
+        if self._ik_countdown <= 0:  # full DLS step: fresh Jacobian, drift removed
+            self._ik_countdown = self.ik.params.refresh_every
+            self._q_cmd = self.ik.step_unchecked(self._q_cmd, T_cmd)
+        else:  # resolved rate with the cached pseudo-inverse: the pose moved by dt ṗ
+            self._q_cmd = self.ik.rate_step(self._q_cmd, self.admittance.vel, self.control_dt)
+        self._ctrl[self._act] = self._q_cmd.ravel()
+        self._t_before = self.data.time
+        for _ in range(self.n_substeps):
+            mujoco.mj_step(self.model, self.data)
+
+    def _divergence(self) -> str | None:
+        """Reason string if the physics diverged during the last tick, else None."""
+        d = self.data
+        if d.time < self._t_before:  # MuJoCo's own NaN/inf guard reset the data
+            for w, n0, name in zip(
+                self._warn, self._warn_counts, ("qacc", "qvel", "qpos"), strict=True
+            ):
+                if w.number != n0:
+                    return f"diverged: NaN/inf in {name} at t={self._t_before:.3f} s"
+            return f"diverged: simulator reset itself at t={self._t_before:.3f} s"
+        qvel = self._qvel
+        if not (qvel.max() < MAX_QVEL and qvel.min() > -MAX_QVEL):
+            vmax = float(np.abs(qvel).max())
+            what = "NaN in qvel" if math.isnan(vmax) else f"|qvel| {vmax:.3g} > {MAX_QVEL:g}"
+            return f"diverged: {what} at t={d.time:.3f} s"
+        return None
+
+    def step(self, n: int = 1) -> None:
+        """Advance ``n`` control ticks; on divergence or an internal error, reset and stop early."""
+        for _ in range(int(n)):
+            try:
+                self._tick()
+                reason = self._divergence()
+            except Exception as exc:  # never let an exception escape the sim loop
+                reason = f"error: {type(exc).__name__}: {exc} at t={self.data.time:.3f} s"
+            if reason is not None:
+                self._recover(reason)
+                return
+
+    def _recover(self, reason: str) -> None:
+        try:
+            self._reset_state(self.seed)
+        except Exception as exc:
+            reason = f"{reason}; reset failed: {exc}"
+        self._announce_reset(reason)
+
+    # ------------------------------------------------------------------ observation
+    def observe(self) -> Observation:
+        """Snapshot of the current state (copies)."""
+        d = self.data
+        n = len(self.arms)
+        return Observation(
+            t=float(d.time),
+            mode=self.mode,
+            grasped=self.grippers.grasped,
+            q=d.qpos[self._qa].reshape(n, 6).copy(),
+            dq=d.qvel[self._da].reshape(n, 6).copy(),
+            wrench=self.sensors.wrench_s.copy(),
+            tcp=self.tcp_poses(),
+            ref=self.admittance.ref.copy(),
+            bracket=self.bracket_pose(),
+            twist_cmd=self._twist_b.copy(),
+            user_wrench=self.forces.user_wrench_w.copy(),
+            phase_gt=float(self.phase_gt),
+            wrench_w=self.sensors.wrench_w(),
+        )
+
+    def grommet_offsets(self) -> np.ndarray:
+        """Per grommet [dx, dy, plate-bottom height above the fixture], shape (n_holes, 3) [m]."""
+        return grommet_offsets(self.scene.layout, self.bracket_pose())
+
+    def inserted(self) -> bool:
+        """All grommets on their pegs down to seat depth (the grasp may still hold)."""
+        return all_seated(self.scene.layout, self.bracket_pose())
+
+    def success(self) -> bool:
+        """All grommets seated and all grippers released (paper's success criterion)."""
+        return self.inserted() and not self.grippers.grasped and self.grippers.is_open()

@@ -1,0 +1,96 @@
+"""Closed loop in the simulator: insertion, phase hold under obstruction, evaluation harness."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from learning.evaluate import EvalConfig, evaluate, push_magnitudes
+from learning.registry import TrainedModel, train
+from learning.rollout import ObstructionSpec, RolloutConfig, push_force, run_policy
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def demo_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Five short scripted single-arm demos on the 1 mm bracket (as the paper trains)."""
+    from sim.cli import GenerateConfig, generate_demos
+    from sim.dataset import save_demos
+
+    demos, _ = generate_demos(
+        GenerateConfig(scene="single", tolerance_mm=1.0, n=5, seed=0, duration_s=7.0)
+    )
+    assert all(d.attrs["success"] for d in demos)
+    return save_demos(tmp_path_factory.mktemp("demos") / "demos.hdf5", demos)
+
+
+@pytest.fixture(scope="module")
+def enbip(demo_file: Path) -> TrainedModel:
+    from sim.dataset import load_demos
+
+    return train("enbip", list(load_demos(demo_file)), observe=["joints", "ft"])
+
+
+@pytest.fixture(scope="module")
+def world():
+    from sim.scene import SceneConfig
+    from sim.world import World
+
+    return World(SceneConfig(scene="single", tolerance_mm=5.0))
+
+
+def test_enbip_inserts_the_bracket_in_closed_loop(enbip: TrainedModel, world) -> None:
+    r = run_policy(world, enbip.make_policy(seed=7), seed=7)
+    assert r.outcome == "success" and r.success and world.success()
+    assert r.phase_mean[-1] >= 0.98
+    # the phase tracks the demonstrations' speed
+    T = float(np.mean(enbip.model.durations))
+    assert 0.6 * T < r.release_t < 1.6 * T
+    assert np.all(np.diff(r.phase_mean) > -0.01)  # no jumps backwards without a disturbance
+
+
+def test_phase_holds_while_obstructed_and_moves_on_once_free(enbip: TrainedModel, world) -> None:
+    t_off = 9.0
+    cfg = RolloutConfig(obstruction=ObstructionSpec(t_on=0.0, t_off=t_off))
+    r = run_policy(world, enbip.make_policy(seed=3), seed=3, config=cfg)
+    z = r.bracket[:, 2]
+    before = r.t < t_off
+    # stuck: the bracket stops on the block well above the seat, while the obstruction is there
+    stuck = before & (np.abs(z - z[before][-1]) < 5e-4)
+    t_stuck = r.t[stuck][0]
+    assert t_stuck < t_off - 1.5
+    held = r.phase_mean[stuck & (r.t > t_stuck + 0.5)]
+    assert held.max() < held[0] + 0.01  # no progress while stuck (a clock would gain > 0.2)
+    assert held.min() > held[0] - 0.05 and held.max() < 0.95  # held, far from the release
+    assert r.outcome == "success" and r.release_t > t_off
+
+
+def test_push_is_backwards_and_its_magnitude_has_the_papers_distribution(world) -> None:
+    from learning.rollout import PushSpec
+
+    f = push_force(world, PushSpec(magnitude_n=2.0))
+    L = world.scene.layout
+    back = np.subtract(L.start_xy, L.fixture_xy)
+    assert np.linalg.norm(f) == pytest.approx(2.0) and f[2] == 0.0
+    assert np.dot(f[:2], back) > 0.99 * 2.0 * np.linalg.norm(back)
+    m = push_magnitudes(EvalConfig(trials=20_000, seed=1, disturbance="push"))
+    assert m.mean() == pytest.approx(1.75, abs=0.02)
+    assert m.var() == pytest.approx(0.5, rel=0.05)  # 0.5 is the variance [N²], not the std
+
+
+def test_evaluation_harness_writes_results_table_and_figures(demo_file: Path, tmp_path) -> None:
+    cfg = EvalConfig(scene="single", models=("enbip", "promp"), trials=1, seed=0, workers=1,
+                     train_path=str(demo_file), timeout_s=15.0)  # fmt: skip
+    res = evaluate(cfg, tmp_path, progress=False)
+    saved = json.loads((tmp_path / "results.json").read_text())
+    assert saved["summary"] == res["summary"]
+    assert {r["model"] for r in saved["trials"]} == {"enbip", "promp"}
+    assert res["summary"]["enbip"]["n"] == 1
+    rows = (tmp_path / "results.csv").read_text().strip().splitlines()
+    assert rows[0].startswith("model,trial,seed,outcome,success") and len(rows) == 3
+    assert (tmp_path / "phase_enbip.png").stat().st_size > 1000
+    assert (tmp_path / "models" / "enbip.npz").is_file()

@@ -1,0 +1,218 @@
+"""Websocket abuse: garbage, wrong types, non-finite and huge values, huge frames, floods.
+
+Every bad control message gets ``{"type": "error", "message": ...}`` and the connection stays
+usable; garbage on the telemetry and viser sockets is ignored or closes only that socket; the sim
+keeps real time and other viewers keep their frame rate throughout.
+"""
+
+from __future__ import annotations
+
+import json
+import random
+import threading
+import time
+from collections.abc import Iterator
+
+import pytest
+import viser
+from fastapi.testclient import TestClient
+from starlette.testclient import WebSocketTestSession
+from starlette.websockets import WebSocketDisconnect
+
+from tests.reliability.conftest import make_client, receive_json, receive_until
+
+SEED = 20261213
+BAD_CONTROL_TEXT = (
+    "", " ", "not json", "{", '{"type":', "[]", "1", "null", '"claim"', "true",
+    '{"type": 5}', '{"type": null}', '{"type": ["twist"]}', '{"no_type": 1}',
+    '{"type": "fly"}', '{"type": "' + "x" * 3000 + '"}',
+    '{"type": "twist"}', '{"type": "twist", "v": null}', '{"type": "twist", "v": "fast"}',
+    '{"type": "twist", "v": [0, 0, 0]}', '{"type": "twist", "v": [0, 0, 0, 0, 0, 0, 0]}',
+    '{"type": "twist", "v": ["a", 0, 0, 0, 0, 0]}', '{"type": "twist", "v": [NaN, 0, 0, 0, 0, 0]}',
+    '{"type": "twist", "v": [Infinity, 0, 0, 0, 0, 0]}',
+    '{"type": "twist", "v": [0, -Infinity, 0, 0, 0, 0]}',
+    '{"type": "twist", "v": [1e400, 0, 0, 0, 0, 0]}', '{"type": "twist", "v": [1e308, 0, 0, 0, 0, 0]}',
+    '{"type": "twist", "v": [' + "9" * 400 + ', 0, 0, 0, 0, 0]}',
+    '{"type": "twist", "v": [true, false, 0, 0, 0, 0]}',
+    '{"type": "twist", "v": [{}, [], 0, 0, 0, 0]}', '{"type": "twist", "v": {"0": 1}}',
+    '{"type": "mode"}', '{"type": "mode", "mode": "policy"}', '{"type": "mode", "mode": 3}',
+    '{"type": "mode", "mode": "scripted"}', '{"type": "mode", "mode": ["idle"]}',
+    '{"type": "drag"}', '{"type": "drag", "pose": [0, 0, 0, 0, 0, 0, 0]}',
+    '{"type": "drag", "pose": [0, 0, 0, 1, 0, 0]}',
+    '{"type": "drag", "pose": [1e9, 0, 0, 1, 0, 0, 0]}',
+    '{"type": "drag", "pose": [0, 0, 0, NaN, 0, 0, 0]}', '{"type": "drag", "pose": "home"}',
+    "[" * 2000 + "]" * 2000,  # deep nesting under the size limit
+    '{"a":' * 1000 + "1" + "}" * 1000,
+)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient]:
+    with make_client(tmp_path_factory.mktemp("ws"), ui=True) as c:
+        yield c
+
+
+def _driver(client: TestClient) -> tuple[WebSocketTestSession, str]:
+    ws = client.websocket_connect("/ws/control").__enter__()
+    hello = receive_json(ws)
+    ws.send_text(json.dumps({"type": "claim"}))
+    receive_until(ws, lambda m: m["type"] == "driver" and m["you"])
+    return ws, hello["client_id"]
+
+
+def _still_drives(ws: WebSocketTestSession) -> None:
+    """The connection still answers: a bad message gets an error (drain driver notices)."""
+    ws.send_text('{"type": "fly"}')
+    msg = receive_until(ws, lambda m: m["type"] == "error")
+    assert "unknown type" in msg["message"]
+
+
+@pytest.mark.parametrize("raw", BAD_CONTROL_TEXT, ids=lambda r: r[:40])
+def test_bad_control_message_gets_clear_error_and_keeps_connection(
+    client: TestClient, raw: str
+) -> None:
+    ws, _ = _driver(client)
+    try:
+        ws.send_text(raw)
+        reply = receive_until(ws, lambda m: m["type"] in ("error", "driver", "hello"))
+        assert reply["type"] == "error", (raw[:60], reply)
+        assert isinstance(reply["message"], str) and len(reply["message"]) > 5
+        assert len(json.dumps(reply)) < 10_000  # bounded, whatever the input
+        _still_drives(ws)
+    finally:
+        ws.__exit__(None, None, None)
+    assert client.get("/api/health").json()["sim_running"] is True
+
+
+def test_binary_and_random_bytes_get_errors(client: TestClient) -> None:
+    rng = random.Random(SEED)
+    ws, _ = _driver(client)
+    try:
+        for n in (0, 1, 7, 64, 4096, 70_000):
+            ws.send_bytes(bytes(rng.getrandbits(8) for _ in range(n)))
+            reply = receive_until(ws, lambda m: m["type"] == "error")
+            assert "binary" in reply["message"]
+        _still_drives(ws)
+    finally:
+        ws.__exit__(None, None, None)
+
+
+def test_huge_frame_is_refused_unparsed(client: TestClient) -> None:
+    ws, _ = _driver(client)
+    try:
+        huge = json.dumps({"type": "twist", "v": [0.0] * 6, "pad": "x" * 1_000_000})
+        t0 = time.monotonic()
+        ws.send_text(huge)
+        reply = receive_until(ws, lambda m: m["type"] == "error")
+        assert "too long" in reply["message"] and time.monotonic() - t0 < 2.0
+        _still_drives(ws)
+    finally:
+        ws.__exit__(None, None, None)
+
+
+def test_telemetry_socket_ignores_what_clients_send(client: TestClient) -> None:
+    rng = random.Random(SEED + 1)
+    with client.websocket_connect("/ws/telemetry") as ws:
+        first = receive_json(ws)
+        for raw in BAD_CONTROL_TEXT[:20]:
+            ws.send_text(raw)
+        ws.send_bytes(bytes(rng.getrandbits(8) for _ in range(5000)))
+        later = receive_until(ws, lambda m: m["type"] == "frame" and m["seq"] > first["seq"] + 5)
+        assert later["t"] > first["t"]
+
+
+class _Viewer(threading.Thread):
+    """Counts telemetry frames and sim time on its own connection while something else runs."""
+
+    def __init__(self, client: TestClient, seconds: float) -> None:
+        super().__init__(daemon=True)
+        self.client, self.seconds = client, seconds
+        self.frames: list[tuple[float, float, int]] = []  # (wall, sim t, seq)
+        self.error: BaseException | None = None
+
+    def run(self) -> None:
+        try:
+            with self.client.websocket_connect("/ws/telemetry") as ws:
+                end = time.monotonic() + self.seconds
+                while time.monotonic() < end:
+                    m = receive_json(ws)
+                    self.frames.append((time.monotonic(), m["t"], m["seq"]))
+        except BaseException as exc:  # reported by the test
+            self.error = exc
+
+    def rate_hz(self) -> float:
+        (w0, _, _), (w1, _, _) = self.frames[0], self.frames[-1]
+        return (len(self.frames) - 1) / (w1 - w0)
+
+    def sim_over_wall(self) -> float:
+        (w0, t0, _), (w1, t1, _) = self.frames[0], self.frames[-1]
+        return (t1 - t0) / (w1 - w0)
+
+
+def test_flood_of_1000_messages_per_second_keeps_sim_real_time(client: TestClient) -> None:
+    """One driver sends 1,000 msgs/s (valid twists and garbage) for 3 s; a viewer watches."""
+    client.post("/api/reset", json={"seed": 0})
+    rng = random.Random(SEED + 2)
+    ws, _ = _driver(client)
+    ws.send_text(json.dumps({"type": "mode", "mode": "space_mouse"}))
+    viewer = _Viewer(client, seconds=3.5)
+    viewer.start()
+    sent, seconds = 0, 3.0
+    t0 = time.monotonic()
+    try:
+        while (elapsed := time.monotonic() - t0) < seconds:
+            for _ in range(int(elapsed * 1000) - sent):
+                if rng.random() < 0.5:
+                    v = [rng.uniform(-0.01, 0.01) for _ in range(3)] + [0.0, 0.0, 0.0]
+                    ws.send_text(json.dumps({"type": "twist", "v": v}))
+                else:
+                    ws.send_text(rng.choice(BAD_CONTROL_TEXT[:40]))
+                sent += 1
+            time.sleep(0.001)
+        _still_drives(ws)
+        ws.send_text(json.dumps({"type": "mode", "mode": "idle"}))
+    finally:
+        ws.__exit__(None, None, None)
+    viewer.join(timeout=10)
+    assert viewer.error is None, viewer.error
+    assert sent >= 2900, f"flood only reached {sent} messages"
+    assert viewer.rate_hz() >= 50.0, f"viewer got {viewer.rate_hz():.1f} Hz during the flood"
+    assert viewer.sim_over_wall() >= 0.9, f"sim ran at {viewer.sim_over_wall():.2f}x real time"
+    assert client.get("/api/health").json()["rtf"] >= 0.9
+
+
+# --------------------------------------------------------------------- viser GUI socket
+def _viser(client: TestClient) -> WebSocketTestSession:
+    ws = client.websocket_connect("/viser", subprotocols=[f"viser-v{viser.__version__}"])
+    return ws.__enter__()
+
+
+def test_viser_socket_garbage_closes_only_that_socket(client: TestClient) -> None:
+    import msgspec
+
+    rng = random.Random(SEED + 3)
+    garbage: list[bytes] = [
+        b"", b"\x00" * 16, bytes(rng.getrandbits(8) for _ in range(2048)),
+        msgspec.msgpack.encode([1, 2, 3]), msgspec.msgpack.encode({"type": "NoSuchMessage"}),
+        msgspec.msgpack.encode({"type": "GuiUpdateMessage", "uuid": "nope", "updates": {}}),
+        msgspec.msgpack.encode({"type": "GuiUpdateMessage", "uuid": 5, "updates": [float("nan")]}),
+        msgspec.msgpack.encode({"type": "ViewerCameraMessage", "wxyz": "x"}),
+        msgspec.msgpack.encode({"type": "GuiUpdateMessage", "uuid": "x" * 100_000, "updates": {}}),
+    ]  # fmt: skip
+    for payload in garbage:
+        ws = _viser(client)
+        try:
+            ws.receive_bytes()  # initial scene
+            ws.send_bytes(payload)
+            ws.send_text("text where viser expects bytes")
+        except WebSocketDisconnect:
+            pass
+        finally:
+            ws.__exit__(None, None, None)
+    fresh = _viser(client)  # a new 3D-view client is still served
+    try:
+        assert len(fresh.receive_bytes()) > 16
+    finally:
+        fresh.__exit__(None, None, None)
+    health = client.get("/api/health").json()
+    assert health["ui_port"] is not None and health["sim_running"] is True

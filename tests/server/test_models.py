@@ -1,0 +1,90 @@
+"""Train a model from recorded demos in a background job, run its policy, stop, delete."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+from fastapi.testclient import TestClient
+
+from learning.registry import MODEL_KINDS
+from server import schemas
+from tests.server.conftest import receive_json, receive_until, wait_for
+
+
+def _record_demo(client: TestClient, v: list[float], seconds: float) -> int:
+    client.post("/api/reset", json={"seed": 0})
+    with client.websocket_connect("/ws/control") as ws:
+        receive_json(ws)
+        ws.send_text(json.dumps({"type": "claim"}))
+        receive_until(ws, lambda m: m["type"] == "driver" and m["you"])
+        ws.send_text(json.dumps({"type": "mode", "mode": "space_mouse"}))
+        assert client.post("/api/recording/start", json={"operator": "bot"}).status_code == 200
+        t_end = time.monotonic() + seconds
+        while time.monotonic() < t_end:
+            ws.send_text(json.dumps({"type": "twist", "v": v}))
+            time.sleep(0.05)
+        r = client.post("/api/recording/stop")
+        ws.send_text(json.dumps({"type": "mode", "mode": "idle"}))
+    assert r.status_code == 200, r.text
+    return r.json()["id"]
+
+
+def test_model_kinds_match_learning() -> None:
+    assert set(schemas.ModelKind.__args__) == set(MODEL_KINDS)
+
+
+def test_train_run_stop_delete(client: TestClient) -> None:
+    ids = [
+        _record_demo(client, [0.0, 0.0, -0.03, 0, 0, 0], 0.8),
+        _record_demo(client, [0.0, 0.0, -0.04, 0, 0, 0], 0.7),
+    ]
+    r = client.post("/api/models", json={"kind": "enbip", "demo_ids": ids, "observe": ["ft"]})
+    assert r.status_code == 202, r.text
+    job_id = r.json()["job_id"]
+    wait_for(lambda: client.get(f"/api/jobs/{job_id}").json()["status"] in ("done", "failed"), 30)
+    job = client.get(f"/api/jobs/{job_id}").json()
+    assert job["status"] == "done", job
+    assert job["progress"] == 1.0
+    model_id = job["model_id"]
+    models = client.get("/api/models").json()
+    assert [(m["id"], m["kind"], m["demo_ids"]) for m in models] == [(model_id, "enbip", ids)]
+
+    session = client.app.state.bm.session
+    client.post("/api/reset", json={"seed": 0})
+    r = client.post("/api/runs", json={"model_id": model_id})
+    assert r.status_code == 200, r.text
+    run = r.json()
+    assert run["model_id"] == model_id and run["stopped"] is None
+    assert client.post("/api/runs", json={"model_id": model_id}).status_code == 409
+    wait_for(lambda: session.latest().phase_mean is not None, 5)
+    phases = []
+    for _ in range(10):
+        phases.append(session.latest().phase_mean)
+        time.sleep(0.05)
+    frame = session.latest()
+    assert frame.mode == "policy" and frame.run_id == run["id"]
+    assert all(p is not None and np.isfinite(p) for p in phases)
+    assert frame.phase_var is not None and frame.phase_var >= 0
+
+    stopped = client.post("/api/runs/stop").json()
+    assert stopped["id"] == run["id"] and stopped["outcome"] == "stopped"
+    wait_for(lambda: session.latest().mode == "idle")
+    assert client.post("/api/runs/stop").json() is None
+    assert client.get("/api/runs").json()[-1]["outcome"] == "stopped"
+
+    assert client.delete(f"/api/models/{model_id}").status_code == 200
+    assert client.get("/api/models").json() == []
+    assert not list((client.app.state.bm.catalog.data_dir / "models").iterdir())
+
+
+def test_training_failure_is_reported(client: TestClient) -> None:
+    demo_id = client.get("/api/demos").json()[0]["id"]
+    # one demo is too few for any model: the job fails with the learner's message
+    r = client.post("/api/models", json={"kind": "promp", "demo_ids": [demo_id], "observe": ["ft"]})
+    job_id = r.json()["job_id"]
+    wait_for(lambda: client.get(f"/api/jobs/{job_id}").json()["status"] in ("done", "failed"), 30)
+    job = client.get(f"/api/jobs/{job_id}").json()
+    assert job["status"] == "failed" and "at least 2" in job["error"]
+    assert client.get("/api/health").json()["status"] == "ok"

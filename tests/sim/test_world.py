@@ -1,0 +1,208 @@
+"""World API: pick-up, input modes, sensing, disturbances, divergence recovery."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sim.admittance import DEFAULT_PARAMS
+from sim.ik import quat_to_mat
+from sim.planner import APPROACH_LIFT_M
+from sim.scene import SceneConfig
+from sim.world import Observation, World, WorldError
+
+
+@pytest.fixture(scope="module")
+def world() -> World:
+    return World(SceneConfig(scene="bimanual"))
+
+
+@pytest.fixture(scope="module")
+def single() -> World:
+    return World(SceneConfig(scene="single", tolerance_mm=1.0))
+
+
+def test_reset_picks_up_the_bracket_quickly(world: World) -> None:
+    world.reset(seed=3)
+    assert world.grasped and world.mode == "idle"
+    assert world.time <= 2.0  # pick-up is short in sim time
+    b = world.bracket_pose()
+    assert b[2] == pytest.approx(0.004 + APPROACH_LIFT_M, abs=0.01)
+    assert abs(b[3]) > 0.999  # level
+    assert "reset (seed=3" in (world.last_reset_reason or "")
+
+
+def test_start_pose_is_randomised_within_margin_and_seeded() -> None:
+    w = World(SceneConfig(scene="single", start_margin_m=0.03))
+    starts = []
+    for seed in range(6):
+        w.reset(seed=seed, pick_up=False)
+        starts.append(w.bracket_pose()[:2] - np.asarray(w.scene.layout.start_xy))
+    starts = np.array(starts)
+    assert np.all(np.abs(starts) <= 0.03) and np.std(starts[:, 0]) > 0.005
+    w.reset(seed=2, pick_up=False)
+    np.testing.assert_array_equal(w.bracket_pose()[:2] - w.scene.layout.start_xy, starts[2])
+
+
+def test_observation_shapes(world: World) -> None:
+    world.reset(seed=0)
+    o = world.observe()
+    assert isinstance(o, Observation)
+    n = len(world.arms)
+    assert o.q.shape == o.dq.shape == o.wrench.shape == o.wrench_w.shape == (n, 6)
+    assert o.tcp.shape == o.ref.shape == (n, 7) and o.bracket.shape == (7,)
+    assert o.twist_cmd.shape == o.user_wrench.shape == (6,)
+    assert math.isnan(o.phase_gt) and o.grasped
+
+
+def test_held_bracket_reads_small_compensated_wrench(world: World) -> None:
+    world.reset(seed=0)
+    world.step(100)
+    w = world.observe().wrench_w
+    assert np.all(np.abs(w[:, 2]) < 1.5)  # payload (gripper + half bracket) removed [N]
+
+
+def test_sensor_wrench_equals_push_rotated_into_sensor_frame(single: World) -> None:
+    """A free gripper pushed by a known world force: the sensor sees it, in its own frame."""
+    single.reset(seed=0, pick_up=False)
+    f_w = np.array([3.0, -2.0, 4.0])
+    single.add_push("ur5_gripper", f_w, single.time, single.time + 5.0)
+    T0 = single.tcp_poses()
+    single.step(1000)
+    o = single.observe()
+    np.testing.assert_allclose(o.wrench_w[0, :3], f_w, atol=0.15)
+    R_ws = quat_to_mat(o.tcp[0, 3:])  # sensor and TCP share an orientation
+    np.testing.assert_allclose(o.wrench[0, :3], R_ws.T @ f_w, atol=0.15)
+    # ...and the arm complies by about K⁻¹ f (admittance steady state).
+    K = DEFAULT_PARAMS["ur5"].K[:3, :3]
+    np.testing.assert_allclose(o.tcp[0, :3] - T0[0, :3], np.linalg.solve(K, f_w), atol=1.5e-3)
+
+
+def test_space_mouse_twist_moves_bracket_in_its_frame(world: World) -> None:
+    world.reset(seed=0)
+    world.set_mode("space_mouse")
+    b0 = world.bracket_pose()
+    world.command_twist(np.array([0.0, 0.05, 0.0, 0.0, 0.0, 0.0]))
+    world.step(500)  # 1 s at 5 cm/s
+    world.command_twist(np.zeros(6))
+    world.step(250)
+    d = world.bracket_pose()[:3] - b0[:3]
+    assert d[1] == pytest.approx(0.05, abs=0.008) and abs(d[0]) < 0.005 and abs(d[2]) < 0.005
+    np.testing.assert_allclose(world.observe().twist_cmd, 0.0)
+
+
+def test_kinesthetic_user_wrench_drags_the_bracket(world: World) -> None:
+    world.reset(seed=0)
+    world.set_mode("kinesthetic")
+    b0 = world.bracket_pose()
+    world.apply_user_wrench(np.array([0.0, 0.0, 10.0, 0.0, 0.0, 0.0]))
+    world.step(300)
+    o = world.observe()
+    assert o.bracket[2] - b0[2] > 0.01
+    assert o.wrench_w[:, 2].sum() > 3.0  # the human force shows up in the wrist sensors
+    np.testing.assert_allclose(o.user_wrench[2], 10.0)
+
+
+def test_set_references_moves_tcps(world: World) -> None:
+    world.reset(seed=0)
+    world.set_mode("policy")
+    ref = world.observe().ref
+    ref[:, 2] += 0.03
+    world.set_references(ref)
+    world.step(750)
+    np.testing.assert_allclose(world.observe().tcp[:, :3], ref[:, :3], atol=2e-3)
+
+
+def test_bad_commands_raise_clear_errors(world: World) -> None:
+    with pytest.raises(WorldError, match=r"expected reference poses of shape \(2, 7\), got \(7,\)"):
+        world.set_references(np.zeros(7))
+    with pytest.raises(WorldError, match="expected finite twist"):
+        world.command_twist(np.array([np.nan, 0, 0, 0, 0, 0]))
+    with pytest.raises(WorldError, match="expected mode in"):
+        world.set_mode("teleport")  # type: ignore[arg-type]
+    with pytest.raises(WorldError, match="expected push target in"):
+        world.add_push("elbow", np.zeros(3), 0.0, 1.0)  # type: ignore[arg-type]
+    with pytest.raises(WorldError, match="expected non-zero quaternions"):
+        world.set_bracket_reference(np.zeros(7))
+
+
+def test_push_displaces_then_recovers(world: World) -> None:
+    world.reset(seed=0)
+    world.set_mode("policy")
+    b0 = world.bracket_pose()
+    world.add_push("bracket", np.array([0.0, 4.0, 0.0]), world.time + 0.1, world.time + 1.1)
+    world.step(500)
+    assert world.bracket_pose()[1] - b0[1] > 0.001
+    world.step(1000)
+    assert abs(world.bracket_pose()[1] - b0[1]) < 0.001
+
+
+def test_nan_divergence_resets_with_reason_and_callbacks(world: World) -> None:
+    world.reset(seed=0)
+    seen: list[str] = []
+    world.on_reset.append(seen.append)
+    try:
+        world.data.qvel[3] = np.nan
+        world.step(5)
+    finally:
+        world.on_reset.remove(seen.append)
+    assert world.last_reset_reason is not None and world.last_reset_reason.startswith("diverged")
+    assert seen == [world.last_reset_reason]
+    assert np.all(np.isfinite(world.data.qpos)) and not world.grasped
+
+
+def test_velocity_blowup_and_internal_errors_never_escape(world: World) -> None:
+    world.reset(seed=0)
+    world.data.qvel[0] = 1e4
+    world.step(1)
+    assert "|qvel|" in (world.last_reset_reason or "")
+    world.reset(seed=0)
+
+    def broken(*_: object) -> None:
+        raise RuntimeError("boom")
+
+    world.ik.step_unchecked = broken  # type: ignore[method-assign]
+    try:
+        world.step(3)
+    finally:
+        del world.ik.step_unchecked
+    assert world.last_reset_reason is not None
+    assert world.last_reset_reason.startswith("error: RuntimeError: boom")
+
+
+def test_release_drops_the_weld(world: World) -> None:
+    world.reset(seed=0)
+    world.release()
+    world.step(400)
+    assert not world.grasped and world.grippers.is_open()
+    assert world.bracket_pose()[2] < 0.02  # fell back to the table
+    assert not world.success()  # released, but not on the pegs
+
+
+def test_same_seed_same_trajectory_regardless_of_history(world: World) -> None:
+    world.reset(seed=1)
+    world.reset(seed=4)
+    world.step(50)
+    other = World(SceneConfig(scene="bimanual"))
+    other.reset(seed=4)
+    other.step(50)
+    np.testing.assert_array_equal(world.data.qpos, other.data.qpos)
+
+
+def test_joint_targets_track_the_commanded_pose_while_moving(world: World) -> None:
+    """Resolved-rate ticks between full DLS steps keep FK(q_cmd) on the admittance pose."""
+    from sim.ik import DifferentialIK, pose_error
+
+    world.reset(seed=0)
+    s = world.scene
+    fk = DifferentialIK(world.model, s.tcp_site, s.qpos_adr, s.dof_adr)
+    world.set_mode("space_mouse")
+    world.command_twist(np.array([0.08, -0.05, 0.04, 0.2, 0.1, -0.3]))
+    worst = 0.0
+    for _ in range(25):
+        world.step(7)  # lands on ticks between refreshes, too
+        e = pose_error(world.admittance.pose, fk.forward(world.joint_targets()))
+        worst = max(worst, float(np.abs(e).max()))
+    assert worst < 1e-4  # [m] / [rad]

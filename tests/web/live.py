@@ -1,0 +1,91 @@
+"""Helpers for browser tests: the real app on a free loopback port, and headless Chromium."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import socket
+import threading
+import time
+import urllib.request
+from collections.abc import Iterator
+from pathlib import Path
+from unittest import mock
+
+import pytest
+
+CHROMIUM = Path(os.environ.get("BIMANUAL_CHROMIUM", "/usr/bin/chromium"))
+CHROMIUM_ARGS = (
+    "--headless=new",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
+)
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@contextlib.contextmanager
+def running_app(data_dir: Path, **settings: object) -> Iterator[tuple[str, object]]:
+    """Start ``server.app.create_app`` under uvicorn in a thread; yield (base URL, app)."""
+    import uvicorn
+
+    from server.app import create_app
+    from server.settings import ServerSettings
+
+    port = free_port()
+    opts: dict[str, object] = {"scene": "single", "data_dir": data_dir}
+    opts.update(settings)
+    with mock.patch("viser._client_autobuild.ensure_client_is_built"):
+        app = create_app(ServerSettings(host="127.0.0.1", port=port, **opts))
+        config = uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning", ws="auto")
+        server = uvicorn.Server(config)
+        thread = threading.Thread(target=server.run, name="uvicorn-test", daemon=True)
+        thread.start()
+        base = f"http://127.0.0.1:{port}"
+        deadline = time.monotonic() + 60.0
+        while True:
+            try:
+                with urllib.request.urlopen(base + "/api/health", timeout=2) as resp:
+                    if resp.status == 200:
+                        break
+            except OSError:
+                pass
+            if time.monotonic() > deadline or not thread.is_alive():
+                server.should_exit = True
+                thread.join(timeout=10)
+                raise RuntimeError(f"the app did not come up on {base}")
+            time.sleep(0.1)
+        try:
+            yield base, app
+        finally:
+            server.should_exit = True
+            thread.join(timeout=20)
+
+
+@contextlib.contextmanager
+def chromium_browser() -> Iterator[object]:
+    """Debian's chromium driven by Playwright; FAILS (never skips) when it is missing."""
+    if not CHROMIUM.exists():
+        pytest.fail(
+            f"browser tests need Chromium at {CHROMIUM} (apt-get install chromium, "
+            "or set BIMANUAL_CHROMIUM); `playwright install` cannot download here",
+            pytrace=False,
+        )
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=list(CHROMIUM_ARGS))
+        try:
+            yield browser
+        finally:
+            browser.close()

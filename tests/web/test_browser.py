@@ -1,0 +1,315 @@
+"""End-to-end: the real app in a thread, the page in headless Chromium (Playwright).
+
+One app and one browser serve the whole module (start-up is the slow part); tests that change
+state run in file order (record before train/run).
+"""
+
+from __future__ import annotations
+
+import base64
+import io
+import json
+import os
+import tempfile
+import time
+import urllib.request
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from tests.web.live import chromium_browser, running_app
+
+pytestmark = pytest.mark.browser
+# Screenshots for a human to look at; kept out of the source tree unless asked for.
+SHOTS = Path(os.environ.get("BIMANUAL_SCREENSHOTS", tempfile.gettempdir())) / "bimanual-web-shots"
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, object]]:
+    with running_app(tmp_path_factory.mktemp("data")) as (base, app):
+        yield base, app
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[object]:
+    with chromium_browser() as b:
+        yield b
+
+
+@pytest.fixture(scope="module")
+def page(browser, live) -> Iterator[object]:
+    base, _ = live
+    ctx = browser.new_context(viewport={"width": 1100, "height": 700})
+    pg = ctx.new_page()
+    errors: list[str] = []
+    pg.on("pageerror", lambda e: errors.append(str(e)))
+    pg.goto(base + "/")
+    pg.wait_for_function("window.bimanual && window.bimanual.state.frames > 0", timeout=30000)
+    yield pg
+    ctx.close()
+    assert errors == [], f"uncaught page errors: {errors}"
+
+
+def _session(live):
+    return live[1].state.bm.session
+
+
+def _get(base: str, path: str) -> object:
+    with urllib.request.urlopen(base + path, timeout=10) as resp:
+        return json.loads(resp.read())
+
+
+def _wait(pred: Callable[[], bool], timeout: float, what: str) -> None:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+def _shot(pg, name: str) -> None:
+    SHOTS.mkdir(exist_ok=True)
+    pg.screenshot(path=str(SHOTS / f"{name}.png"))
+
+
+def _claim(pg) -> None:
+    if not pg.evaluate("window.bimanual.state.you"):
+        pg.click("#claim")
+    pg.wait_for_function("window.bimanual.state.you === true", timeout=10000)
+
+
+def test_page_and_3d_view_load_through_one_origin(page, live) -> None:
+    base, _ = live
+    assert page.title() == "Bimanual"
+    assert page.locator("#conn").inner_text() == "live"
+    frame_el = page.locator("#viser")
+    src = frame_el.get_attribute("src")
+    assert src.startswith("/viser/")
+    viewer = next(f for f in page.frames if "/viser/" in f.url)
+    viewer.wait_for_function(
+        "[...document.querySelectorAll('canvas')].some(c => c.width > 100 && c.height > 100)",
+        timeout=40000,
+    )
+    # Meshes and the environment map arrive over the proxied websocket: poll the WebGL canvas
+    # right after a render (an element screenshot of software WebGL takes tens of seconds on a
+    # loaded machine) until it shows the scene.
+    std, png = 0.0, b""
+    deadline = time.monotonic() + 40.0
+    while std <= 8.0 and time.monotonic() < deadline:
+        data_url = viewer.evaluate(
+            """() => new Promise((resolve) => requestAnimationFrame(() => {
+                const c = [...document.querySelectorAll('canvas')].find((c) => c.width > 100);
+                resolve(c.toDataURL('image/png'));
+            }))"""
+        )
+        png = base64.b64decode(data_url.split(",", 1)[1])
+        rgba = Image.open(io.BytesIO(png)).convert("RGBA")
+        flat = Image.new("RGBA", rgba.size, (255, 255, 255, 255))
+        std = float(np.asarray(Image.alpha_composite(flat, rgba).convert("L"), dtype=float).std())
+    SHOTS.mkdir(exist_ok=True)
+    (SHOTS / "01_canvas.png").write_bytes(png)
+    # A blank canvas is one flat colour; the robot, table and shading give real variance.
+    assert std > 8.0, f"3D view looks blank (pixel std {std:.2f})"
+    # Every request the page made went to the app's origin.
+    urls = page.evaluate("performance.getEntriesByType('resource').map(e => e.name)")
+    assert urls and all(u.startswith(base) or u.startswith("data:") for u in urls), urls
+    # Software WebGL eats the two shared cores: stop rendering for the remaining tests.
+    page.evaluate("document.getElementById('viser').src = 'about:blank'")
+
+
+def test_space_mouse_pad_moves_bracket_in_commanded_direction(page, live) -> None:
+    session = _session(live)
+    _claim(page)
+    box = page.locator("#padTrans").bounding_box()
+    cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    start = np.array(session.latest().bracket)
+    page.mouse.move(cx, cy)
+    page.mouse.down()
+    page.mouse.move(cx, cy - box["height"] * 0.45, steps=4)  # up on the pad = bracket +x
+    _wait(lambda: session.latest().mode == "space_mouse", 3.0, "mode switch to space_mouse")
+    page.wait_for_timeout(1500)
+    page.mouse.up()
+    page.wait_for_timeout(400)
+    moved = np.array(session.latest().bracket)
+    # The twist is in the bracket frame: express the displacement there.
+    w, x, y, z = start[3:]
+    R = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+    d = R.T @ (moved[:3] - start[:3])
+    assert d[0] > 0.01, f"bracket did not move along +x: {d}"
+    assert abs(d[0]) > 2 * max(abs(d[1]), abs(d[2])), f"moved off-axis: {d}"
+    # Released: the pad springs back and a zero twist stops the bracket.
+    assert page.evaluate("window.bimanual.state.lastTwist").count(0) == 6
+    a = np.array(session.latest().bracket[:3])
+    page.wait_for_timeout(500)
+    b = np.array(session.latest().bracket[:3])
+    assert np.linalg.norm(b - a) < 0.004, f"bracket kept drifting after release: {b - a}"
+    _shot(page, "02_spacemouse")
+
+
+def test_keyboard_moves_bracket_up(page, live) -> None:
+    session = _session(live)
+    _claim(page)
+    z0 = float(session.latest().bracket[2])
+    page.locator("h1").click()  # focus the page, not a text field
+    page.keyboard.down("r")
+    page.wait_for_timeout(1200)
+    page.keyboard.up("r")
+    page.wait_for_timeout(300)
+    assert float(session.latest().bracket[2]) - z0 > 0.01
+
+
+KEYMAP = {  # key → (axis, sign) of the bracket-frame twist [vx vy vz wx wy wz]
+    "w": (0, 1), "s": (0, -1), "a": (1, 1), "d": (1, -1), "r": (2, 1), "f": (2, -1),
+    "ArrowLeft": (3, -1), "ArrowRight": (3, 1), "ArrowUp": (4, 1), "ArrowDown": (4, -1),
+    "q": (5, 1), "e": (5, -1),
+}  # fmt: skip
+
+
+def test_key_bindings_and_speed_scale(page) -> None:
+    page.locator("h1").click()
+    page.evaluate("document.getElementById('speed').value = '1'")
+    for key, (axis, sign) in KEYMAP.items():
+        page.keyboard.down(key)
+        v = page.evaluate("window.bimanual.spacemouse.twist()")
+        page.keyboard.up(key)
+        expected = [0.0] * 6
+        expected[axis] = sign * (0.08 if axis < 3 else 0.4)
+        assert v == pytest.approx(expected), key
+    page.evaluate("document.getElementById('speed').value = '0.25'")
+    page.keyboard.down("w")
+    assert page.evaluate("window.bimanual.spacemouse.twist()")[0] == pytest.approx(0.02)
+    page.keyboard.up("w")
+    assert page.evaluate("window.bimanual.spacemouse.twist()") == [0] * 6
+    page.evaluate("document.getElementById('speed').value = '0.5'")
+
+
+def test_server_errors_show_as_toasts(page, live) -> None:
+    page.evaluate("window.bimanual.control.send({type: 'twist', v: [1, 2]})")
+    toast = page.locator(".toast.error", has_text="twist")
+    toast.wait_for(timeout=5000)
+    page.evaluate(
+        "import('/static/api.js').then((m) => m.api('PATCH', '/api/demos/999', {success: true}))"
+        ".catch(() => null)"
+    )
+    page.locator(".toast.error", has_text="999").wait_for(timeout=5000)
+    assert _session(live).running  # a bad command never stops the sim
+
+
+def test_kinesthetic_mode_is_one_click_and_drag_pulls_bracket(page, live) -> None:
+    session = _session(live)
+    ui = live[1].state.bm.ui
+    _claim(page)
+    page.click("#modes button[data-mode=kinesthetic]")
+    _wait(lambda: session.latest().mode == "kinesthetic", 5.0, "kinesthetic mode")
+    _wait(lambda: ui.gizmo.visible, 3.0, "drag gizmo on the bracket")
+    start = np.array(session.latest().bracket)
+    target = start.copy()
+    target[2] += 0.05
+    ui.drag.start(target)  # what the gizmo's drag-start event does
+    assert ui.drag.dragging
+    time.sleep(1.5)
+    ui.drag.end()
+    dz = float(session.latest().bracket[2] - start[2])
+    assert dz > 0.01, f"bracket did not follow the drag target up (dz = {dz:.4f})"
+    page.click("#modes button[data-mode=idle]")
+    _wait(lambda: session.latest().mode == "idle", 5.0, "idle mode")
+
+
+def test_recording_saves_demo_with_expected_samples(page, live, tmp_path) -> None:
+    base, app = live
+    _claim(page)
+    page.click(".tabs button[data-tab=record]")
+    page.fill("#operator", "e2e")
+    wall0 = time.monotonic()
+    page.click("#recStart")
+    page.wait_for_function("window.bimanual.state.frame.recording === true", timeout=10000)
+    page.wait_for_timeout(1500)
+    assert "REC" in page.locator("#recStatus").inner_text()
+    page.click("#recStop")
+    wall = time.monotonic() - wall0
+    page.locator("#demoTable tbody tr[data-id]").first.wait_for(timeout=10000)
+    _shot(page, "03_recorded")
+    demos = _get(base, "/api/demos")
+    assert len(demos) == 1
+    demo = demos[0]
+    assert demo["operator"] == "e2e"
+    hz = app.state.bm.settings.record_hz
+    assert abs(demo["n_samples"] - demo["duration_s"] * hz) <= 2, demo
+    # sim time runs at most about real time: the demo spans the clicks, no more
+    assert 1.0 <= demo["duration_s"] <= 1.1 * wall + 0.5, (demo, wall)
+    with urllib.request.urlopen(f"{base}/api/demos/{demo['id']}/file", timeout=10) as resp:
+        (tmp_path / "demo.hdf5").write_bytes(resp.read())
+    from sim.dataset import load_demos
+
+    loaded = load_demos(tmp_path / "demo.hdf5")
+    demo_obj = loaded[0] if isinstance(loaded, list | tuple) else next(iter(loaded))
+    assert demo_obj.obs["time"].shape[0] == demo["n_samples"]
+
+
+def _post(base: str, path: str, body: object) -> object:
+    req = urllib.request.Request(
+        base + path,
+        data=json.dumps(body).encode(),
+        headers={"Content-Type": "application/json"},
+        method="POST",
+    )
+    with urllib.request.urlopen(req, timeout=10) as resp:
+        return json.loads(resp.read())
+
+
+def test_train_and_run_policy_updates_phase_plot(page, live) -> None:
+    base, _ = live
+    # A second, short demo next to the one recorded through the page.
+    _post(base, "/api/recording/start", {"operator": "e2e"})
+    time.sleep(1.2)
+    _post(base, "/api/recording/stop", {})
+    page.click(".tabs button[data-tab=record]")
+    page.click("#demosRefresh")
+    page.wait_for_function("document.querySelectorAll('#demoTable tbody tr[data-id]').length >= 2")
+    page.click(".tabs button[data-tab=learn]")
+    page.click("#pickAll")
+    page.select_option("#modelKind", "enbip")
+    page.click("#train")
+    page.locator("#modelTable tbody tr[data-id]").first.wait_for(timeout=60000)
+    _shot(page, "04_trained")
+    models = _get(base, "/api/models")
+    assert len(models) == 1 and models[0]["kind"] == "enbip"
+    assert sorted(models[0]["observe"]) == ["ft", "joints"]
+    page.click("#modelTable tbody tr button:has-text('Run')")
+    page.wait_for_function("window.bimanual.state.frame.mode === 'policy'", timeout=15000)
+    assert not page.locator("#tab-monitor").is_hidden()  # the monitor opens by itself
+    page.wait_for_function("window.bimanual.plots.phase.points > 20", timeout=20000)
+    n0 = page.evaluate("window.bimanual.plots.phase.data.cols[0].length")
+    page.wait_for_timeout(1000)
+    cols = page.evaluate("window.bimanual.plots.phase.plot.data")
+    assert len(cols[0]) > n0, "the phase plot stopped following the run"
+    t, mean, hi, lo = (np.array(c, dtype=float) for c in cols)
+    assert np.all(np.isfinite(mean)) and np.all((mean >= -0.5) & (mean <= 1.5))
+    assert np.all(hi >= mean) and np.all(lo <= mean)
+    assert np.all(np.diff(t) >= 0)
+    _shot(page, "05_monitor")
+    page.click("#monStop")
+    page.wait_for_function("window.bimanual.state.frame.mode !== 'policy'", timeout=10000)
+
+
+def test_scene_form_rebuilds_world_and_page_follows(page, live) -> None:
+    base, app = live
+    page.click(".tabs button[data-tab=teleop]")
+    page.fill("#sceneForm input[name=tolerance_mm]", "4")
+    page.click("#sceneForm button[type=submit]")
+    page.locator(".toast.ok", has_text="4 mm").wait_for(timeout=30000)
+    assert _get(base, "/api/scene")["tolerance_mm"] == 4.0
+    assert app.state.bm.ui is not None and app.state.bm.ui_error is None
+    # Telemetry keeps flowing from the new world.
+    n = page.evaluate("window.bimanual.state.frames")
+    page.wait_for_function(f"window.bimanual.state.frames > {n + 10}", timeout=10000)

@@ -1,0 +1,219 @@
+// Page bootstrap: telemetry and control websockets, driver seat, modes, tabs, monitoring.
+
+import { api, LiveSocket, toast } from "./api.js";
+import { LearnPanel, RecordPanel } from "./panels.js";
+import { PhaseDistPlot, PhasePlot, WrenchPlot } from "./plots.js";
+import { SpaceMouse } from "./spacemouse.js";
+
+const $ = (id) => document.getElementById(id);
+const MODE_LABEL = { idle: "Idle", space_mouse: "Space-mouse", kinesthetic: "Kinesthetic",
+  policy: "Policy", scripted: "Scripted" };
+
+const state = {
+  frame: null, frames: 0, you: false, driver: null, clientId: null, lastReset: null, lastError: null,
+  sentTwists: 0, lastTwist: [0, 0, 0, 0, 0, 0],
+};
+const plots = { phase: null, dist: null, wrench: null };
+
+// ---- 3D view: viser through the same origin. Its client derives the websocket URL from the
+// page URL; we pass it explicitly so the sub-path and a trailing slash can never confuse it.
+function mountViewer() {
+  const proto = location.protocol === "https:" ? "wss:" : "ws:";
+  const ws = encodeURIComponent(`${proto}//${location.host}/viser/`);
+  $("viser").src = `/viser/?websocket=${ws}&hideViserLogo`;
+}
+
+// ---- control websocket: driver seat, modes, twists, server errors
+const control = new LiveSocket("/ws/control", {
+  onMessage(msg) {
+    if (msg.type === "hello") {
+      state.clientId = msg.client_id ?? null;
+      state.driver = msg.driver ?? null;
+      state.you = state.clientId !== null && state.driver === state.clientId;
+      renderDriver();
+    } else if (msg.type === "driver") {
+      state.you = Boolean(msg.you);
+      state.driver = msg.driver ?? null;
+      // The seat changed now; the next telemetry frame will agree, don't flicker until then.
+      if (state.frame) state.frame = { ...state.frame, driver: state.driver };
+      renderDriver();
+    } else if (msg.type === "error") {
+      toast(msg.message ?? "server error", "error");
+    }
+  },
+  onState(open) { if (!open) { state.you = false; state.clientId = null; renderDriver(); } },
+});
+
+function renderDriver() {
+  const pill = $("driver");
+  const driver = state.frame ? state.frame.driver : state.driver;
+  if (state.clientId) state.you = driver === state.clientId;
+  if (state.you) { pill.dataset.state = "you"; pill.textContent = "You drive"; }
+  else if (driver) { pill.dataset.state = "other"; pill.textContent = `${driver} drives`; }
+  else { pill.dataset.state = "none"; pill.textContent = "Nobody drives"; }
+  $("claim").textContent = state.you ? "Release" : "Claim";
+  for (const b of $("modes").querySelectorAll("button")) b.disabled = !state.you;
+  const mode = state.frame?.mode;
+  const hint = $("smHint");
+  if (!state.you) hint.textContent = "Claim the driver seat to move the bracket.";
+  else if (mode === "policy" || mode === "scripted") hint.textContent = `A ${mode} drives; stop it to take over.`;
+  else if (mode !== "space_mouse") hint.textContent = "Touching a pad or a key switches to Space-mouse.";
+  hint.hidden = state.you && mode === "space_mouse";
+}
+
+$("claim").addEventListener("click", () => {
+  if (!control.send({ type: state.you ? "release" : "claim" })) toast("Control link is down", "error");
+});
+
+for (const b of $("modes").querySelectorAll("button")) {
+  b.addEventListener("click", () => control.send({ type: "mode", mode: b.dataset.mode }));
+}
+
+$("reset").addEventListener("click", async () => {
+  plots.phase?.clear();
+  plots.wrench?.clear();
+  await api("POST", "/api/reset", {}).catch(() => null);
+});
+
+// ---- space-mouse
+function onActivate() {
+  if (!state.you) { toast("Claim the driver seat to move the bracket", "error", 2500); return false; }
+  const mode = state.frame?.mode;
+  if (mode === "policy" || mode === "scripted") {
+    toast(`A ${mode} is driving; stop it first`, "error", 2500);
+    return false;
+  }
+  if (mode !== "space_mouse") control.send({ type: "mode", mode: "space_mouse" });
+  return true;
+}
+
+const fmtVec = (v) => v.map((x) => x.toFixed(3)).join(", ");
+const spacemouse = new SpaceMouse({
+  send(v) {
+    const ok = control.send({ type: "twist", v });
+    if (ok) { state.sentTwists += 1; state.lastTwist = v; }
+    return ok;
+  },
+  onActivate,
+  onTwist(v) { $("twistOut").textContent = `v = [${fmtVec(v.slice(0, 3))}] ω = [${fmtVec(v.slice(3))}]`; },
+});
+
+// ---- scene (PUT /api/scene rebuilds the world; the 3D view follows by itself)
+const sceneForm = $("sceneForm");
+async function loadScene() {
+  const sc = await api("GET", "/api/scene", undefined, { quiet: true }).catch(() => null);
+  if (!sc) return;
+  for (const [k, v] of Object.entries(sc)) if (sceneForm.elements[k]) sceneForm.elements[k].value = v ?? "";
+}
+sceneForm.addEventListener("submit", async (ev) => {
+  ev.preventDefault();
+  const el = sceneForm.elements;
+  const tol = el.tolerance_mm.value.trim();
+  const body = { scene: el.scene.value, tolerance_mm: tol === "" ? null : Number(tol),
+    start_margin_m: Number(el.start_margin_m.value), seed: Number(el.seed.value) };
+  const btn = sceneForm.querySelector("button");
+  btn.disabled = true;
+  const r = await api("PUT", "/api/scene", body).catch(() => null);
+  btn.disabled = false;
+  if (r) { toast(`Scene: ${r.scene}, ${r.tolerance_mm} mm`, "ok"); plots.phase?.clear(); plots.wrench?.clear(); }
+  loadScene();
+});
+
+// ---- tabs
+function showTab(name) {
+  for (const b of document.querySelectorAll(".tabs button")) b.classList.toggle("active", b.dataset.tab === name);
+  for (const p of document.querySelectorAll(".panel")) p.hidden = p.id !== `tab-${name}`;
+  if (name === "monitor") { ensurePlots(); Object.values(plots).forEach((p) => p?.resize()); }
+}
+for (const b of document.querySelectorAll(".tabs button")) b.addEventListener("click", () => showTab(b.dataset.tab));
+document.addEventListener("bimanual:run-started", () => { showTab("monitor"); plots.phase?.clear(); });
+
+// ---- monitoring
+const armNames = (n) => ["ur5", "ur10", "arm3"].slice(0, n);
+function ensurePlots() {
+  if (plots.phase || typeof uPlot === "undefined") return;
+  const arms = armNames(state.frame?.wrench?.length ?? 2);
+  plots.phase = new PhasePlot($("phasePlot"));
+  plots.dist = new PhaseDistPlot($("phaseDist"));
+  plots.wrench = new WrenchPlot($("wrenchPlot"), arms);
+}
+
+$("phasePause").addEventListener("click", () => {
+  if (!plots.phase) return;
+  $("phasePause").textContent = plots.phase.togglePause() ? "Follow" : "Pause";
+});
+for (const b of document.querySelectorAll("[data-push]")) {
+  b.addEventListener("click", async () => {
+    const r = await api("POST", "/api/disturbance/push", { target: b.dataset.push }).catch(() => null);
+    if (r !== null) toast(`Pushed ${b.dataset.push.replace("_", " ")}`);
+  });
+}
+$("obstruction").addEventListener("change", async (ev) => {
+  const enabled = ev.target.checked;
+  const r = await api("POST", "/api/disturbance/obstruction", { enabled }).catch(() => null);
+  if (r === null) ev.target.checked = !enabled;
+});
+
+// ---- telemetry
+const record = new RecordPanel({ onDemos: (demos) => learn.setDemos(demos) });
+const learn = new LearnPanel();
+
+function onFrame(f) {
+  if (f.type !== undefined && f.type !== "frame") return;
+  const prev = state.frame;
+  state.frame = f;
+  state.frames += 1;
+  if (plots.phase) {
+    if (prev && f.t < prev.t) { plots.phase.clear(); plots.wrench.clear(); }  // reset rewinds time
+    plots.phase.push(f.t, f.phase_mean, f.phase_var);
+    plots.dist.set(f.phase_mean, f.phase_var);
+    if (Array.isArray(f.wrench) && f.wrench.length !== plots.wrench.arms.length) {
+      plots.wrench.plot.destroy();  // the scene changed (one arm <-> two arms)
+      plots.wrench = new WrenchPlot($("wrenchPlot"), armNames(f.wrench.length));
+    }
+    plots.wrench.push(f.t, f.wrench);
+  }
+  // Announce resets that happen while the page is open (a divergence reset is an error).
+  const reason = f.last_reset_reason ?? null;
+  if (prev && reason && reason !== state.lastReset) {
+    toast(`Scene reset: ${reason}`, reason.startsWith("diverged") ? "error" : "info", 7000);
+  }
+  state.lastReset = reason ?? state.lastReset;
+  if (f.last_error && f.last_error !== state.lastError) toast(f.last_error, "error", 8000);
+  state.lastError = f.last_error ?? null;
+  if (prev && prev.recording && !f.recording) record.refresh();
+}
+
+const telemetry = new LiveSocket("/ws/telemetry", {
+  onMessage: onFrame,
+  onState(open) {
+    const c = $("conn");
+    c.textContent = open ? "live" : "offline";
+    c.className = `pill ${open ? "ok" : "bad"}`;
+  },
+});
+
+// DOM and plots are refreshed at a calm rate, independent of the frame rate.
+setInterval(() => {
+  const f = state.frame;
+  if (!f) return;
+  $("mode").textContent = `mode: ${MODE_LABEL[f.mode] ?? f.mode}`;
+  for (const b of $("modes").querySelectorAll("button")) b.classList.toggle("active", b.dataset.mode === f.mode);
+  $("readout").textContent = `t = ${(f.t ?? 0).toFixed(1)} s · RTF ${(f.rtf ?? 0).toFixed(2)}`;
+  record.update(f);
+  learn.update(f);
+  renderDriver();
+  if (!$("tab-monitor").hidden) {
+    Object.values(plots).forEach((p) => p?.draw());
+    const m = f.phase_mean;
+    $("phaseOut").textContent = m === null || m === undefined ? "no phase estimate"
+      : `phase ${m.toFixed(3)} ± ${(2 * Math.sqrt(Math.max(f.phase_var ?? 0, 0))).toFixed(3)} (2σ)`;
+  }
+}, 66);
+
+mountViewer();
+renderDriver();
+loadScene();
+record.refresh();
+learn.refresh();
+window.bimanual = { state, plots, control, telemetry, showTab, spacemouse };

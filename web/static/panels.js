@@ -1,0 +1,228 @@
+// Recording, demo list and learning panels: REST calls and their tables.
+
+import { api, asList, toast } from "./api.js";
+
+const $ = (id) => document.getElementById(id);
+const fmt = (x, d = 1) => (x === null || x === undefined ? "–" : Number(x).toFixed(d));
+
+function cell(tr, content) {
+  const td = document.createElement("td");
+  if (content instanceof Node) td.appendChild(content); else td.textContent = content;
+  tr.appendChild(td);
+  return td;
+}
+
+function button(label, title, onClick) {
+  const b = document.createElement("button");
+  b.type = "button";
+  b.textContent = label;
+  b.title = title;
+  b.addEventListener("click", onClick);
+  return b;
+}
+
+export class RecordPanel {
+  constructor({ onDemos }) {
+    this.onDemos = onDemos;
+    this.recording = false;
+    this.demos = [];
+    $("recStart").addEventListener("click", () => this.start());
+    $("recStop").addEventListener("click", () => this.stop());
+    $("recDiscard").addEventListener("click", () => this.discard());
+    $("demosRefresh").addEventListener("click", () => this.refresh());
+  }
+
+  async start() {
+    const operator = $("operator").value.trim();
+    await api("POST", "/api/recording/start", operator ? { operator } : {}).catch(() => null);
+  }
+
+  async stop() {
+    const rec = await api("POST", "/api/recording/stop").catch(() => null);
+    if (rec) toast(`Saved demo #${rec.id}: ${rec.n_samples} samples, ${fmt(rec.duration_s, 2)} s`, "ok");
+    await this.refresh();
+  }
+
+  async discard() {
+    await api("POST", "/api/recording/discard").catch(() => null);
+    toast("Recording discarded");
+  }
+
+  /** Reflect a telemetry frame: REC status, sample count and length. */
+  update(frame) {
+    const rec = Boolean(frame.recording);
+    if (rec !== this.recording) {
+      this.recording = rec;
+      $("recStart").disabled = rec;
+      $("recStop").disabled = !rec;
+      $("recDiscard").disabled = !rec;
+    }
+    const s = $("recStatus");
+    s.classList.toggle("rec", rec);
+    s.textContent = rec
+      ? `● REC  ${fmt(frame.rec_duration, 1)} s · ${frame.n_samples} samples`
+      : "not recording";
+  }
+
+  async refresh() {
+    const data = await api("GET", "/api/demos", undefined, { quiet: true }).catch(() => null);
+    if (data === null) return;
+    this.demos = asList(data, "demos");
+    this.render();
+    this.onDemos(this.demos);
+  }
+
+  render() {
+    const body = $("demoTable").querySelector("tbody");
+    body.replaceChildren();
+    if (!this.demos.length) {
+      const tr = document.createElement("tr");
+      cell(tr, "no demos yet").colSpan = 7;
+      body.appendChild(tr);
+    }
+    for (const d of this.demos) {
+      const tr = document.createElement("tr");
+      tr.dataset.id = d.id;
+      cell(tr, String(d.id));
+      cell(tr, `${fmt(d.duration_s, 1)} s`);
+      cell(tr, String(d.n_samples));
+      cell(tr, d.mode ?? "–");
+      cell(tr, d.operator ?? "–");
+      const ok = document.createElement("input");
+      ok.type = "checkbox";
+      ok.checked = Boolean(d.success);
+      ok.title = "Mark as successful";
+      ok.addEventListener("change", async () => {
+        const r = await api("PATCH", `/api/demos/${d.id}`, { success: ok.checked }).catch(() => null);
+        if (r === null) ok.checked = !ok.checked;
+      });
+      cell(tr, ok);
+      const actions = document.createElement("span");
+      const dl = document.createElement("a");
+      dl.href = `/api/demos/${d.id}/file`;
+      dl.textContent = "⤓";
+      dl.title = "Download HDF5";
+      dl.setAttribute("download", `demo_${d.id}.hdf5`);
+      actions.append(dl, " ", button("✕", "Delete demo", async () => {
+        if (!window.confirm(`Delete demo #${d.id}?`)) return;
+        await api("DELETE", `/api/demos/${d.id}`).catch(() => null);
+        this.refresh();
+      }));
+      cell(tr, actions);
+      body.appendChild(tr);
+    }
+  }
+}
+
+export class LearnPanel {
+  constructor() {
+    this.models = [];
+    this.job = null;
+    $("train").addEventListener("click", () => this.train());
+    $("modelsRefresh").addEventListener("click", () => this.refresh());
+    for (const b of document.querySelectorAll("[data-run-stop]")) {
+      b.addEventListener("click", () => api("POST", "/api/runs/stop").catch(() => null));
+    }
+    $("pickAll").addEventListener("click", (e) => { e.preventDefault(); this.pickAll(true); });
+    $("pickNone").addEventListener("click", (e) => { e.preventDefault(); this.pickAll(false); });
+  }
+
+  pickAll(on) { for (const c of $("demoPick").querySelectorAll("input")) c.checked = on; }
+
+  setDemos(demos) {
+    const box = $("demoPick");
+    const before = new Map([...box.querySelectorAll("input")].map((c) => [c.value, c.checked]));
+    box.replaceChildren();
+    for (const d of demos) {
+      const label = document.createElement("label");
+      const c = document.createElement("input");
+      c.type = "checkbox";
+      c.value = String(d.id);
+      c.checked = before.has(c.value) ? before.get(c.value) : Boolean(d.success ?? true);
+      label.append(c, ` #${d.id}`);
+      box.appendChild(label);
+    }
+    if (!demos.length) box.textContent = "no demos yet";
+  }
+
+  async train() {
+    const demo_ids = [...$("demoPick").querySelectorAll("input:checked")].map((c) => Number(c.value));
+    const observe = [...document.querySelectorAll("input[name=observe]:checked")].map((c) => c.value);
+    if (!demo_ids.length) { toast("Pick at least one demo", "error"); return; }
+    if (!observe.length) { toast("Pick at least one observed modality", "error"); return; }
+    const kind = $("modelKind").value;
+    const r = await api("POST", "/api/models", { kind, demo_ids, observe }).catch(() => null);
+    if (!r) return;
+    this.poll(r.job_id);
+  }
+
+  async poll(jobId) {
+    const bar = $("trainProgress");
+    const status = $("trainStatus");
+    $("train").disabled = true;
+    bar.hidden = false;
+    bar.value = 0;
+    try {
+      for (;;) {
+        const j = await api("GET", `/api/jobs/${jobId}`, undefined, { quiet: true });
+        bar.value = Number(j.progress ?? 0);
+        status.textContent = `${j.status} ${Math.round(100 * bar.value)} %`;
+        if (j.status === "done") { toast(`Model #${j.model_id} trained`, "ok"); break; }
+        if (j.status === "failed") { toast(`Training failed: ${j.error ?? "unknown error"}`, "error"); break; }
+        await new Promise((res) => setTimeout(res, 300));
+      }
+    } catch (err) {
+      toast(`Training job ${jobId}: ${err.message}`, "error");
+    } finally {
+      $("train").disabled = false;
+      bar.hidden = true;
+      await this.refresh();
+    }
+  }
+
+  async refresh() {
+    const data = await api("GET", "/api/models", undefined, { quiet: true }).catch(() => null);
+    if (data === null) return;
+    this.models = asList(data, "models");
+    const body = $("modelTable").querySelector("tbody");
+    body.replaceChildren();
+    if (!this.models.length) {
+      const tr = document.createElement("tr");
+      cell(tr, "no models yet").colSpan = 5;
+      body.appendChild(tr);
+    }
+    for (const m of this.models) {
+      const tr = document.createElement("tr");
+      tr.dataset.id = m.id;
+      cell(tr, String(m.id));
+      cell(tr, m.kind);
+      cell(tr, (m.observe ?? []).join(", "));
+      cell(tr, String((m.demo_ids ?? []).length));
+      const actions = document.createElement("span");
+      actions.append(button("▶ Run", "Run this policy", () => this.run(m.id)), " ",
+        button("✕", "Delete model", async () => {
+          if (!window.confirm(`Delete model #${m.id}?`)) return;
+          await api("DELETE", `/api/models/${m.id}`).catch(() => null);
+          this.refresh();
+        }));
+      cell(tr, actions);
+      body.appendChild(tr);
+    }
+  }
+
+  async run(modelId) {
+    const r = await api("POST", "/api/runs", { model_id: modelId }).catch(() => null);
+    if (r) {
+      toast(`Policy of model #${modelId} running`, "ok");
+      document.dispatchEvent(new CustomEvent("bimanual:run-started", { detail: r }));
+    }
+  }
+
+  update(frame) {
+    const s = $("runStatus");
+    s.textContent = frame.mode === "policy"
+      ? `running${frame.run_id ? ` (run #${frame.run_id})` : ""}, phase ${fmt(frame.phase_mean, 2)}`
+      : "no policy running";
+    for (const b of document.querySelectorAll("[data-run-stop]")) b.disabled = frame.mode !== "policy";
+  }
+}
