@@ -1,7 +1,7 @@
-"""Cartesian admittance control (paper eq. 5–6), one controller state per arm, stacked.
+"""Cartesian admittance control (paper eq. 8–9), one controller state per arm, stacked.
 
-Virtual dynamics (eq. 5): M p̃'' + D p̃' + K p̃ = f_ext, p̃ = p − p_d, target velocity ṗ_d = 0.
-Solved for the acceleration (eq. 6): p'' = −M⁻¹(D p̃' + K p̃) + M⁻¹ f_ext, and integrated at
+Virtual dynamics (eq. 8): M p̃'' + D p̃' + K p̃ = f_ext, p̃ = p − p_d, target velocity ṗ_d = 0.
+Solved for the acceleration (eq. 9): p'' = −M⁻¹(D p̃' + K p̃) + M⁻¹ f_ext, and integrated at
 the control rate with backward (implicit) Euler, which is unconditionally stable and keeps a
 critically damped setting (D = 2√(KM)) free of overshoot:
 
@@ -9,6 +9,7 @@ critically damped setting (D = 2√(KM)) free of overshoot:
 
 The orientation part of p̃ is the world-frame rotation vector log(q q_d⁻¹); poses integrate on
 the quaternion manifold (q ← exp(dt ω) q). Wrenches are [force [N], torque [N m]] at the TCP.
+(The paper numbers its equations 1–9; docs/architecture.md refers to these two as 5–6.)
 """
 
 from __future__ import annotations
@@ -117,7 +118,7 @@ class AdmittanceController:
         D = np.stack([p.D for p in self.params])
         K = np.stack([p.K for p in self.params])
         A_inv = np.linalg.inv(M + dt * D + dt * dt * K)
-        # ṗₙ₊₁ = [A⁻¹M | dt A⁻¹ | −dt A⁻¹K] · [ṗₙ; f_ext; p̃ₙ]  (backward Euler of eq. 6)
+        # ṗₙ₊₁ = [A⁻¹M | dt A⁻¹ | −dt A⁻¹K] · [ṗₙ; f_ext; p̃ₙ]  (backward Euler of eq. 9)
         self._G = np.concatenate((A_inv @ M, dt * A_inv, -dt * A_inv @ K), axis=2)
         self.pose = np.zeros((n, 7))
         self.pose[:, 3] = 1.0
@@ -175,7 +176,7 @@ class AdmittanceController:
         for q, q_d, tmp, _, e_rot, _ in self._rows:
             mujoco.mju_subQuat(tmp, q, q_d)  # q_d exp(w_local) = q
             mujoco.mju_rotVecQuat(e_rot, tmp, q_d)  # world frame: log(q q_d⁻¹)
-        np.matmul(self._G, self._stack, out=self._vel_col)  # backward Euler of eq. 6
+        np.matmul(self._G, self._stack, out=self._vel_col)  # backward Euler of eq. 9
         dt = self.dt
         np.multiply(self._vel_p, dt, out=self._dp)
         self._pose_p += self._dp

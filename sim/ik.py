@@ -5,6 +5,9 @@ helpers broadcast over leading axes, shape (..., 4). The IK works on its own scr
 so it evaluates the kinematics at the *commanded* joint positions, not the measured ones.
 
 DLS step (Wampler / Nakamura): Δq = Jᵀ (J Jᵀ + λ² I)⁻¹ e, with e = [p_t − p, log(q_t q⁻¹)].
+Between full steps the world uses the resolved-rate form Δq = J⁺ ṗ dt with the cached
+pseudo-inverse J⁺ (the admittance pose moves by exactly ṗ dt per tick); the next full step
+refreshes J⁺ and removes the (second-order) drift.
 """
 
 from __future__ import annotations

@@ -4,8 +4,9 @@ Each control tick (500 Hz, one 2 ms physics step):
   1. read the wrist F/T sensors, remove the payload (gripper + held bracket share) and turn the
      reading into the external wrench on the tool, rotated to the world frame about the TCP;
   2. update references according to the input mode (space-mouse twist on the bracket frame,
-     kinesthetic: references reset to the sensed TCP poses, policy/scripted: as set);
-  3. run each arm's admittance controller (paper eq. 5–6) and one DLS IK step to joint targets;
+     kinesthetic: references reset to the sensed (commanded) poses, policy/scripted: as set);
+  3. run each arm's admittance controller (paper eq. 8–9) and the IK to joint targets (a full
+     DLS step every ``IKParams.refresh_every`` ticks, resolved-rate J⁺ ṗ dt in between);
   4. step the physics, then check for divergence (NaN/inf, velocity blow-up) and reset if so.
 """
 
@@ -352,7 +353,10 @@ class World:
         if mode == "space_mouse":
             self.bracket_ref.integrate_twist(self._twist_b, self.control_dt)
         elif mode == "kinesthetic":
-            self.admittance.ref[:] = self.tcp_poses()
+            # References follow the arm's sensed pose, taken as the pose the position-controlled
+            # arm is commanded to (within its servo error). The measured TCP would feed the
+            # servos' static sag under the bracket back through K as a slow downward drift.
+            self.admittance.ref[:] = self.admittance.pose
         if self.forces.active:
             self.forces.apply(user=mode == "kinesthetic")
         T_cmd = self.admittance.update(self.sensors.f_tcp_w)

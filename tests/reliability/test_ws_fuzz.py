@@ -60,10 +60,14 @@ def _driver(client: TestClient) -> tuple[WebSocketTestSession, str]:
     return ws, hello["client_id"]
 
 
+_probes = iter(range(10**9))
+
+
 def _still_drives(ws: WebSocketTestSession) -> None:
-    """The connection still answers: a bad message gets an error (drain driver notices)."""
-    ws.send_text('{"type": "fly"}')
-    msg = receive_until(ws, lambda m: m["type"] == "error")
+    """The connection still answers: a uniquely named bad message gets its own error back."""
+    probe = f"probe-{next(_probes)}"
+    ws.send_text(json.dumps({"type": probe}))
+    msg = receive_until(ws, lambda m: m["type"] == "error" and probe in m["message"], limit=5000)
     assert "unknown type" in msg["message"]
 
 

@@ -1,4 +1,4 @@
-"""Invariants of the admittance controller (paper eq. 5–6) and the wrench helpers."""
+"""Invariants of the admittance controller (paper eq. 8–9) and the wrench helpers."""
 
 from __future__ import annotations
 

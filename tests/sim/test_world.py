@@ -105,6 +105,17 @@ def test_kinesthetic_user_wrench_drags_the_bracket(world: World) -> None:
     np.testing.assert_allclose(o.user_wrench[2], 10.0)
 
 
+def test_kinesthetic_without_user_force_holds_still(world: World) -> None:
+    world.reset(seed=0)
+    world.set_mode("kinesthetic")
+    world.step(100)
+    b0 = world.bracket_pose()
+    world.step(500)
+    assert np.abs(world.bracket_pose()[:3] - b0[:3]).max() < 1e-3  # < 1 mm in 1 s
+    o = world.observe()
+    np.testing.assert_allclose(o.ref[:, :3], o.tcp[:, :3], atol=1e-3)  # references ≈ sensed
+
+
 def test_set_references_moves_tcps(world: World) -> None:
     world.reset(seed=0)
     world.set_mode("policy")
