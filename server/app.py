@@ -17,11 +17,14 @@ from fastapi.responses import FileResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 
 from server.catalog import Catalog, NotFoundError, Reconciliation, RunRecord
+from server.docs import install_docs
 from server.frames import InvalidCommandError, NotDriverError
 from server.jobs import JobNotFoundError, JobRunner
 from server.proxy import viser_proxy_router
 from server.recording import DemoStateError, store_demo
+from server.replay_routes import replay_router
 from server.routes import api_router
+from server.runs import RunSettings
 from server.security import install_security
 from server.session import Session, SessionConfig, SessionStateError
 from server.settings import ServerSettings
@@ -156,6 +159,7 @@ def _session_config(settings: ServerSettings) -> SessionConfig:
         policy_hz=settings.policy_hz,
         record_hz=settings.record_hz,
         pick_up=settings.pick_up,
+        run=RunSettings(timeout_s=settings.run_timeout_s),
     )
 
 
@@ -277,10 +281,14 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
         summary="Teleoperate, record, train and run policies for a bimanual insertion.",
         version="0.1.0",
         lifespan=lifespan,
+        docs_url=None,  # CDN-based; server.docs serves /docs from local assets
+        redoc_url=None,
     )
+    install_docs(app)
     _error_handlers(app)
     install_security(app, settings)
     app.include_router(api_router())
+    app.include_router(replay_router())
     app.include_router(ws_router())
     app.include_router(
         viser_proxy_router(lambda: app.state.bm.ui_port() if hasattr(app.state, "bm") else None)

@@ -41,9 +41,14 @@ CREATE TABLE IF NOT EXISTS runs (
     model_id INTEGER NOT NULL,
     started REAL NOT NULL,
     stopped REAL,
-    outcome TEXT
+    outcome TEXT,
+    success INTEGER,
+    duration_s REAL,
+    final_phase REAL
 );
 """
+_RUN_OUTCOME_COLUMNS = (("success", "INTEGER"), ("duration_s", "REAL"), ("final_phase", "REAL"))
+"""Run columns added after the first release; older catalogues get them on open."""
 
 
 class NotFoundError(LookupError):
@@ -96,13 +101,23 @@ class ModelRecord:
 
 @dataclass(frozen=True, kw_only=True)
 class RunRecord:
-    """One policy run; ``stopped``/``outcome`` stay None while it runs."""
+    """One policy run; ``stopped``/``outcome`` and the outcome figures stay None while it runs."""
 
     id: int
     model_id: int
     started: float
     stopped: float | None
     outcome: str | None
+    success: bool | None = None
+    duration_s: float | None = None  # policy time in the sim [s]
+    final_phase: float | None = None  # last phase estimate (None for phase-less models)
+
+    @classmethod
+    def from_row(cls, row: sqlite3.Row) -> RunRecord:
+        d = dict(row)
+        if d.get("success") is not None:
+            d["success"] = bool(d["success"])
+        return cls(**d)
 
     def to_json(self) -> dict[str, object]:
         """API view."""
@@ -134,6 +149,14 @@ class Catalog:
         self._db.execute("PRAGMA journal_mode=WAL")
         self._db.execute("PRAGMA foreign_keys=ON")
         self._db.executescript(_SCHEMA)
+        self._migrate()
+
+    def _migrate(self) -> None:
+        """Add run-outcome columns missing from catalogues written by older versions."""
+        have = {r["name"] for r in self._db.execute("PRAGMA table_info(runs)").fetchall()}
+        for name, kind in _RUN_OUTCOME_COLUMNS:
+            if name not in have:
+                self._db.execute(f"ALTER TABLE runs ADD COLUMN {name} {kind}")
 
     def close(self) -> None:
         """Close the connection (idempotent)."""
@@ -279,12 +302,22 @@ class Catalog:
             )
         return self.get_run(int(cur.lastrowid or 0))
 
-    def finish_run(self, run_id: int, outcome: str) -> RunRecord:
-        """Close a run with its outcome (``stopped``, ``success``, ``reset: ...``)."""
+    def finish_run(
+        self,
+        run_id: int,
+        outcome: str,
+        *,
+        success: bool = False,
+        duration_s: float | None = None,
+        final_phase: float | None = None,
+    ) -> RunRecord:
+        """Close a run with its outcome (``success``, ``timeout``, ``stopped``, ``reset: ...``)
+        and its figures (``duration_s`` of policy time [s], last phase estimate)."""
         with self._tx() as db:
             db.execute(
-                "UPDATE runs SET stopped = ?, outcome = ? WHERE id = ? AND stopped IS NULL",
-                (time.time(), outcome, run_id),
+                "UPDATE runs SET stopped = ?, outcome = ?, success = ?, duration_s = ?,"
+                " final_phase = ? WHERE id = ? AND stopped IS NULL",
+                (time.time(), outcome, int(success), duration_s, final_phase, run_id),
             )
         return self.get_run(run_id)
 
@@ -294,13 +327,13 @@ class Catalog:
             row = self._db.execute("SELECT * FROM runs WHERE id = ?", (run_id,)).fetchone()
         if row is None:
             raise NotFoundError(f"no run with id {run_id}")
-        return RunRecord(**dict(row))
+        return RunRecord.from_row(row)
 
     def list_runs(self) -> list[RunRecord]:
         """All runs, oldest first."""
         with self._lock:
             rows = self._db.execute("SELECT * FROM runs ORDER BY id").fetchall()
-        return [RunRecord(**dict(r)) for r in rows]
+        return [RunRecord.from_row(r) for r in rows]
 
     # -------------------------------------------------------------- start-up
     def reconcile(self) -> Reconciliation:

@@ -101,7 +101,7 @@ def finite_vector(
         raise InvalidCommandError(f"{name} must have {length} numbers, got {len(value)}")
     try:
         arr = np.array([float(v) for v in value], dtype=float)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise InvalidCommandError(f"{name} must contain only numbers ({exc})") from None
     if not np.all(np.isfinite(arr)):
         raise InvalidCommandError(f"{name} must be finite, got {arr.tolist()}")

@@ -51,7 +51,15 @@ def viser_proxy_router(
         query = f"?{request.url.query}" if request.url.query else ""
         return RedirectResponse(f"{prefix}/{query}", status_code=307)
 
-    @router.get(prefix + "/{path:path}", summary="viser client (proxied)")
+    @router.get(
+        prefix + "/{path:path}",
+        summary="viser client (proxied)",
+        responses={
+            404: {"description": "no such file in the viser client"},
+            502: {"description": "the internal viser server is unreachable"},
+            503: {"description": "the 3D view is not running"},
+        },
+    )
     async def viser_http(path: str, request: Request) -> Response:
         """Relay a GET to the internal viser server (its built client and assets)."""
         port = get_port()
@@ -67,6 +75,8 @@ def viser_proxy_router(
                     body = b"".join([chunk async for chunk in upstream.aiter_raw()])
                 finally:
                     await upstream.aclose()
+        except httpx.InvalidURL:  # e.g. control characters: no such file upstream
+            return Response("no such file in the viser client", status_code=404)
         except httpx.HTTPError as exc:
             return Response(f"viser server unreachable: {exc}", status_code=502)
         out_headers = {k: v for k, v in upstream.headers.items() if k.lower() not in _HOP}

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 ModelKind = Literal["enbip", "promp", "promp_dtw", "bc"]
 ObserveGroup = Literal["joints", "ft", "bracket"]
 PushTarget = Literal["ur5_gripper", "ur10_gripper", "bracket"]
+CatalogId = Annotated[int, Field(ge=1, le=2**62, description="catalogue id")]
+"""Bounded so that no id overflows SQLite's 64-bit INTEGER."""
 
 
 class _Strict(BaseModel):
@@ -65,7 +67,7 @@ class RecordingState(BaseModel):
 
 class TrainRequest(_Strict):
     kind: ModelKind
-    demo_ids: list[int] = Field(min_length=1, max_length=500)
+    demo_ids: list[CatalogId] = Field(min_length=1, max_length=500)
     observe: list[ObserveGroup] = Field(min_length=1, max_length=3)
 
 
@@ -90,15 +92,52 @@ class Model(BaseModel):
 
 
 class RunRequest(_Strict):
-    model_id: int
+    model_id: CatalogId
 
 
 class Run(BaseModel):
     id: int
     model_id: int
-    started: float
-    stopped: float | None
-    outcome: str | None
+    started: float = Field(description="UNIX time [s]")
+    stopped: float | None = Field(description="UNIX time [s]; null while running")
+    outcome: str | None = Field(
+        description="success | released_not_seated | timeout | stopped | error: … | reset: …"
+    )
+    success: bool | None = Field(default=None, description="null while running")
+    duration_s: float | None = Field(default=None, description="policy time in the sim [s]")
+    final_phase: float | None = Field(default=None, description="last phase estimate")
+
+
+ReplaySpeed = Literal[0.25, 0.5, 1.0, 2.0, 4.0]
+
+
+class ReplayLoad(_Strict):
+    demo_id: CatalogId = Field(description="catalogue id of the demo to replay")
+
+
+class ReplayControl(_Strict):
+    action: Literal["play", "pause", "seek", "live"] = Field(
+        description="seek needs t; live leaves the replay"
+    )
+    t: float | None = Field(
+        default=None, ge=0.0, le=1e6, description="seek target from the demo start [s]"
+    )
+    speed: ReplaySpeed | None = Field(default=None, description="playback speed factor")
+
+    @model_validator(mode="after")
+    def _seek_needs_t(self) -> ReplayControl:
+        if self.action == "seek" and self.t is None:
+            raise ValueError("action 'seek' needs t [s]")
+        return self
+
+
+class ReplayStatus(BaseModel):
+    active: bool = Field(description="a demo is shown instead of the live scene")
+    demo_id: int | None
+    playing: bool
+    t: float = Field(description="replay time from the demo start [s]")
+    duration: float = Field(description="demo length [s]")
+    speed: float
 
 
 class PushRequest(_Strict):

@@ -5,9 +5,7 @@ and read published ``Frame``s.
 
 from __future__ import annotations
 
-import logging
 import threading
-import time
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import replace
@@ -20,7 +18,6 @@ from server.frames import (
     Frame,
     InvalidCommandError,
     NotDriverError,
-    build_frame,
     validate_mode,
     validate_pose,
     validate_push,
@@ -29,6 +26,7 @@ from server.frames import (
 from server.inputs import OperatorInputs
 from server.recording import demo_states, scene_attrs, store_demo
 from server.runs import PolicyLike, PolicyRun
+from server.session_loop import SimLoop
 from server.settings import SessionConfig
 from server.simloop import RealTimeClock
 from sim.recorder import Recorder
@@ -41,14 +39,13 @@ if TYPE_CHECKING:
     from sim.world import World
 
 __all__ = ["Frame", "InvalidCommandError", "NotDriverError", "Session", "SessionConfig"]
-log = logging.getLogger(__name__)
 
 
 class SessionStateError(RuntimeError):
     """An action does not fit the session's state (e.g. stop recording while not recording)."""
 
 
-class Session:
+class Session(SimLoop):
     """Owns the world and its lock; see docs/architecture.md, "Server ⇄ web contract"."""
 
     def __init__(
@@ -272,7 +269,12 @@ class Session:
             self._inputs.clear()
             self.world.set_mode("policy")
             self._run = PolicyRun(
-                run_id=run_id, model_id=model_id, policy=policy, observed=tuple(observed)
+                run_id=run_id,
+                model_id=model_id,
+                policy=policy,
+                observed=tuple(observed),
+                t_start=self.world.time,
+                settings=self.config.run,
             )
             self._last_error = None
 
@@ -298,137 +300,8 @@ class Session:
             if run is None:
                 return None
             self.world.set_mode("idle")
-        if self.catalog is None:
-            return None
-        return self.catalog.finish_run(run.run_id, outcome)
-
-    # --------------------------------------------------------------- sim loop
-    def _on_world_reset(self, reason: str) -> None:
-        self._world_reset_flag = reason
-
-    def _loop(self) -> None:
-        cfg = self.config
-        publish_every = 1.0 / cfg.publish_hz
-        next_publish = time.monotonic()
-        while not self._stop.is_set():
-            now = time.monotonic()
-            due = self._clock.due_ticks(now)
-            budget = max(1, int(cfg.control_hz * publish_every))
-            if due > 0:
-                try:
-                    self._advance(min(due, budget))
-                except Exception as exc:  # never let the sim thread die
-                    log.exception("sim step failed")
-                    self._last_error = f"sim error: {exc}"
-                    with self.lock:
-                        self.world.reset(None, pick_up=False)
-                    self._world_reset_flag = f"error: {type(exc).__name__}: {exc}"
-            if now >= next_publish:
-                with self.lock:
-                    frame = self._publish_locked()
-                self._fanout(frame)
-                next_publish = max(next_publish + publish_every, now)
-            self._after_reset()
-            wake = min(next_publish, self._clock.next_tick_wall())
-            delay = wake - time.monotonic()
-            if delay > 0:
-                self._stop.wait(delay)
-
-    def _advance(self, n: int) -> None:
-        cfg = self.config
-        pol_every = max(1, round(cfg.control_hz / cfg.policy_hz))
-        rec_every = max(1, round(cfg.control_hz / cfg.record_hz))
-        rec = self._recorder
-        with self.lock:
-            w = self.world
-            while self._pending:
-                try:
-                    self._pending.popleft()(w)
-                except Exception as exc:
-                    self._last_error = f"command failed: {exc}"
-            inputs = self._inputs
-            inputs.apply_twist(w, cfg)
-            done = 0
-            while done < n:
-                chunk = n - done
-                if self._run is not None:
-                    k = self._clock.ticks % pol_every
-                    if k == 0:
-                        self._policy_tick(w, 1.0 / cfg.policy_hz)
-                    chunk = min(chunk, pol_every - k)
-                cap = inputs.apply_drag(w, cfg)
-                if cap is not None:
-                    chunk = min(chunk, cap)
-                if rec.recording:
-                    chunk = min(chunk, rec_every - self._rec_ticks % rec_every)
-                w.step(chunk)
-                self._clock.advance(chunk)
-                done += chunk
-                if rec.recording:
-                    self._rec_ticks += chunk
-                    rec.tick()
-                if self._world_reset_flag is not None:
-                    break
-
-    def _policy_tick(self, w: World, dt: float) -> None:
-        run = self._run
-        assert run is not None
-        try:
-            run.tick(w, dt)
-        except Exception as exc:  # a failing policy ends its run, never the sim thread
-            log.warning("policy run %s failed: %s", run.run_id, exc)
-            self._last_error = f"policy failed: {exc}"
-            self._run = None
-            w.set_mode("idle")
-            if self.catalog is not None:
-                self.catalog.finish_run(run.run_id, f"error: {exc}")
-
-    def _after_reset(self) -> None:
-        """After a divergence reset inside ``World.step``: pick the bracket up again, keep why."""
-        if self._world_reset_flag is None:  # cheap unlocked check; decided under the lock
-            return
-        with self.lock:
-            reason, self._world_reset_flag = self._world_reset_flag, None
-            if reason is None:  # an explicit reset() got there first and cleared it
-                return
-            log.warning("world reset itself: %s", reason)
-            run, self._run = self._run, None
-            self._inputs.clear()
-            self._pending.clear()
-            if self.config.pick_up:
-                self.world.reset(None, pick_up=True)
-            self.world.set_mode("idle")
-            self._world_reset_flag = None
-            self._reset_reason = reason
-            self._clock.restart(self.world.time)
-        if run is not None and self.catalog is not None:
-            self.catalog.finish_run(run.run_id, f"reset: {reason}")
-
-    def _publish_locked(self) -> Frame:
-        self._seq += 1
-        self._latest = self._make_frame()
-        return self._latest
-
-    def _fanout(self, frame: Frame) -> None:
-        for cb in self._subs:
-            try:
-                cb(frame)
-            except Exception:
-                log.exception("frame subscriber failed")
-
-    def _make_frame(self) -> Frame:
-        run, rec = self._run, self._recorder
-        return build_frame(
-            self.world,
-            seq=self._seq,
-            driver=self.seat.holder,
-            recorder=rec,
-            phase=(None, None) if run is None else (run.phase_mean, run.phase_var),
-            run_id=None if run is None else run.run_id,
-            rtf=self._clock.rtf,
-            last_reset_reason=self._reset_reason,
-            last_error=self._last_error,
-        )
+            end = run.end(self.world, outcome)
+        return self._store_run_end(run.run_id, end)
 
 
 def _default_world(scene: SceneConfig, control_hz: float) -> World:

@@ -7,6 +7,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
+from server.runs import RunSettings
+
 if TYPE_CHECKING:
     from sim.scene import SceneConfig
 
@@ -51,6 +53,8 @@ class ServerSettings:
     """Internal viser port; 0 → an ephemeral port chosen by the OS."""
     client_queue: int = 8
     """Frames buffered per telemetry client before the oldest is dropped."""
+    run_timeout_s: float = 25.0
+    """A policy run that has not ended by itself after this much sim time stops [s]."""
     token: str | None = field(default=None, repr=False)
     """Access token checked on every request (``server.security``); required off loopback."""
 
@@ -73,6 +77,8 @@ class ServerSettings:
             raise SettingsError(
                 f"publish_hz ({self.publish_hz}) cannot exceed control_hz ({self.control_hz})"
             )
+        if not (math.isfinite(self.run_timeout_s) and self.run_timeout_s > 0):
+            raise SettingsError(f"run_timeout_s must be > 0 [s], got {self.run_timeout_s}")
         if self.client_queue < 1:
             raise SettingsError(f"client_queue must be >= 1, got {self.client_queue}")
         from server.security import check_bind  # lazy: server.security imports this module
@@ -127,3 +133,5 @@ class SessionConfig:
     """Longest accepted push [s]."""
     seed: int = 0
     """Seed of push directions."""
+    run: RunSettings = field(default_factory=RunSettings)
+    """When a policy run ends by itself (release phase, settle time, timeout)."""

@@ -121,6 +121,8 @@ def handle_control(session: Session, client_id: str, raw: str) -> str | None:
         msg = json.loads(raw)
     except json.JSONDecodeError as exc:
         return error_message(f"malformed JSON: {exc.msg} at char {exc.pos}")
+    except RecursionError:
+        return error_message("malformed JSON: nested too deeply")
     if not isinstance(msg, dict) or not isinstance(msg.get("type"), str):
         return error_message('expected a JSON object with a string "type"')
     kind: str = msg["type"]

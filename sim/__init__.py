@@ -12,7 +12,7 @@ from typing import Any
 
 _LAZY = {
     "World": "sim.world",
-    "Observation": "sim.world",
+    "Observation": "sim.observation",
     "InputMode": "sim.world",
     "WorldError": "sim.world",
     "SceneConfig": "sim.scene",

@@ -1,11 +1,20 @@
 """Cartesian admittance control (paper eq. 8–9), one controller state per arm, stacked.
 
-Virtual dynamics (eq. 8): M p̃'' + D p̃' + K p̃ = f_ext, p̃ = p − p_d, target velocity ṗ_d = 0.
-Solved for the acceleration (eq. 9): p'' = −M⁻¹(D p̃' + K p̃) + M⁻¹ f_ext, and integrated at
-the control rate with backward (implicit) Euler, which is unconditionally stable and keeps a
-critically damped setting (D = 2√(KM)) free of overshoot:
+Virtual dynamics (eq. 8): M p̃'' + D p̃' + K p̃ = f_ext, p̃ = p − p_d. The paper holds a static
+target (ṗ_d = 0). Extension: when the reference velocity ṗ_d is known (space-mouse mode: the
+commanded twist), it is set in ``ref_vel`` and eq. 8 is integrated in the error velocity
+p̃' = ṗ − ṗ_d, so the commanded pose tracks a moving reference without the spring lag while
+external wrenches still act through M, D, K. With ``ref_vel`` = 0 (policy/scripted references)
+this is exactly the paper's form. Solved for the acceleration (eq. 9):
+p̃'' = −M⁻¹(D p̃' + K p̃) + M⁻¹ f_ext, and integrated at the control rate with backward
+(implicit) Euler, which is unconditionally stable and keeps a critically damped setting
+(D = 2√(KM)) free of overshoot:
 
-    (M + dt D + dt² K) ṗₙ₊₁ = M ṗₙ + dt (f_ext − K p̃ₙ),   pₙ₊₁ = pₙ ⊕ dt ṗₙ₊₁.
+    (M + dt D + dt² K) p̃'ₙ₊₁ = M p̃'ₙ + dt (f_ext − K p̃ₙ),   ṗₙ₊₁ = ṗ_d + p̃'ₙ₊₁,
+    pₙ₊₁ = pₙ ⊕ dt ṗₙ₊₁,
+
+with p̃ₙ taken against the reference at the start of the tick (callers move p_d by ṗ_d dt
+before ``update``).
 
 The orientation part of p̃ is the world-frame rotation vector log(q q_d⁻¹); poses integrate on
 the quaternion manifold (q ← exp(dt ω) q). Wrenches are [force [N], torque [N m]] at the TCP.
@@ -65,12 +74,41 @@ class AdmittanceParams:
         k = np.array([k_lin] * 3 + [k_rot] * 3)
         return cls(M=np.diag(m), D=np.diag(2 * np.sqrt(k * m)), K=np.diag(k))
 
+    @classmethod
+    def critically_damped_axes(
+        cls, *, mass: Sequence[float], stiffness: Sequence[float]
+    ) -> AdmittanceParams:
+        """Diagonal parameters per axis (6,) [kg, kg m²], (6,) [N/m, N m/rad], D = 2√(K M)."""
+        m = np.asarray(mass, dtype=float)
+        k = np.asarray(stiffness, dtype=float)
+        return cls(M=np.diag(m), D=np.diag(2 * np.sqrt(k * m)), K=np.diag(k))
+
 
 DEFAULT_PARAMS: dict[str, AdmittanceParams] = {
     "ur5": AdmittanceParams.critically_damped(mass=3.0, inertia=0.06, k_lin=1200.0, k_rot=25.0),
     "ur10": AdmittanceParams.critically_damped(mass=5.0, inertia=0.1, k_lin=2000.0, k_rot=40.0),
 }
 """Per-arm defaults (paper: different hyper-parameters per robot); the UR10 is heavier/stiffer."""
+
+LATERAL_STIFFNESS_N_M = 80.0
+"""Single-arm UR5 horizontal (x, y) stiffness [N/m]: the paper's push, 1.75 N, moves it ≈2.2 cm
+(ProMP's collapse under push needs centimetres; K = 1200 N/m gave ≈1.5 mm)."""
+
+SINGLE_ARM_PARAMS: dict[str, AdmittanceParams] = {
+    "ur5": AdmittanceParams.critically_damped_axes(
+        mass=(0.75, 0.75, 3.0, 0.06, 0.06, 0.06),
+        stiffness=(LATERAL_STIFFNESS_N_M, LATERAL_STIFFNESS_N_M, 1200.0, 25.0, 25.0, 25.0),
+    ),
+}
+"""Single-arm scene: laterally compliant (as a peg-in-hole admittance is) so a push displaces
+the gripper by centimetres, vertical and rotational stiffness kept high to seat the grommets.
+Lateral virtual mass 0.75 kg, critically damped (D ≈ 15.5 N s/m, ω ≈ 10 rad/s): a light mass
+keeps the free-space ramp lag D/K ≈ 0.19 s short (1.5 kg: 0.32 s)."""
+
+
+def default_params(scene: str) -> dict[str, AdmittanceParams]:
+    """Per-arm defaults of a scene: ``SINGLE_ARM_PARAMS`` for "single", else ``DEFAULT_PARAMS``."""
+    return {**DEFAULT_PARAMS, **(SINGLE_ARM_PARAMS if scene == "single" else {})}
 
 
 def wrench_to_world(wrench_s: np.ndarray, R_ws: np.ndarray) -> np.ndarray:
@@ -123,6 +161,11 @@ class AdmittanceController:
         self.pose = np.zeros((n, 7))
         self.pose[:, 3] = 1.0
         self.ref = self.pose.copy()
+        self.ref_vel = np.zeros((n, 6))
+        """Target velocity ṗ_d per arm, world frame (n, 6) [m/s, rad/s]; set it with
+        ``set_target_velocity`` (0, the default, is the paper's static target)."""
+        self._ref_vel_prev = np.zeros((n, 6))
+        self._moving_ref = False  # skip the feed-forward arithmetic while ṗ_d stays 0
         # In-place work buffers and views, created once: per-tick code then needs few calls.
         self._stack = np.zeros((n, 18, 1))  # [ṗₙ; f_ext; p̃ₙ] per arm
         self._vel_col = np.zeros((n, 6, 1))
@@ -159,6 +202,17 @@ class AdmittanceController:
         self.pose[:] = pose
         self.ref[:] = pose
         self.vel[:] = 0.0
+        self.ref_vel[:] = 0.0
+        self._ref_vel_prev[:] = 0.0
+        self._moving_ref = False
+
+    def set_target_velocity(self, vel: np.ndarray | None) -> None:
+        """Target velocity ṗ_d (n, 6) world frame [m/s, rad/s] from the next tick; None → 0."""
+        if vel is None:
+            self.ref_vel[:] = 0.0
+        else:
+            self.ref_vel[:] = vel
+        self._moving_ref = bool(self.ref_vel.any() or self._ref_vel_prev.any())
 
     def error(self) -> np.ndarray:
         """Pose error p̃ = p − p_d (world-frame rotation vector for orientation), shape (n, 6)."""
@@ -171,12 +225,21 @@ class AdmittanceController:
         ``pose``, ``vel`` and ``ref`` are updated in place).
         """
         self._s_vel[:] = self._vel_col
+        moving = self._moving_ref
+        if moving:
+            self._s_vel[..., 0] -= self._ref_vel_prev  # error velocity p̃' = ṗ − ṗ_d
         self._s_f[:] = f_ext
         np.subtract(self._pose_p, self._ref_p, out=self._s_ep)
         for q, q_d, tmp, _, e_rot, _ in self._rows:
             mujoco.mju_subQuat(tmp, q, q_d)  # q_d exp(w_local) = q
             mujoco.mju_rotVecQuat(e_rot, tmp, q_d)  # world frame: log(q q_d⁻¹)
+        if moving:  # p̃ₙ against p_d at the start of the tick (p_d already moved by ṗ_d dt)
+            self._stack[:, 12:, 0] += self.dt * self.ref_vel
         np.matmul(self._G, self._stack, out=self._vel_col)  # backward Euler of eq. 9
+        if moving:
+            self.vel += self.ref_vel  # ṗ = ṗ_d + p̃'
+            self._ref_vel_prev[:] = self.ref_vel
+            self._moving_ref = bool(self.ref_vel.any())
         dt = self.dt
         np.multiply(self._vel_p, dt, out=self._dp)
         self._pose_p += self._dp
@@ -227,6 +290,20 @@ class BracketReference:
     def implied_by_ref(self) -> np.ndarray:
         """Bracket pose implied by the first arm's current reference, shape (7,)."""
         return pose_mul(self.ref[0], pose_inv(self.T_bt[0]))
+
+    def arm_twists(self, twist_b: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """World-frame twists (n, 6) [m/s, rad/s] of the arm references for a bracket twist.
+
+        ``twist_b`` (6,) is in the bracket frame as in ``integrate_twist`` (the bracket origin
+        moves at R v, rotates at ω_w = R ω); arm i's reference point at r_i moves at
+        R v + ω_w × (r_i − p_wb). Written into ``out`` and returned.
+        """
+        R = quat_to_mat(self.T_wb[3:])
+        v_w = R @ twist_b[:3]
+        w_w = R @ twist_b[3:]
+        out[:, :3] = v_w + np.cross(w_w, self.ref[:, :3] - self.T_wb[:3])
+        out[:, 3:] = w_w
+        return out
 
     def integrate_twist(self, twist_b: np.ndarray, dt: float) -> None:
         """T_wb ← T_wb · exp(dt [v, ω]) for a bracket-frame twist (6,) [m/s, rad/s]; writes."""

@@ -205,6 +205,10 @@ def add_fixture(spec: mujoco.MjSpec, layout: BracketLayout) -> None:
     geom.conaffinity = 0
 
 
+OBSTRUCTION_PARK_DEPTH_M = 50.0
+"""How far below its active pose the disabled obstruction is parked [m]."""
+
+
 def obstruction_active_pos(layout: BracketLayout) -> np.ndarray:
     """World position of the obstruction block when enabled: on the fixture between two pegs."""
     x0, y0 = layout.fixture_xy
@@ -213,8 +217,11 @@ def obstruction_active_pos(layout: BracketLayout) -> np.ndarray:
 
 
 def obstruction_hidden_pos(layout: BracketLayout) -> np.ndarray:
-    """World position of the obstruction block when disabled (below the floor, out of reach)."""
-    return obstruction_active_pos(layout) + np.array([0.0, 0.0, -1.0])
+    """World position of the obstruction block when disabled: 50 m below the fixture.
+
+    Far out of reach and out of sight of the 3D view (1 m below it showed under the table).
+    """
+    return obstruction_active_pos(layout) + np.array([0.0, 0.0, -OBSTRUCTION_PARK_DEPTH_M])
 
 
 SEAT_SLACK_M = 0.006

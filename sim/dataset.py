@@ -29,6 +29,20 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from sim.demo_actions import (
+    DEFAULT_ACTION_BOUNDS,
+    ActionBounds,
+    actions_to_deltas,
+    reference_actions,
+)
+from sim.demo_errors import DemoFileError, InvalidDemoError
+
+__all__ = [
+    "DEFAULT_ACTION_BOUNDS", "FIXED_DIMS", "OBS_KEYS", "PER_ARM_DIMS", "ActionBounds", "Demo",
+    "DemoFile", "DemoFileError", "InvalidDemoError", "actions_to_deltas", "load_demos",
+    "reference_actions", "save_demos", "state_qpos",
+]  # fmt: skip
+
 OBS_KEYS: tuple[str, ...] = (
     "joint_pos", "joint_vel", "ft", "tcp_pose", "bracket_pose",
     "ref_pose", "twist_cmd", "user_wrench", "phase", "time",
@@ -47,19 +61,6 @@ ENV_TYPE = 101
 """`env_args["type"]`: deliberately no robomimic ``EnvType`` (robomimic reads, cannot rebuild)."""
 _RESERVED_ATTRS = ("num_samples", "json_attrs")
 _DEMO_NAME = re.compile(r"demo_(\d+)")
-
-
-class DemoFileError(Exception):
-    """A demo file is missing, corrupt, truncated or does not follow the schema."""
-
-    def __init__(self, path: str | os.PathLike[str], problem: str) -> None:
-        super().__init__(f"{os.fspath(path)}: {problem}")
-        self.path = Path(path)
-        self.problem = problem
-
-
-class InvalidDemoError(ValueError):
-    """An in-memory `Demo` breaks the schema (shapes, dtypes, attrs)."""
 
 
 @dataclass
@@ -127,52 +128,6 @@ class DemoFile:
         if filter_key not in self.masks:
             raise KeyError(f"no filter key {filter_key!r} in {self.path}; have {list(self.masks)}")
         return tuple(self[name] for name in self.masks[filter_key])
-
-
-# --- actions -------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True, kw_only=True)
-class ActionBounds:
-    """Nominal per-sample bounds of reference deltas that map to ±1 (widened if exceeded)."""
-
-    linear_m: float = 0.01
-    """Position delta per sample that maps to 1 [m] (1 m/s at 100 Hz)."""
-    quat: float = 0.05
-    """Quaternion-component delta per sample that maps to 1 [-]."""
-
-
-DEFAULT_ACTION_BOUNDS = ActionBounds()
-
-
-def reference_actions(
-    ref: np.ndarray, *, bounds: ActionBounds = DEFAULT_ACTION_BOUNDS
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Normalised actions from reference poses.
-
-    Args:
-        ref: reference poses, shape (N, 7 n_arms).
-        bounds: nominal scale; a column whose deltas exceed it gets its scale widened so that
-            every action stays in [-1, 1] and the mapping back stays exact.
-
-    Returns:
-        actions shape (N, 7 n_arms) float32, scale shape (7 n_arms,), offset shape (7 n_arms,).
-    """
-    ref = np.asarray(ref, dtype=np.float64)
-    if ref.ndim != 2 or ref.shape[1] % 7 != 0 or ref.shape[0] < 1:
-        raise InvalidDemoError(f"ref must have shape (N>=1, 7*n_arms), got {ref.shape}")
-    delta = np.zeros_like(ref)
-    delta[:-1] = np.diff(ref, axis=0)
-    nominal = np.tile([bounds.linear_m] * 3 + [bounds.quat] * 4, ref.shape[1] // 7)
-    scale = np.maximum(nominal, np.abs(delta).max(axis=0) * (1.0 + 1e-6))
-    offset = np.zeros_like(scale)
-    actions = np.clip((delta - offset) / scale, -1.0, 1.0).astype(np.float32)
-    return actions, scale, offset
-
-
-def actions_to_deltas(actions: np.ndarray, scale: np.ndarray, offset: np.ndarray) -> np.ndarray:
-    """Reference deltas shape (N, A) from actions shape (N, A) and attrs scale/offset shape (A,)."""
-    return np.asarray(actions, np.float64) * np.asarray(scale) + np.asarray(offset)
 
 
 def state_qpos(demo: Demo) -> np.ndarray:

@@ -184,6 +184,13 @@ class DifferentialIK:
         self._target: np.ndarray | None = None
         self._target_rows: list[tuple[np.ndarray, np.ndarray]] = []
 
+    def reset(self) -> None:
+        """Forget all state of earlier calls (scratch kinematics, cached J⁺ and target views)."""
+        mujoco.mj_resetData(self.model, self.data)
+        self.J_pinv[:] = 0.0
+        self._target = None
+        self._target_rows = []
+
     @property
     def n_arms(self) -> int:
         """Number of arms handled."""

@@ -15,17 +15,16 @@ from __future__ import annotations
 import contextlib
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Literal, get_args
 
 import mujoco
 import numpy as np
 
 from sim.admittance import (
-    DEFAULT_PARAMS,
     AdmittanceController,
     AdmittanceParams,
     BracketReference,
+    default_params,
 )
 from sim.bracket import (
     ExternalForces,
@@ -38,6 +37,7 @@ from sim.bracket import (
 )
 from sim.grippers import Grippers, WristSensors
 from sim.ik import DifferentialIK
+from sim.observation import Observation
 from sim.planner import grasp_tcp_poses
 from sim.planner import pick_up as pick_up_bracket
 from sim.scene import SceneConfig, build_scene
@@ -51,38 +51,6 @@ MAX_QVEL = 100.0
 
 class WorldError(ValueError):
     """A command to the world was malformed (wrong shape, non-finite, unknown name)."""
-
-
-@dataclass(frozen=True)
-class Observation:
-    """One snapshot of the world (arrays stacked in ``World.arms`` order)."""
-
-    t: float
-    """Simulation time [s]."""
-    mode: str
-    """Input mode."""
-    grasped: bool
-    """Whether the grasp welds hold the bracket."""
-    q: np.ndarray
-    """Joint positions, shape (n_arms, 6) [rad]."""
-    dq: np.ndarray
-    """Joint velocities, shape (n_arms, 6) [rad/s]."""
-    wrench: np.ndarray
-    """Payload-compensated external wrench on the tool, sensor frame, shape (n_arms, 6) [N, N m]."""
-    tcp: np.ndarray
-    """Measured TCP poses, shape (n_arms, 7)."""
-    ref: np.ndarray
-    """Admittance reference poses p_d, shape (n_arms, 7)."""
-    bracket: np.ndarray
-    """Bracket pose, shape (7,)."""
-    twist_cmd: np.ndarray
-    """Space-mouse twist command, bracket frame, shape (6,) [m/s, rad/s]."""
-    user_wrench: np.ndarray
-    """Kinesthetic user wrench at the bracket, world frame, shape (6,) [N, N m]."""
-    phase_gt: float
-    """Ground-truth phase of a scripted demo in [0, 1], nan otherwise."""
-    wrench_w: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
-    """Same wrench as ``wrench`` rotated to the world frame, shape (n_arms, 6) [N, N m]."""
 
 
 def _finite(x: np.ndarray, shape: tuple[int, ...], what: str) -> np.ndarray:
@@ -128,7 +96,7 @@ class World:
             )
         self.n_substeps = max(1, round(1.0 / (control_hz * self.model.opt.timestep)))
         self.control_dt: float = self.n_substeps * self.model.opt.timestep
-        params = {**DEFAULT_PARAMS, **(admittance or {})}
+        params = {**default_params(config.scene), **(admittance or {})}
         self.admittance = AdmittanceController([params[a] for a in self.arms], self.control_dt)
         s = self.scene
         self.ik = DifferentialIK(self.model, s.tcp_site, s.qpos_adr, s.dof_adr)
@@ -161,6 +129,7 @@ class World:
         self._q_cmd = np.zeros((n, 6))
         self.bracket_ref = BracketReference(self.admittance.ref)
         self._twist_b = np.zeros(6)
+        self._ref_twists = np.zeros((n, 6))
         self.forces = ExternalForces(
             self.data, bodies=np.array([self._b_body, *s.gripper_body]), bracket_body=self._b_body
         )
@@ -174,6 +143,9 @@ class World:
             self.data.warning[int(w)]
             for w in (W.mjWARN_BADQACC, W.mjWARN_BADQVEL, W.mjWARN_BADQPOS)
         ]
+        self._servo_lead = -self.model.actuator_biasprm[self._act, 2] / np.maximum(
+            self.model.actuator_gainprm[self._act, 0], 1e-9
+        )  # kv/kp per arm joint [s]
         self._ctrl = self.data.ctrl  # cached buffer views: property access is not free
         self._qvel = self.data.qvel
         self._t_before = 0.0
@@ -203,7 +175,9 @@ class World:
         d.qpos[self._b_q : self._b_q + 7] = T_wb
         T_pre = grasp_tcp_poses(s.layout, T_wb)
         T_pre[:, 2] += 0.06
-        # Warm start from the nominal pre-grasp solution: fast, and the same for the same seed.
+        # Warm start from the nominal pre-grasp solution: fast, and the same for the same seed;
+        # the IK's scratch state is cleared so nothing of earlier resets or ticks carries over.
+        self.ik.reset()
         q, err = self.ik.solve(self._q_nominal, T_pre, iterations=200, tol=1e-7)
         if err > 1e-4:
             raise WorldError(f"expected the pre-grasp pose to be reachable, IK error {err:.3g}")
@@ -275,6 +249,7 @@ class World:
             self.bracket_ref.T_wb[:] = self.bracket_reference()
         if mode != self.mode:
             self._twist_b[:] = 0.0
+            self.admittance.set_target_velocity(None)
             self.forces.user_wrench_w = np.zeros(6)
             self.forces.active = True
         self.mode = mode
@@ -352,6 +327,12 @@ class World:
         mode = self.mode
         if mode == "space_mouse":
             self.bracket_ref.integrate_twist(self._twist_b, self.control_dt)
+            # ṗ_d = commanded twist (extension of eq. 8, sim/admittance.py): no spring lag.
+            twist = self._twist_b
+            if twist.any() or self.admittance.ref_vel.any():
+                self.admittance.set_target_velocity(
+                    self.bracket_ref.arm_twists(twist, self._ref_twists)
+                )
         elif mode == "kinesthetic":
             # References follow the arm's sensed pose, taken as the pose the position-controlled
             # arm is commanded to (within its servo error). The measured TCP would feed the
@@ -366,7 +347,13 @@ class World:
             self._q_cmd = self.ik.step_unchecked(self._q_cmd, T_cmd)
         else:  # resolved rate with the cached pseudo-inverse: the pose moved by dt ṗ
             self._q_cmd = self.ik.rate_step(self._q_cmd, self.admittance.vel, self.control_dt)
-        self._ctrl[self._act] = self._q_cmd.ravel()
+        if self.admittance._moving_ref:
+            # Servo velocity feed-forward of ṗ_d: a position servo kp (q_t − q) − kv q̇ tracks
+            # a joint ramp q̇_d with lag (kv/kp) q̇_d; the target q_t + (kv/kp) q̇_d removes it.
+            qd_ff = np.matmul(self.ik.J_pinv, self.admittance.ref_vel[..., None])
+            self._ctrl[self._act] = self._q_cmd.ravel() + self._servo_lead * qd_ff.ravel()
+        else:
+            self._ctrl[self._act] = self._q_cmd.ravel()
         self._t_before = self.data.time
         for _ in range(self.n_substeps):
             mujoco.mj_step(self.model, self.data)

@@ -136,8 +136,11 @@ class ReplayPanel:
         self._show()
 
     def seek(self, t_s: float) -> None:
+        """Show the sample at ``t_s`` [s] from the demo start (clipped to the demo)."""
         with self._lock:
             self._cursor = float(np.clip(t_s, 0.0, self.duration))
+        if self._active:  # keep the panel's slider in step (its echo is ignored)
+            self._slider.value = round(self._cursor, 2)
         self._show()
 
     def play(self) -> None:

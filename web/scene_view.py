@@ -133,9 +133,8 @@ class SceneView:
         force = np.where(np.isfinite(force), force, 0.0)
         vec = force * self._config.force_scale_m_per_n
         length = np.linalg.norm(vec, axis=1, keepdims=True)
-        vec = np.where(
-            length > self._config.max_arrow_m, vec * self._config.max_arrow_m / length, vec
-        )
+        # Shrink only arrows longer than the cap; the floor keeps 0 N from dividing by zero.
+        vec = vec * np.minimum(1.0, self._config.max_arrow_m / np.maximum(length, 1e-12))
         # A zero-length arrow still shows its head: keep a tiny stub so the colour is visible.
         vec = np.where(length < 1e-4, np.array([0.0, 0.0, 1e-4]), vec)
         points = np.stack([tcp[:, :3], tcp[:, :3] + vec], axis=1).astype(np.float32)

@@ -18,6 +18,7 @@ from fastapi import Path as PathParam
 from fastapi.responses import FileResponse
 from pydantic import BaseModel, ConfigDict, Field
 
+from server.schemas import ErrorBody
 from server.study import forms, tlx
 from server.study.analysis import summary
 from server.study.demo_stats import DemoStats, DemoStatsError, demo_stats, load_bracket_path
@@ -243,7 +244,18 @@ def _study_json(store: StudyStore, study_id: int) -> dict:
 
 
 # ---- API routes -------------------------------------------------------------------------------
-api = APIRouter(prefix="/api/studies", tags=["studies"])
+class StudyInvalidBody(BaseModel):
+    """422 body: a message from the study rules, or the request-validation error list."""
+
+    detail: str | list[dict[str, Any]]
+
+
+_ERRORS: dict[int | str, dict] = {
+    404: {"model": ErrorBody, "description": "unknown study, participant or demo"},
+    409: {"model": ErrorBody, "description": "the request does not fit the study's state"},
+    422: {"model": StudyInvalidBody, "description": "invalid request or breaks a study rule"},
+}
+api = APIRouter(prefix="/api/studies", tags=["studies"], responses=_ERRORS)
 
 
 @api.get("")
@@ -395,7 +407,7 @@ def get_figure(study_id: StudyId, figure: FigureName, store: Store) -> Response:
 
 
 # ---- pages ------------------------------------------------------------------------------------
-pages = APIRouter(prefix="/study", tags=["study pages"])
+pages = APIRouter(prefix="/study", tags=["study pages"], responses={404: {"model": ErrorBody}})
 
 
 @pages.get("/", response_class=FileResponse)

@@ -47,7 +47,7 @@ CREATE TABLE IF NOT EXISTS study_ratings (
 """
 
 _EMAIL = re.compile(r"[^\s@]+@[^\s@]+\.[^\s@]+")
-_CODE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,31}$")
+_CODE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,31}")
 
 
 class StudyError(Exception):
@@ -88,7 +88,7 @@ def check_text(field: str, value: str, *, max_len: int = 500) -> str:
 def check_code(code: str) -> str:
     """A participant code must be a short pseudonym (letters, digits, '-', '_')."""
     check_text("participant code", code)
-    if not _CODE.match(code):
+    if not _CODE.fullmatch(code):
         raise StudyInputError(
             "participant code must be 1–32 letters, digits, '-' or '_' (a pseudonym such as "
             f"'P01'), got {code!r}"

@@ -51,7 +51,7 @@ def test_loopback_needs_no_token(host: str) -> None:
 
 @pytest.mark.parametrize("token", ["short", "x" * 15, "has space in it!!", "semi;colon-0123456789"])
 def test_weak_or_unsafe_token_is_refused(token: str) -> None:
-    with pytest.raises(InvalidTokenError, match="16..256"):
+    with pytest.raises(InvalidTokenError, match=r"16\.\.256"):
         ServerSettings(host="0.0.0.0", token=token)
 
 
@@ -112,8 +112,11 @@ def guarded(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient]:
 @pytest.mark.parametrize("path", PROTECTED_HTTP)
 def test_every_http_path_needs_the_token(guarded: TestClient, path: str) -> None:
     guarded.cookies.clear()
-    for headers in ({}, {"Authorization": "Bearer wrong"}, {"Authorization": f"Bearer {TOKEN}x"},
-                    {"Authorization": f"Basic {TOKEN}"}, {"Cookie": f"{COOKIE_NAME}=nope"}):  # fmt: skip
+    bad: list[dict[str, str]] = [
+        {}, {"Authorization": "Bearer wrong"}, {"Authorization": f"Bearer {TOKEN}x"},
+        {"Authorization": f"Basic {TOKEN}"}, {"Cookie": f"{COOKIE_NAME}=nope"},
+    ]  # fmt: skip
+    for headers in bad:
         r = guarded.get(path, headers=headers, follow_redirects=False)
         assert r.status_code == 401, (path, headers, r.status_code)
         assert "token" in r.json()["detail"]

@@ -131,3 +131,29 @@ def test_arms_have_different_defaults() -> None:
     assert not np.allclose(DEFAULT_PARAMS["ur5"].K, DEFAULT_PARAMS["ur10"].K)
     for p in DEFAULT_PARAMS.values():
         np.testing.assert_allclose(p.D, 2 * np.sqrt(p.K * p.M))
+
+
+def test_target_velocity_removes_the_ramp_lag_and_zero_is_the_papers_form() -> None:
+    """ṗ_d known (space mouse): a reference ramp is tracked without lag; ṗ_d = 0 lags ≈ D/K v."""
+    params = DEFAULT_PARAMS["ur5"]
+    v = np.array([0.1, -0.05, 0.02, 0.0, 0.0, 0.3])  # [m/s, rad/s]
+    lags = {}
+    for feed_forward in (False, True):
+        c = _controller(params)
+        for _ in range(round(1.0 / DT)):
+            c.ref[0, :3] += v[:3] * DT
+            c.ref[0, 3:] = quat_mul(quat_exp(v[3:] * DT), c.ref[0, 3:])
+            c.set_target_velocity(v[None] if feed_forward else None)
+            c.update(np.zeros((1, 6)))
+        lags[feed_forward] = c.error()[0]
+    ramp_lag = -np.linalg.solve(params.K, params.D @ v)  # steady state of eq. 8 with ṗ_d = 0
+    np.testing.assert_allclose(lags[False], ramp_lag, rtol=0.05, atol=1e-5)
+    assert np.abs(lags[True]).max() < 0.02 * np.abs(ramp_lag).max()
+    # External forces still act through M, D, K with a moving target.
+    c = _controller(params)
+    f = np.array([5.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    for _ in range(round(2.0 / DT)):
+        c.ref[0, :3] += v[:3] * DT
+        c.set_target_velocity(np.r_[v[:3], 0.0, 0.0, 0.0][None])
+        c.update(f[None])
+    assert c.error()[0, 0] == pytest.approx(5.0 / params.K[0, 0], rel=0.05)

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import sim.cli as sim_cli
+import sim.generate as sim_generate
 from server.cli import main
 from sim.cli import GenerateConfig, generate_demos, record_scripted_demo
 from sim.dataset import Demo, load_demos
@@ -110,7 +110,7 @@ def test_failed_attempts_are_retried_and_counted(monkeypatch: pytest.MonkeyPatch
             return None  # diverged
         return make_demo(5, seed=index, success=index == 0 and attempt == 2)
 
-    monkeypatch.setattr(sim_cli, "record_scripted_demo", fake)
+    monkeypatch.setattr(sim_generate, "record_scripted_demo", fake)
     demos, attempts = generate_demos(GenerateConfig(n=2, max_attempts=3))
     assert calls == [(0, 0), (0, 1), (0, 2), (1, 0), (1, 1), (1, 2)]
     assert attempts == 6

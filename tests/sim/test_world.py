@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from sim.admittance import DEFAULT_PARAMS
+from sim.admittance import SINGLE_ARM_PARAMS
+from sim.bracket import FIXTURE_HEIGHT_M
 from sim.ik import quat_to_mat
 from sim.planner import APPROACH_LIFT_M
 from sim.scene import SceneConfig
@@ -76,7 +77,7 @@ def test_sensor_wrench_equals_push_rotated_into_sensor_frame(single: World) -> N
     R_ws = quat_to_mat(o.tcp[0, 3:])  # sensor and TCP share an orientation
     np.testing.assert_allclose(o.wrench[0, :3], R_ws.T @ f_w, atol=0.15)
     # ...and the arm complies by about K⁻¹ f (admittance steady state).
-    K = DEFAULT_PARAMS["ur5"].K[:3, :3]
+    K = single.admittance.params[0].K[:3, :3]
     np.testing.assert_allclose(o.tcp[0, :3] - T0[0, :3], np.linalg.solve(K, f_w), atol=1.5e-3)
 
 
@@ -217,3 +218,91 @@ def test_joint_targets_track_the_commanded_pose_while_moving(world: World) -> No
         e = pose_error(world.admittance.pose, fk.forward(world.joint_targets()))
         worst = max(worst, float(np.abs(e).max()))
     assert worst < 1e-4  # [m] / [rad]
+
+
+TWIST_LAG_BUDGET_S = 0.010
+"""Sim time allowed from a twist step to 0.1 mm of bracket motion. At 0.1 m/s the reference
+itself needs 1 ms for 0.1 mm, the tick order adds one 2 ms control period; 10 ms leaves the
+~16 ms server share inside the 30 ms end-to-end p95 target (it was 64 ms with ṗ_d = 0)."""
+
+
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_twist_step_moves_bracket_within_budget(world: World, axis: int) -> None:
+    world.reset(seed=0)
+    world.set_mode("space_mouse")
+    world.step(100)
+    b0 = world.bracket_pose()
+    twist = np.zeros(6)
+    twist[axis] = -0.1  # [m/s], bracket frame
+    direction = quat_to_mat(b0[3:]) @ twist[:3] / 0.1
+    world.command_twist(twist)
+    ticks = round(TWIST_LAG_BUDGET_S / world.control_dt)
+    world.step(ticks)
+    d = world.bracket_pose()[:3] - b0[:3]
+    assert d @ direction >= 1e-4  # [m] along the command
+    assert np.linalg.norm(d - (d @ direction) * direction) < 0.5 * (d @ direction)
+    world.command_twist(np.zeros(6))
+    world.step(250)  # and it stops: no runaway after the feed-forward ends
+    moved = world.bracket_pose()[:3] - b0[:3]
+    world.step(100)
+    assert np.linalg.norm(world.bracket_pose()[:3] - b0[:3] - moved) < 2e-4
+
+
+def test_reset_is_history_free_in_full_state() -> None:
+    """reset(3) → (use) → reset(7) → (use) → reset(3) equals a fresh world's reset(3)."""
+    import mujoco
+
+    def state(w: World) -> np.ndarray:
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        s = np.empty(mujoco.mj_stateSize(w.model, spec))
+        mujoco.mj_getState(w.model, w.data, s, spec)
+        return s
+
+    used = World(SceneConfig(scene="single"))
+    used.reset(3)
+    used.set_mode("space_mouse")
+    used.command_twist(np.array([0.05, -0.02, 0.01, 0.1, 0.0, 0.3]))
+    used.step(200)
+    used.add_push("ur5_gripper", np.array([2.0, 1.0, 0.0]), used.time, used.time + 0.2)
+    used.set_mode("kinesthetic")
+    used.step(150)
+    used.reset(7)
+    used.set_mode("policy")
+    used.step(100)
+    used.reset(3)
+    fresh = World(SceneConfig(scene="single"))
+    fresh.reset(3)
+    np.testing.assert_array_equal(state(used), state(fresh))
+    for w in (used, fresh):
+        w.set_mode("policy")
+        w.step(200)
+    np.testing.assert_array_equal(state(used), state(fresh))
+    np.testing.assert_array_equal(used.joint_targets(), fresh.joint_targets())
+
+
+def test_single_arm_is_laterally_compliant_and_vertically_stiff(single: World) -> None:
+    """The paper's push (1.75 N) on the gripper moves it centimetres sideways, not down."""
+    K = SINGLE_ARM_PARAMS["ur5"].K.diagonal()
+    assert K[0] == K[1] < 0.1 * K[2]
+    assert np.allclose(single.admittance.params[0].K, SINGLE_ARM_PARAMS["ur5"].K)
+    single.reset(seed=0)
+    single.set_mode("policy")
+    b0 = single.bracket_pose()
+    f = np.array([0.0, 1.75, -1.75])  # [N]
+    single.add_push("ur5_gripper", f, single.time, single.time + 3.0)
+    single.step(1000)
+    d = single.bracket_pose()[:3] - b0[:3]
+    assert d[1] > 0.015  # centimetres: ≈ K_xy⁻¹ f = 1.75 N / 80 N/m ≈ 2.2 cm
+    assert d[1] == pytest.approx(f[1] / K[1], rel=0.25)
+    assert abs(d[2]) < 0.003  # vertical stiffness ≈ 1200 N/m
+    single.step(1500)
+    assert np.linalg.norm(single.bracket_pose()[:3] - b0[:3]) < 2e-3
+
+
+def test_disabled_obstruction_is_parked_out_of_sight(world: World) -> None:
+    mocap = world.scene.obstruction_mocap
+    world.set_obstruction(True)
+    assert world.data.mocap_pos[mocap][2] > FIXTURE_HEIGHT_M - 1e-9
+    world.set_obstruction(False)
+    world.reset(seed=0, pick_up=False)
+    assert world.data.mocap_pos[mocap][2] < -10.0  # [m], far below the floor

@@ -256,6 +256,37 @@ def test_recording_saves_demo_with_expected_samples(page, live, tmp_path) -> Non
     assert demo_obj.obs["time"].shape[0] == demo["n_samples"]
 
 
+def test_replay_bar_loads_demo_and_scrubs(page, live) -> None:
+    base, app = live
+    demo = _get(base, "/api/demos")[0]
+    page.click("#demosRefresh")
+    options = "[...document.querySelectorAll('#replayDemo option')]"
+    page.wait_for_function(f"{options}.some(o => o.value === '{demo['id']}')")
+    assert page.locator("#replayScrub").is_disabled()
+    page.select_option("#replayDemo", str(demo["id"]))
+    page.click("#replayLoad")
+    page.wait_for_function("window.bimanual.replay.status?.active === true", timeout=10000)
+    assert page.locator("#replayScrub").is_enabled() and page.locator("#replayLive").is_enabled()
+    status = _get(base, "/api/replay")
+    assert status["demo_id"] == demo["id"] and status["t"] == 0.0
+    # Scrub like a user: drag the slider's value to 60 % of the demo.
+    target = round(0.6 * status["duration"], 2)
+    page.locator("#replayScrub").fill(str(target))
+    _wait(lambda: abs(_get(base, "/api/replay")["t"] - target) < 0.011, 5, "the seek to arrive")
+    assert f"{target:.2f} /" in page.locator("#replayTime").inner_text()
+    assert app.state.bm.ui.replay.cursor == pytest.approx(target, abs=0.011)
+    _shot(page, "03b_replay")
+    page.select_option("#replaySpeed", "4")
+    page.click("#replayPlay")
+    _wait(lambda: _get(base, "/api/replay")["speed"] == 4.0, 5, "speed 4")
+    _wait(lambda: not _get(base, "/api/replay")["playing"], 10, "playback to reach the end")
+    assert _get(base, "/api/replay")["t"] == pytest.approx(status["duration"], abs=1e-3)
+    page.click("#replayLive")
+    page.wait_for_function("window.bimanual.replay.status?.active === false", timeout=10000)
+    assert page.locator("#replayTime").inner_text() == "live"
+    assert not page.evaluate("document.body.classList.contains('replaying')")
+
+
 def _post(base: str, path: str, body: object) -> object:
     req = urllib.request.Request(
         base + path,
@@ -300,6 +331,13 @@ def test_train_and_run_policy_updates_phase_plot(page, live) -> None:
     _shot(page, "05_monitor")
     page.click("#monStop")
     page.wait_for_function("window.bimanual.state.frame.mode !== 'policy'", timeout=10000)
+    # The stored outcome shows in the Learn tab (status line and runs table).
+    page.click(".tabs button[data-tab=learn]")
+    page.wait_for_function(
+        "document.getElementById('runStatus').textContent.includes('stopped in')", timeout=10000
+    )
+    row = page.locator("#runTable tbody tr[data-id]").first
+    assert "stopped" in row.inner_text() and " s" in row.inner_text()
 
 
 def test_scene_form_rebuilds_world_and_page_follows(page, live) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 import urllib.request
+import warnings
 from collections.abc import Iterator
 from unittest import mock
 
@@ -83,6 +84,21 @@ def test_wrench_arrow_points_along_force(ui: UiHandle, session: FakeSession) -> 
     pts = np.asarray(ui.view._arrows.points)
     np.testing.assert_allclose(pts[0, 0], [0.6, 0.0, 0.2], atol=1e-6)
     np.testing.assert_allclose(pts[0, 1] - pts[0, 0], [0.0, 0.0, 0.1], atol=1e-6)  # 10 N
+
+
+@pytest.mark.parametrize("bad", [0.0, np.nan, np.inf], ids=["zero", "nan", "inf"])
+def test_degenerate_wrench_draws_a_stub_without_warnings(ui: UiHandle, bad: float) -> None:
+    tcp = np.array([[0.6, 0.0, 0.2, 1.0, 0.0, 0.0, 0.0], [0.1, 0.2, 0.3, 1.0, 0.0, 0.0, 0.0]])
+    wrench = np.zeros((2, 6))
+    wrench[0, :3] = bad
+    wrench[1, :3] = [1e4, 0.0, 0.0]  # far past the cap: clipped to max_arrow_m
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ui.view.show_wrenches(tcp, wrench)
+    pts = np.asarray(ui.view._arrows.points, dtype=float)
+    assert np.all(np.isfinite(pts))
+    np.testing.assert_allclose(pts[0, 1] - pts[0, 0], [0.0, 0.0, 1e-4], atol=1e-7)
+    np.testing.assert_allclose(pts[1, 1] - pts[1, 0], [0.4, 0.0, 0.0], atol=1e-6)
 
 
 def test_drag_needs_driver_and_kinesthetic_mode(session: FakeSession) -> None:

@@ -3,6 +3,7 @@
 import { api, LiveSocket, toast } from "./api.js";
 import { LearnPanel, RecordPanel } from "./panels.js";
 import { PhaseDistPlot, PhasePlot, WrenchPlot } from "./plots.js";
+import { ReplayBar } from "./replay.js";
 import { SpaceMouse } from "./spacemouse.js";
 
 const $ = (id) => document.getElementById(id);
@@ -155,8 +156,9 @@ $("obstruction").addEventListener("change", async (ev) => {
 });
 
 // ---- telemetry
-const record = new RecordPanel({ onDemos: (demos) => learn.setDemos(demos) });
+const record = new RecordPanel({ onDemos: (demos) => { learn.setDemos(demos); replay.setDemos(demos); } });
 const learn = new LearnPanel();
+const replay = new ReplayBar();
 
 function onFrame(f) {
   if (f.type !== undefined && f.type !== "frame") return;
@@ -216,4 +218,5 @@ renderDriver();
 loadScene();
 record.refresh();
 learn.refresh();
-window.bimanual = { state, plots, control, telemetry, showTab, spacemouse };
+learn.refreshRuns();
+window.bimanual = { state, plots, control, telemetry, showTab, spacemouse, replay, learn };

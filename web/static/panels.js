@@ -103,7 +103,11 @@ export class RecordPanel {
       dl.textContent = "⤓";
       dl.title = "Download HDF5";
       dl.setAttribute("download", `demo_${d.id}.hdf5`);
-      actions.append(dl, " ", button("✕", "Delete demo", async () => {
+      const replay = button("⟲", "Replay in the 3D view", () => {
+        document.dispatchEvent(new CustomEvent("bimanual:replay", { detail: d.id }));
+      });
+      replay.dataset.replay = String(d.id);
+      actions.append(replay, " ", dl, " ", button("✕", "Delete demo", async () => {
         if (!window.confirm(`Delete demo #${d.id}?`)) return;
         await api("DELETE", `/api/demos/${d.id}`).catch(() => null);
         this.refresh();
@@ -114,12 +118,24 @@ export class RecordPanel {
   }
 }
 
+/** A run's outcome in words, e.g. "success in 8.4 s, final phase 0.99". */
+export function runOutcome(r) {
+  if (!r.outcome) return "running";
+  const parts = [r.outcome];
+  if (r.duration_s !== null && r.duration_s !== undefined) parts.push(`in ${fmt(r.duration_s, 1)} s`);
+  if (r.final_phase !== null && r.final_phase !== undefined) parts.push(`final phase ${fmt(r.final_phase, 2)}`);
+  return parts.join(", ").replace(", in", " in");
+}
+
 export class LearnPanel {
   constructor() {
     this.models = [];
+    this.runs = [];
     this.job = null;
+    this.activeRun = null;
     $("train").addEventListener("click", () => this.train());
     $("modelsRefresh").addEventListener("click", () => this.refresh());
+    $("runsRefresh").addEventListener("click", () => this.refreshRuns());
     for (const b of document.querySelectorAll("[data-run-stop]")) {
       b.addEventListener("click", () => api("POST", "/api/runs/stop").catch(() => null));
     }
@@ -218,11 +234,49 @@ export class LearnPanel {
     }
   }
 
+  async refreshRuns() {
+    const data = await api("GET", "/api/runs", undefined, { quiet: true }).catch(() => null);
+    if (data === null) return [];
+    this.runs = asList(data, "runs");
+    const body = $("runTable").querySelector("tbody");
+    body.replaceChildren();
+    const recent = this.runs.slice(-10).reverse();
+    if (!recent.length) {
+      const tr = document.createElement("tr");
+      cell(tr, "no runs yet").colSpan = 5;
+      body.appendChild(tr);
+    }
+    for (const r of recent) {
+      const tr = document.createElement("tr");
+      tr.dataset.id = r.id;
+      cell(tr, String(r.id));
+      cell(tr, `#${r.model_id}`);
+      const out = cell(tr, r.outcome ?? "running");
+      if (r.outcome) out.className = r.success ? "ok" : "bad";
+      cell(tr, r.duration_s === null || r.duration_s === undefined ? "–" : `${fmt(r.duration_s, 1)} s`);
+      cell(tr, fmt(r.final_phase, 2));
+      body.appendChild(tr);
+    }
+    return this.runs;
+  }
+
+  /** A run ended (by itself or stopped): show and announce its stored outcome. */
+  async runEnded(runId) {
+    const runs = await this.refreshRuns();
+    const r = runs.find((x) => x.id === runId);
+    if (!r) return;
+    this.lastOutcome = `run #${r.id}: ${runOutcome(r)}`;
+    toast(this.lastOutcome, r.success ? "ok" : "info", 6000);
+  }
+
   update(frame) {
     const s = $("runStatus");
+    const running = frame.mode === "policy" && frame.run_id;
+    if (running) this.activeRun = frame.run_id;
+    else if (this.activeRun !== null) { const id = this.activeRun; this.activeRun = null; this.runEnded(id); }
     s.textContent = frame.mode === "policy"
       ? `running${frame.run_id ? ` (run #${frame.run_id})` : ""}, phase ${fmt(frame.phase_mean, 2)}`
-      : "no policy running";
+      : this.lastOutcome ?? "no policy running";
     for (const b of document.querySelectorAll("[data-run-stop]")) b.disabled = frame.mode !== "policy";
   }
 }

@@ -1,0 +1,302 @@
+"""Load benchmark: N concurrent telemetry viewers on loopback against a running server.
+
+Starts the app in a subprocess (single-arm scene, no 3D view, temporary data folder) with the
+world's control step timed, connects N ``/ws/telemetry`` viewers for a bounded time and samples,
+once per second: telemetry rate per viewer, the sim's real-time factor, control tick time
+percentiles, control ticks stepped vs. due (dropped ticks) and the server's RSS.
+
+    python -m bench.load --viewers 1 10 25 --seconds 20
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import math
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import httpx
+import numpy as np
+import websockets.asyncio.client as wsc
+
+CONTROL_HZ = 500.0
+"""Control tick rate of the benchmarked server [Hz] (the app default)."""
+
+
+class LoadBenchError(RuntimeError):
+    """The benchmarked server did not start or died during the run."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class LoadConfig:
+    viewers: int = 10
+    """Concurrent ``/ws/telemetry`` connections."""
+    seconds: float = 30.0
+    """Measured duration [s] (after all viewers connected)."""
+    sample_s: float = 1.0
+    """Sampling period of rtf, tick times and RSS [s]."""
+    startup_timeout_s: float = 90.0
+    """Longest wait for the server to answer /api/health [s]."""
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One sampling window."""
+
+    t: float  # seconds since the measurement started
+    rtf: float
+    tick_p99_ms: float
+    tick_max_ms: float
+    ticks_stepped: int  # control ticks stepped in the window
+    ticks_due: float  # wall time of the window x control rate
+    rss_mib: float
+
+
+@dataclass
+class LoadResult:
+    config: LoadConfig
+    rates_hz: list[float]  # frames per second per viewer
+    seq_gaps: list[int]  # frames each viewer missed (publish counter gaps)
+    samples: list[Sample] = field(default_factory=list)
+    tick_p99_ms: float = math.nan  # over the whole run
+    ticks_stepped: int = 0
+    ticks_due: float = 0.0
+
+    @property
+    def dropped_ticks(self) -> float:
+        """Control ticks that were due but not stepped (the sim fell behind wall time)."""
+        return max(0.0, self.ticks_due - self.ticks_stepped)
+
+    @property
+    def rss_mib(self) -> list[float]:
+        return [s.rss_mib for s in self.samples]
+
+    def row(self) -> str:
+        rtf = [s.rtf for s in self.samples]
+        rss = self.rss_mib
+        return (
+            f"{self.config.viewers:>7d} {min(self.rates_hz):>8.1f} {np.mean(self.rates_hz):>8.1f}"
+            f" {sum(self.seq_gaps):>7d} {min(rtf):>7.3f} {np.mean(rtf):>7.3f}"
+            f" {self.tick_p99_ms:>8.3f} {max(s.tick_max_ms for s in self.samples):>8.2f}"
+            f" {self.dropped_ticks:>8.0f} {rss[0]:>8.1f} {max(rss):>8.1f} {rss[-1]:>8.1f}"
+        )
+
+
+HEADER = (
+    "viewers  min_Hz  mean_Hz  missed rtf_min rtf_mean tick_p99 tick_max  dropped"
+    "  rss0_MiB rssmax    rss_end\n"
+    "                          frames                    [ms]     [ms]    ticks"
+)
+
+
+# ------------------------------------------------------------------ instrumented server
+def _serve_instrumented(port: int, data: Path) -> None:
+    """Run the app with ``World.step`` timed; ``GET /bench/ticks`` drains the timings."""
+    import uvicorn
+
+    import sim.world
+    from server.app import create_app
+    from server.settings import ServerSettings
+
+    lock = threading.Lock()
+    per_tick: deque[float] = deque(maxlen=100_000)  # seconds per tick of each step() call
+    counts = {"ticks": 0}
+    original = sim.world.World.step
+
+    def timed_step(self: sim.world.World, n: int = 1) -> None:
+        t0 = time.perf_counter()
+        original(self, n)
+        dt = time.perf_counter() - t0
+        with lock:
+            per_tick.append(dt / max(1, int(n)))
+            counts["ticks"] += int(n)
+
+    sim.world.World.step = timed_step  # type: ignore[method-assign]
+    settings = ServerSettings(
+        port=port, data_dir=data, scene="single", ui=False, control_hz=CONTROL_HZ
+    )
+    app = create_app(settings)
+
+    @app.get("/bench/ticks", include_in_schema=False)
+    def ticks() -> dict:
+        with lock:
+            values = np.array(per_tick) * 1e3
+            per_tick.clear()
+            total = counts["ticks"]
+        return {
+            "ticks": total,
+            "wall": time.monotonic(),
+            "values_ms": values.round(4).tolist(),
+        }
+
+    uvicorn.run(app, host="127.0.0.1", port=port, log_level="warning")
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def rss_mib(pid: int) -> float:
+    """Resident set size of ``pid`` [MiB] from /proc."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024.0
+    raise LoadBenchError(f"no VmRSS for pid {pid}")
+
+
+class BenchServer:
+    """The instrumented server subprocess (killed on exit)."""
+
+    def __init__(self, data: Path, startup_timeout_s: float) -> None:
+        self.port = _free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.log = data.parent / "bench-server.log"
+        cmd = [sys.executable, "-m", "bench.load", "--serve", str(self.port), "--data", str(data)]
+        env = {k: v for k, v in os.environ.items() if k != "BIMANUAL_TOKEN"}
+        with self.log.open("wb") as log:
+            self.proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
+        deadline = time.monotonic() + startup_timeout_s
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                raise LoadBenchError(f"server exited: {self.log.read_text()[-2000:]}")
+            try:
+                if httpx.get(f"{self.url}/api/health", timeout=1).status_code == 200:
+                    return
+            except httpx.HTTPError:
+                time.sleep(0.1)
+        self.close()
+        raise LoadBenchError(f"server not up in {startup_timeout_s} s")
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout=5)
+
+
+# -------------------------------------------------------------------------- load client
+@dataclass
+class _ViewerStats:
+    frames: int = 0
+    gaps: int = 0
+    last_seq: int | None = None
+    first_wall: float = 0.0
+    last_wall: float = 0.0
+
+
+async def _viewer(url: str, stop: asyncio.Event, stats: _ViewerStats, ready: asyncio.Event) -> None:
+    async with wsc.connect(f"{url.replace('http', 'ws')}/ws/telemetry", max_size=2**20) as ws:
+        await ws.recv()
+        ready.set()
+        while not stop.is_set():
+            try:
+                raw = await asyncio.wait_for(ws.recv(), timeout=1.0)
+            except TimeoutError:
+                continue
+            seq = int(json.loads(raw)["seq"])
+            now = time.monotonic()
+            if stats.last_seq is None:
+                stats.first_wall = now
+            elif seq > stats.last_seq + 1:
+                stats.gaps += seq - stats.last_seq - 1
+            stats.last_seq, stats.last_wall = seq, now
+            stats.frames += 1
+
+
+async def _run(url: str, pid: int, cfg: LoadConfig) -> LoadResult:
+    stop = asyncio.Event()
+    stats = [_ViewerStats() for _ in range(cfg.viewers)]
+    readies = [asyncio.Event() for _ in range(cfg.viewers)]
+    tasks = [
+        asyncio.create_task(_viewer(url, stop, s, r)) for s, r in zip(stats, readies, strict=True)
+    ]
+    await asyncio.wait_for(asyncio.gather(*(r.wait() for r in readies)), timeout=30)
+    async with httpx.AsyncClient(base_url=url, timeout=10) as http:
+        first = (await http.get("/bench/ticks")).json()
+        for s in stats:  # count from here on
+            s.frames, s.gaps, s.last_seq = 0, 0, None
+        t_start, prev = time.monotonic(), first
+        samples: list[Sample] = []
+        all_ticks: list[float] = []
+        while (elapsed := time.monotonic() - t_start) < cfg.seconds:
+            await asyncio.sleep(min(cfg.sample_s, cfg.seconds - elapsed))
+            cur = (await http.get("/bench/ticks")).json()
+            health = (await http.get("/api/health")).json()
+            values = np.asarray(cur["values_ms"], dtype=float)
+            all_ticks.extend(cur["values_ms"])
+            samples.append(
+                Sample(
+                    t=time.monotonic() - t_start,
+                    rtf=float(health["rtf"]),
+                    tick_p99_ms=float(np.percentile(values, 99)) if values.size else math.nan,
+                    tick_max_ms=float(values.max()) if values.size else math.nan,
+                    ticks_stepped=int(cur["ticks"] - prev["ticks"]),
+                    ticks_due=(cur["wall"] - prev["wall"]) * CONTROL_HZ,
+                    rss_mib=rss_mib(pid),
+                )
+            )
+            prev = cur
+    stop.set()
+    await asyncio.gather(*tasks, return_exceptions=True)
+    rates = [(s.frames - 1) / (s.last_wall - s.first_wall) if s.frames > 1 else 0.0 for s in stats]
+    return LoadResult(
+        config=cfg,
+        rates_hz=rates,
+        seq_gaps=[s.gaps for s in stats],
+        samples=samples,
+        tick_p99_ms=float(np.percentile(all_ticks, 99)) if all_ticks else math.nan,
+        ticks_stepped=sum(s.ticks_stepped for s in samples),
+        ticks_due=sum(s.ticks_due for s in samples),
+    )
+
+
+def run_load(cfg: LoadConfig) -> LoadResult:
+    """Start a server, load it with ``cfg.viewers`` viewers for ``cfg.seconds``, stop it."""
+    with tempfile.TemporaryDirectory(prefix="bimanual-load-") as tmp:
+        server = BenchServer(Path(tmp) / "data", cfg.startup_timeout_s)
+        try:
+            return asyncio.run(_run(server.url, server.proc.pid, cfg))
+        finally:
+            server.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m bench.load", description=__doc__.split("\n")[0])
+    p.add_argument("--viewers", type=int, nargs="+", default=[1, 10, 25])
+    p.add_argument("--seconds", type=float, default=20.0)
+    p.add_argument("--serve", type=int, metavar="PORT", help=argparse.SUPPRESS)
+    p.add_argument("--data", type=Path, help=argparse.SUPPRESS)
+    args = p.parse_args(argv)
+    if args.serve is not None:
+        _serve_instrumented(args.serve, args.data)
+        return 0
+    if not (0 < args.seconds <= 600) or any(not 0 < n <= 200 for n in args.viewers):
+        p.error("--seconds must be in (0, 600] and each --viewers in 1..200")
+    results = [run_load(LoadConfig(viewers=n, seconds=args.seconds)) for n in args.viewers]
+    print(f"{args.seconds:g} s per run, control {CONTROL_HZ:g} Hz, publish 60 Hz, loopback")
+    print(HEADER)
+    for r in results:
+        print(r.row())
+    print("\nRSS over time [MiB] (one sample per second):")
+    for r in results:
+        print(f"{r.config.viewers:>4d} viewers: " + " ".join(f"{x:.0f}" for x in r.rss_mib))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,75 @@
+"""REST control of the 3D view's demo replay (``web.replay.ReplayPanel`` via ``UiHandle.replay``).
+
+``POST /api/replay`` loads a catalogued demo (shown paused at its first sample),
+``POST /api/replay/control`` plays, pauses, seeks, sets the speed or goes back to live, and
+``GET /api/replay`` reports the replay state. All answer 409 while the 3D view is not running.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+from fastapi import APIRouter, Request
+
+from server import schemas as s
+from server.session import SessionStateError
+
+if TYPE_CHECKING:
+    from server.app import AppState
+
+_ERRORS: dict[int | str, dict] = {404: {"model": s.ErrorBody}, 409: {"model": s.ErrorBody}}
+
+
+class ReplayUnavailableError(SessionStateError):
+    """The replay cannot do what was asked (no 3D view, or the demo cannot be replayed)."""
+
+
+def _replay(request: Request) -> Any:
+    st: AppState = request.app.state.bm
+    ui = st.ui
+    if ui is None:
+        why = f" ({st.ui_error})" if st.ui_error else ""
+        raise ReplayUnavailableError(f"the 3D view is not running{why}; replay needs it")
+    return ui.replay
+
+
+def replay_router() -> APIRouter:
+    """``/api/replay`` endpoints."""
+    r = APIRouter(prefix="/api/replay", tags=["replay"], responses=_ERRORS)
+
+    @r.get("", response_model=s.ReplayStatus)
+    def status(request: Request) -> dict:
+        return _replay(request).status()
+
+    @r.post("", response_model=s.ReplayStatus)
+    def load(body: s.ReplayLoad, request: Request) -> dict:
+        from web.replay import ReplayError
+
+        replay = _replay(request)
+        request.app.state.bm.catalog.get_demo(body.demo_id)  # 404 for an unknown id
+        try:
+            replay.load(body.demo_id)
+        except ReplayError as exc:
+            raise ReplayUnavailableError(str(exc)) from None
+        return replay.status()
+
+    @r.post("/control", response_model=s.ReplayStatus)
+    def control(body: s.ReplayControl, request: Request) -> dict:
+        replay = _replay(request)
+        if body.speed is not None:
+            replay.set_speed(body.speed)
+        if body.action == "live":
+            replay.live()
+            return replay.status()
+        if not replay.active:
+            raise ReplayUnavailableError("no demo loaded: POST /api/replay {demo_id} first")
+        if body.action == "play":
+            replay.play()
+        elif body.action == "pause":
+            replay.pause()
+        else:
+            assert body.t is not None  # the request model guarantees it
+            replay.seek(body.t)
+        return replay.status()
+
+    return r

@@ -1,0 +1,199 @@
+"""Speed of the full insertion loop (``bimanual sim bench``, ``bench/sim_speed.py``).
+
+Physics + admittance controllers + IK + recording, headless, timed in CPU time of one thread.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from sim.generate import SceneKind
+
+if TYPE_CHECKING:
+    from sim.world import World
+
+_PARTS = ("physics", "admittance", "ik", "recorder", "other")
+_clock = time.thread_time
+"""CPU time of this thread [s]: the figure stays meaningful on a machine shared with others."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class BenchResult:
+    """Speed of the full insertion loop on one core, headless."""
+
+    rtf_contact: float
+    """Real-time factor (sim time / CPU time) over ticks with the bracket touching the pegs or
+    fixture: the headline figure [-]."""
+    rtf: float
+    """Real-time factor over the whole scripted insertion (approach to retreat) [-]."""
+    rtf_contact_wall: float
+    """As `rtf_contact` but against wall time (lower when the machine is shared) [-]."""
+    sim_s: float
+    """Simulated insertion time [s]."""
+    contact_ticks: int
+    """Control ticks with the bracket in contact."""
+    ticks: int
+    """All control ticks measured."""
+    us_per_tick: dict[str, float]
+    """Mean CPU cost per in-contact tick [µs]: physics, admittance, ik, recorder, other, total
+    (instrumented run; its total is a little above the plain run's)."""
+
+
+class _Timed:
+    """Wraps a callable and adds its CPU time [s] to ``acc[key]``."""
+
+    def __init__(self, fn: Callable, acc: dict[str, float], key: str) -> None:
+        self.fn, self.acc, self.key = fn, acc, key
+
+    def __call__(self, *args: object, **kwargs: object) -> object:
+        t0 = _clock()
+        try:
+            return self.fn(*args, **kwargs)
+        finally:
+            self.acc[self.key] += _clock() - t0
+
+
+class _MujocoProxy:
+    """Stands in for the ``mujoco`` module inside ``sim.world`` to time ``mj_step``."""
+
+    def __init__(self, module: object, acc: dict[str, float]) -> None:
+        self._module = module
+        self.mj_step = _Timed(module.mj_step, acc, "physics")  # type: ignore[attr-defined]
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self._module, name)
+
+
+def _run_insertion(
+    world: World, seed: int, rate_hz: float, duration_s: float, instrument: bool
+) -> dict:
+    """One recorded scripted insertion; per-tick costs split by bracket contact."""
+    import mujoco
+
+    import sim.world as world_module
+    from sim.planner import scripted_insertion
+    from sim.recorder import Recorder
+
+    world.reset(seed, pick_up=True)
+    m = world.model
+    fixture = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "fixture")
+    is_bracket = m.geom_bodyid == world.scene.bracket_body
+    is_env = m.geom_bodyid == fixture
+    acc = dict.fromkeys(_PARTS, 0.0)
+    seen = dict(acc)
+    res = {"ticks": 0, "contact_ticks": 0, "cpu": 0.0, "wall": 0.0, "contact_cpu": 0.0}
+    res["dt"] = world.control_dt
+    res |= {"contact_wall": 0.0, "parts": dict(acc)}
+    recorder = Recorder(world, rate_hz=rate_hz)
+    original = world_module.mujoco
+    if instrument:
+        world_module.mujoco = _MujocoProxy(original, acc)  # type: ignore[assignment]
+        world.admittance.update = _Timed(world.admittance.update, acc, "admittance")  # type: ignore[method-assign]
+        world.ik.step_unchecked = _Timed(world.ik.step_unchecked, acc, "ik")  # type: ignore[method-assign]
+        world.ik.rate_step = _Timed(world.ik.rate_step, acc, "ik")  # type: ignore[method-assign]
+    last = [0.0, 0.0]
+
+    def on_tick(w: World) -> None:
+        t0 = _clock()
+        recorder.tick()
+        cpu, wall = _clock(), time.perf_counter()
+        acc["recorder"] += cpu - t0
+        d_cpu, d_wall = cpu - last[0], wall - last[1]
+        geoms = w.data.contact.geom[: w.data.ncon]
+        touching = bool(
+            np.any(is_bracket[geoms[:, 0]] & is_env[geoms[:, 1]])
+            or np.any(is_bracket[geoms[:, 1]] & is_env[geoms[:, 0]])
+        )
+        res["ticks"] += 1
+        res["cpu"] += d_cpu
+        res["wall"] += d_wall
+        if touching:
+            res["contact_ticks"] += 1
+            res["contact_cpu"] += d_cpu
+            res["contact_wall"] += d_wall
+            for k in _PARTS:
+                res["parts"][k] += acc[k] - seen[k]
+        seen.update(acc)
+        last[:] = _clock(), time.perf_counter()
+
+    try:
+        world.set_mode("scripted")
+        recorder.start(operator="bench")
+        last[:] = _clock(), time.perf_counter()
+        rng = np.random.default_rng(seed)
+        scripted_insertion(world, rng, duration_s=duration_s, on_tick=on_tick)
+        recorder.discard()
+    finally:
+        world_module.mujoco = original  # type: ignore[assignment]
+        timed = (
+            (world.admittance, "update"),
+            (world.ik, "step_unchecked"),
+            (world.ik, "rate_step"),
+        )
+        for obj, name in timed:
+            obj.__dict__.pop(name, None)
+        recorder.close()
+    return res
+
+
+def bench_insertion(
+    *,
+    scene: SceneKind = "bimanual",
+    seed: int = 0,
+    rate_hz: float = 100.0,
+    repeat: int = 3,
+    duration_s: float = 9.0,
+) -> BenchResult:
+    """Time the same scripted insertion ``repeat`` times plain (figures: the fastest run) and
+    ``repeat`` times instrumented (breakdown: the fastest run)."""
+    from sim.scene import SceneConfig
+    from sim.world import World
+
+    if repeat < 1:
+        raise ValueError(f"repeat must be >= 1, got {repeat}")
+
+    def run(instrument: bool) -> dict:
+        world = World(SceneConfig(scene=scene))  # fresh: every run simulates the same motion
+        return _run_insertion(world, seed, rate_hz, duration_s, instrument=instrument)
+
+    plain = min((run(False) for _ in range(repeat)), key=lambda r: r["contact_cpu"])
+    timed = min((run(True) for _ in range(repeat)), key=lambda r: r["contact_cpu"])
+    unseen = [
+        k
+        for k in ("physics", "admittance", "ik")
+        if timed["contact_ticks"] and not timed["parts"][k]
+    ]
+    if unseen:
+        raise RuntimeError(f"bench instrumentation saw no {unseen} calls: World._tick changed")
+    dt = plain["dt"]
+    n_timed = max(1, timed["contact_ticks"])
+    us = {k: 1e6 * v / n_timed for k, v in timed["parts"].items()}
+    us["total"] = 1e6 * timed["contact_cpu"] / n_timed
+    us["other"] = us["total"] - sum(us[k] for k in _PARTS if k != "other")
+    sim_contact = plain["contact_ticks"] * dt
+    return BenchResult(
+        rtf_contact=sim_contact / max(plain["contact_cpu"], 1e-12),
+        rtf=plain["ticks"] * dt / max(plain["cpu"], 1e-12),
+        rtf_contact_wall=sim_contact / max(plain["contact_wall"], 1e-12),
+        sim_s=plain["ticks"] * dt,
+        contact_ticks=plain["contact_ticks"],
+        ticks=plain["ticks"],
+        us_per_tick=us,
+    )
+
+
+def format_bench(result: BenchResult) -> str:
+    """Human-readable report of a `BenchResult`."""
+    lines = [
+        f"real-time factor, bracket in contact: {result.rtf_contact:.2f}x CPU time"
+        f" ({result.rtf_contact_wall:.2f}x wall), {result.contact_ticks} of {result.ticks} ticks",
+        f"real-time factor, whole insertion ({result.sim_s:.2f} s sim): {result.rtf:.2f}x",
+        "per in-contact tick [µs CPU]:",
+    ]
+    lines += [f"  {k:<10} {v:8.1f}" for k, v in result.us_per_tick.items()]
+    return "\n".join(lines)

@@ -1,0 +1,138 @@
+"""Scripted demonstrations: ``GenerateConfig``, ``record_scripted_demo``, ``generate_demos``.
+
+Generation follows the paper's "Data Collection": each demo is a waypoint pick-up (not recorded)
+followed by the planner's randomised Bézier approach + insertion + release, driven through both
+admittance controllers and IK, and recorded at a fixed sim-time rate. Every demo index has its own
+seed (``SeedSequence([seed, index, attempt])``), so the output does not depend on ``workers``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from multiprocessing import get_context
+from typing import TYPE_CHECKING, Literal
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from sim.dataset import Demo
+    from sim.world import World
+
+SceneKind = Literal["bimanual", "single"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class GenerateConfig:
+    """What ``bimanual demos generate`` produces."""
+
+    scene: SceneKind = "bimanual"
+    """Scene to record in."""
+    tolerance_mm: float = 1.0
+    """Diametral clearance [mm]; the paper trains on the 1 mm bracket."""
+    n: int = 30
+    """Number of demos (paper: 30)."""
+    seed: int = 0
+    """Master seed; demo i, attempt a uses ``SeedSequence([seed, i, a])``."""
+    duration_s: float = 9.0
+    """Scripted approach + insertion + release duration [s] (sim time)."""
+    duration_jitter: float = 0.0
+    """Per-demo duration drawn uniformly in ``duration_s · (1 ± jitter)`` [-] (0: the paper's
+    curvature-only randomisation)."""
+    rate_hz: float = 100.0
+    """Recording rate [Hz] (sim time)."""
+    max_attempts: int = 3
+    """Attempts per demo before keeping a failed one (marked ``success=False``)."""
+
+
+def _world(scene: SceneKind, tolerance_mm: float) -> World:
+    """A freshly built world (≈0.1 s): ``World.reset(seed)`` alone is not history-free (the IK
+    seed of the pre-grasp pose carries over), and demos must not depend on generation order."""
+    from sim.scene import SceneConfig
+    from sim.world import World
+
+    return World(SceneConfig(scene=scene, tolerance_mm=tolerance_mm))
+
+
+def record_scripted_demo(config: GenerateConfig, index: int, attempt: int = 0) -> Demo | None:
+    """Pick up, then record one scripted insertion; ``attrs["success"]`` tells the outcome.
+
+    Returns None when the world reset itself (divergence) during the demo.
+    """
+    from sim.planner import scripted_insertion
+    from sim.recorder import Recorder
+
+    world = _world(config.scene, config.tolerance_mm)
+    seq = np.random.SeedSequence([config.seed, index, attempt])
+    reset_seed = int(seq.generate_state(1)[0] & 0x7FFFFFFF)
+    world.reset(reset_seed, pick_up=True)
+    world.set_mode("scripted")
+    world.phase_gt = 0.0
+    recorder = Recorder(world, rate_hz=config.rate_hz)
+    try:
+        recorder.start(
+            operator="scripted",
+            scene=config.scene,
+            tolerance_mm=float(config.tolerance_mm),
+            start_margin_m=float(world.config.start_margin_m),
+            seed=reset_seed,
+            demo_index=index,
+            attempt=attempt,
+        )
+        rng = np.random.default_rng(seq)
+        stretch = 1.0 + config.duration_jitter * rng.uniform(-1.0, 1.0)
+        ok = scripted_insertion(
+            world,
+            rng,
+            duration_s=config.duration_s * stretch,
+            on_tick=lambda _w: recorder.tick(),
+        )
+        if not recorder.recording:  # the world reset itself (divergence) mid-demo
+            return None
+        demo = recorder.stop()
+    finally:
+        recorder.close()
+    demo.attrs["success"] = bool(ok and demo.attrs["success"])
+    return demo
+
+
+def _generate_one(config: GenerateConfig, index: int) -> tuple[int, Demo | None, int]:
+    """Demo ``index`` after up to ``max_attempts`` tries: (index, demo or None, attempts used).
+
+    Keeps the first successful attempt, else the last failed one that finished.
+    """
+    kept: Demo | None = None
+    for attempt in range(config.max_attempts):
+        demo = record_scripted_demo(config, index, attempt)
+        kept = demo if demo is not None else kept
+        if demo is not None and demo.attrs["success"]:
+            break
+    return index, kept, attempt + 1
+
+
+def generate_demos(
+    config: GenerateConfig,
+    *,
+    workers: int = 1,
+    on_done: Callable[[Demo | None], None] | None = None,
+) -> tuple[list[Demo], int]:
+    """The demos in index order (one per index unless every attempt diverged) and the total
+    number of attempts; ``on_done`` is called once per index (with None for a lost index)."""
+    results: dict[int, tuple[Demo | None, int]] = {}
+
+    def collect(index: int, demo: Demo | None, attempts: int) -> None:
+        results[index] = (demo, attempts)
+        if on_done is not None:
+            on_done(demo)
+
+    if workers <= 1:
+        for i in range(config.n):
+            collect(*_generate_one(config, i))
+    else:
+        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+            futures = [pool.submit(_generate_one, config, i) for i in range(config.n)]
+            for future in as_completed(futures):
+                collect(*future.result())
+    demos = [d for i in range(config.n) if (d := results[i][0]) is not None]
+    return demos, sum(results[i][1] for i in range(config.n))
