@@ -142,6 +142,12 @@ def _import_orphans(catalog: Catalog, rec: Reconciliation) -> None:
         catalog.path_of(rel).unlink()
 
 
+def _may_drag(app: FastAPI, view_key: str | None) -> bool:
+    """The proxy's 3D-view gate: does ``view_key`` belong to the current driver?"""
+    state: AppState | None = getattr(app.state, "bm", None)
+    return state is not None and state.hub.viewer_keys.drives(view_key, state.session.driver)
+
+
 def _session_config(settings: ServerSettings) -> SessionConfig:
     from sim.scene import SceneConfig
 
@@ -248,6 +254,8 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
                 rec.dropped_demos,
                 rec.dropped_models,
             )
+        if rec.removed_temp_files:
+            log.warning("temp files of interrupted saves deleted: %s", rec.removed_temp_files)
         _import_orphans(catalog, rec)
         session = await asyncio.to_thread(Session, _session_config(settings), catalog=catalog)
         hub = Hub(session, asyncio.get_running_loop(), queue_size=settings.client_queue)
@@ -291,7 +299,10 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     app.include_router(replay_router())
     app.include_router(ws_router())
     app.include_router(
-        viser_proxy_router(lambda: app.state.bm.ui_port() if hasattr(app.state, "bm") else None)
+        viser_proxy_router(
+            lambda: app.state.bm.ui_port() if hasattr(app.state, "bm") else None,
+            may_drag=lambda key: _may_drag(app, key),
+        )
     )
     with_study = _include_study(app)
 

@@ -47,6 +47,8 @@ CREATE TABLE IF NOT EXISTS runs (
     final_phase REAL
 );
 """
+TEMP_DEMO_GLOB = ".demo_*.tmp"
+"""What ``sim.dataset.save_demos`` writes before renaming: ``.demo_000007.hdf5.<hex>.tmp``."""
 _RUN_OUTCOME_COLUMNS = (("success", "INTEGER"), ("duration_s", "REAL"), ("final_phase", "REAL"))
 """Run columns added after the first release; older catalogues get them on open."""
 
@@ -132,6 +134,7 @@ class Reconciliation:
     dropped_models: tuple[int, ...]
     orphan_demo_files: tuple[str, ...]  # files under demos/ no row points to (relative paths)
     orphan_model_files: tuple[str, ...]
+    removed_temp_files: tuple[str, ...] = ()  # leftovers of interrupted saves, deleted
 
 
 class Catalog:
@@ -337,7 +340,12 @@ class Catalog:
 
     # -------------------------------------------------------------- start-up
     def reconcile(self) -> Reconciliation:
-        """Drop rows whose files are gone; list files no row points to (they are left on disk)."""
+        """Drop rows whose files are gone; list files no row points to (they are left on disk).
+
+        Temp files of demo saves that never finished (``demos/.demo_*.tmp``, left by a kill
+        during ``sim.dataset.save_demos``) are deleted: nothing will ever complete them.
+        """
+        removed = self._remove_temp_demo_files()
         demos = self.list_demos()
         models = self.list_models()
         dropped_demos = tuple(d.id for d in demos if not self.path_of(d.file).exists())
@@ -357,7 +365,16 @@ class Catalog:
             dropped_models=dropped_models,
             orphan_demo_files=tuple(orphans["demos"]),
             orphan_model_files=tuple(orphans["models"]),
+            removed_temp_files=removed,
         )
+
+    def _remove_temp_demo_files(self) -> tuple[str, ...]:
+        removed: list[str] = []
+        for p in sorted((self.data_dir / "demos").glob(TEMP_DEMO_GLOB)):
+            if p.is_file() and not p.is_symlink():
+                p.unlink(missing_ok=True)
+                removed.append(f"demos/{p.name}")
+        return tuple(removed)
 
 
 def _demo(row: sqlite3.Row) -> DemoRecord:

@@ -4,6 +4,10 @@ viser has no ASGI app: it runs its own websocket server (which also serves its b
 HTTP). The browser only ever talks to the FastAPI origin; this router relays GETs and the
 websocket, including the ``Sec-WebSocket-Protocol`` header (``viser-v<version>``) that viser
 uses for its version check.
+
+With ``may_drag`` set, the relay also enforces the driver seat on the 3D view: a browser's gizmo
+messages (``server.viewer_gate.is_drag_message``) reach viser only while ``may_drag(view_key)``
+holds for the ``?view_key=`` its websocket URL carried; everything else passes untouched.
 """
 
 from __future__ import annotations
@@ -20,6 +24,8 @@ from fastapi import APIRouter, Request, WebSocket
 from fastapi.responses import RedirectResponse, Response
 from starlette.websockets import WebSocketDisconnect
 from websockets.typing import Subprotocol
+
+from server.viewer_gate import VIEW_KEY_PARAM, is_drag_message
 
 log = logging.getLogger(__name__)
 
@@ -41,9 +47,17 @@ _HOP = frozenset(
 
 
 def viser_proxy_router(
-    get_port: Callable[[], int | None], *, prefix: str = "/viser", timeout_s: float = 10.0
+    get_port: Callable[[], int | None],
+    *,
+    prefix: str = "/viser",
+    timeout_s: float = 10.0,
+    may_drag: Callable[[str | None], bool] | None = None,
 ) -> APIRouter:
-    """Router relaying ``prefix`` + ``/...`` to ``127.0.0.1:get_port()`` (None → 503)."""
+    """Router relaying ``prefix`` + ``/...`` to ``127.0.0.1:get_port()`` (None → 503).
+
+    ``may_drag(view_key)`` decides, per gizmo message, whether a browser's drag reaches viser
+    (None: no gate, every message is relayed).
+    """
     router = APIRouter(tags=["viser"])
 
     @router.get(prefix, include_in_schema=False)
@@ -82,6 +96,9 @@ def viser_proxy_router(
         out_headers = {k: v for k, v in upstream.headers.items() if k.lower() not in _HOP}
         return Response(content=body, status_code=upstream.status_code, headers=out_headers)
 
+    def _allowed(data: bytes, view_key: str | None) -> bool:
+        return may_drag is None or not is_drag_message(data) or may_drag(view_key)
+
     async def relay(websocket: WebSocket) -> None:
         port = get_port()
         if port is None:
@@ -100,6 +117,8 @@ def viser_proxy_router(
             await websocket.close(code=1011, reason=f"viser unreachable: {exc}"[:120])
             return
         await websocket.accept(subprotocol=upstream.subprotocol)
+        view_key = websocket.query_params.get(VIEW_KEY_PARAM)
+        # Note: the key stays here; the upstream URL never carries it to viser.
 
         async def client_to_upstream() -> None:
             while True:
@@ -107,6 +126,8 @@ def viser_proxy_router(
                 if msg["type"] == "websocket.disconnect":
                     return
                 data = msg.get("bytes")
+                if data is not None and not _allowed(data, view_key):
+                    continue  # a gizmo drag from a view that is not the driver's: dropped
                 await upstream.send(data if data is not None else msg.get("text") or "")
 
         async def upstream_to_client() -> None:

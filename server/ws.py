@@ -18,6 +18,7 @@ from fastapi import APIRouter, WebSocket
 from starlette.websockets import WebSocketDisconnect, WebSocketState
 
 from server.frames import Frame, InvalidCommandError, NotDriverError
+from server.viewer_gate import ViewerKeys
 
 if TYPE_CHECKING:
     from server.session import Session
@@ -37,6 +38,8 @@ class Hub:
         self.dropped = 0  # frames dropped for slow viewers, all clients together
         self._viewers: set[asyncio.Queue[str]] = set()
         self._controls: dict[str, asyncio.Queue[str]] = {}
+        self.viewer_keys = ViewerKeys()
+        """View keys binding each control client's 3D view to it (``server.viewer_gate``)."""
         self._unsubscribe = session.subscribe(self._on_frame)
         session.on_driver_change.append(self._on_driver)
 
@@ -178,7 +181,13 @@ def ws_router() -> APIRouter:
         client_id = uuid.uuid4().hex[:12]
         await ws.accept()
         q = hub.add_control(client_id)
-        hello = {"type": "hello", "client_id": client_id, "driver": session.driver}
+        view_key = hub.viewer_keys.issue(client_id)
+        hello = {
+            "type": "hello",
+            "client_id": client_id,
+            "driver": session.driver,
+            "view_key": view_key,  # secret: binds this page's 3D view to this client
+        }
         await ws.send_text(json.dumps(hello))
         pump = asyncio.ensure_future(_pump(ws, q))
         try:
@@ -197,6 +206,7 @@ def ws_router() -> APIRouter:
             pass
         finally:
             hub.remove_control(client_id)
+            hub.viewer_keys.revoke(client_id)
             session.release_driver(client_id)
             pump.cancel()
             with contextlib.suppress(asyncio.CancelledError, WebSocketDisconnect, RuntimeError):

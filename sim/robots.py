@@ -8,6 +8,9 @@ URIs are rewritten to the real install folder; the ROS-only links (``world``, ``
 
 from __future__ import annotations
 
+import contextlib
+import importlib.metadata
+import sys
 import sysconfig
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -81,18 +84,29 @@ Q_FLANGE: tuple[float, float, float, float] = (
 
 
 def ur_description_dir() -> Path:
-    """Folder of the installed ``example-robot-data`` UR description (found via ``sysconfig``)."""
-    candidates = [
-        Path(sysconfig.get_paths()[key]) / "cmeel.prefix/share/example-robot-data/robots"
-        for key in ("purelib", "platlib", "data")
-    ]
-    for base in candidates:
+    """Folder of the installed ``example-robot-data`` UR description.
+
+    The package is a cmeel package with no importable module; its files live under
+    ``<site-packages>/cmeel.prefix/share/example-robot-data``. The distribution's own metadata
+    says where it was installed (also when it sits in a parent environment of a venv); the
+    interpreter's ``sysconfig`` folders and ``sys.path`` are searched as a fallback.
+    """
+    rel = Path("cmeel.prefix/share/example-robot-data/robots")
+    candidates: list[Path] = []
+    with contextlib.suppress(importlib.metadata.PackageNotFoundError):
+        candidates.append(
+            Path(str(importlib.metadata.distribution("example-robot-data").locate_file(rel)))
+        )
+    candidates += [Path(sysconfig.get_paths()[key]) / rel for key in ("purelib", "platlib", "data")]
+    candidates += [Path(entry) / rel for entry in sys.path if entry]
+    for base in dict.fromkeys(candidates):
         folder = base / "ur_description"
         if (folder / "urdf").is_dir():
             return folder
     raise RobotModelError(
         "expected the example-robot-data UR description under one of "
-        f"{[str(c) for c in candidates]}, got nothing there; is example-robot-data installed?"
+        f"{[str(c) for c in dict.fromkeys(candidates)]}, got nothing there; "
+        "is example-robot-data installed?"
     )
 
 

@@ -71,17 +71,21 @@ class _Mailbox:
 class DragBridge:
     """Kinesthetic drag: gizmo pose → ``session.set_drag_target``; release → ``None``.
 
-    The driver seat decides who drags: the drag is sent on behalf of ``frame.driver``.
-    ``notify(title, body)`` reports refusals (no driver, wrong mode, invalid pose).
+    The driver seat decides who drags: the drag is sent on behalf of ``frame.driver``. Which 3D
+    view may drag is enforced before messages reach viser (``server.viewer_gate``: only the
+    driver's own view); here a drag stays with the viser client that started it, and ends by
+    itself when the driver changes. ``notify(title, body)`` reports refusals (no driver, wrong
+    mode, invalid pose).
     """
 
     def __init__(self, session: SessionLike, notify: Callable[[str, str], None]) -> None:
         self._session = session
         self._notify = notify
         self._owner: str | None = None
+        self._source: int | None = None  # viser client id of the dragging view
         self.dragging = False
 
-    def start(self, pose: np.ndarray) -> None:
+    def start(self, pose: np.ndarray, *, source: int | None = None) -> None:
         frame = self._session.latest()
         driver = frame.driver
         if driver is None:
@@ -90,29 +94,39 @@ class DragBridge:
         if frame.mode != "kinesthetic":
             self._notify("Not in kinesthetic mode", "Switch to Kinesthetic on the page first.")
             return
-        self._owner = driver
+        self._owner, self._source = driver, source
         self.dragging = True
-        self.update(pose)
+        self.update(pose, source=source)
 
-    def update(self, pose: np.ndarray) -> None:
-        if not self.dragging or self._owner is None:
+    def update(self, pose: np.ndarray, *, source: int | None = None) -> None:
+        if not self.dragging or self._owner is None or source != self._source:
             return
         try:
             self._session.set_drag_target(self._owner, [float(v) for v in pose])
         except Exception as exc:  # NotDriverError / InvalidCommandError: tell, keep running
             self._notify("Drag refused", str(exc))
-            self.dragging = False
-            self._owner = None
+            self._forget()
 
-    def end(self) -> None:
-        owner, self._owner = self._owner, None
-        self.dragging = False
+    def end(self, *, source: int | None = None) -> None:
+        if source != self._source:
+            return
+        owner = self._owner
+        self._forget()
         if owner is None:
             return
         try:
             self._session.set_drag_target(owner, None)
         except Exception as exc:
             self._notify("Release failed", str(exc))
+
+    def follow(self, frame: Frame) -> None:
+        """Drop a drag whose driver left the seat (the session already dropped its target)."""
+        if self.dragging and frame.driver != self._owner:
+            self._forget()
+
+    def _forget(self) -> None:
+        self._owner, self._source = None, None
+        self.dragging = False
 
 
 class UiHandle:
@@ -230,12 +244,13 @@ class _Stage:
 
         @self.gizmo.on_update
         def _(event: viser.TransformControlsEvent) -> None:
+            source = event.client_id
             if event.phase == "start":
-                drag.start(_pose_of(event.target))
+                drag.start(_pose_of(event.target), source=source)
             elif event.phase == "end":
-                drag.end()
+                drag.end(source=source)
             else:
-                drag.update(_pose_of(event.target))
+                drag.update(_pose_of(event.target), source=source)
 
     def draw(self, frame: Frame) -> None:
         with self.view.server.atomic():
@@ -244,6 +259,7 @@ class _Stage:
             kinesthetic = frame.mode == "kinesthetic"
             if self.gizmo.visible != kinesthetic:
                 self.gizmo.visible = kinesthetic
+            self._drag.follow(frame)
             if not self._drag.dragging:
                 pose = np.asarray(frame.bracket, dtype=float)
                 if pose.shape == (7,) and np.all(np.isfinite(pose)):

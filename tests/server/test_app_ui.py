@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import json
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from unittest import mock
 
+import msgspec
 import pytest
 import viser
 from fastapi.testclient import TestClient
 
-from tests.server.conftest import make_client
+from tests.server.conftest import make_client, receive_json, receive_until
 from tests.server.test_proxy import decode_viser
 
 
@@ -45,6 +48,53 @@ def test_viser_websocket_through_app(ui_client: TestClient) -> None:
         assert ws.accepted_subprotocol == protocol
         first = decode_viser(ws.receive_bytes())
     assert first["messages"]
+
+
+def _drag_through_view(client: TestClient, query: str, z: float) -> None:
+    """What a browser's gizmo sends: start, one pose update, end (over the proxied socket)."""
+    protocol = f"viser-v{viser.__version__}"
+    with client.websocket_connect(f"/viser/{query}", subprotocols=[protocol]) as ws:
+        ws.receive_bytes()
+        pose = {"position": (0.5, 0.0, z), "wxyz": (1.0, 0.0, 0.0, 0.0)}
+        for msg in (
+            {"type": "TransformControlsDragStartMessage", "name": "/bracket_drag"},
+            {"type": "TransformControlsUpdateMessage", "name": "/bracket_drag", **pose},
+            {"type": "TransformControlsDragEndMessage", "name": "/bracket_drag"},
+        ):
+            ws.send_bytes(msgspec.msgpack.encode(msg))
+        time.sleep(0.5)
+
+
+def test_only_the_drivers_own_view_drags(ui_client: TestClient) -> None:
+    session = ui_client.app.state.bm.session
+    calls: list[tuple[str, object]] = []
+    with (
+        ui_client.websocket_connect("/ws/control") as driver,
+        ui_client.websocket_connect("/ws/control") as watcher,
+    ):
+        mine, theirs = receive_json(driver), receive_json(watcher)
+        assert mine["view_key"] != theirs["view_key"] != mine["client_id"]
+        driver.send_text(json.dumps({"type": "claim"}))
+        receive_until(driver, lambda m: m["type"] == "driver" and m["you"])
+        driver.send_text(json.dumps({"type": "mode", "mode": "kinesthetic"}))
+        deadline = time.monotonic() + 5
+        while session.latest().mode != "kinesthetic" and time.monotonic() < deadline:
+            time.sleep(0.02)
+        record = mock.patch.object(
+            session, "set_drag_target", side_effect=lambda cid, pose: calls.append((cid, pose))
+        )
+        with record:
+            for query in ("", f"?view_key={mine['client_id']}", f"?view_key={theirs['view_key']}"):
+                _drag_through_view(ui_client, query, 1.0)  # no key, spoofed id, watcher's key
+            assert calls == []
+            _drag_through_view(ui_client, f"?view_key={mine['view_key']}", 1.0)
+            assert calls and all(cid == mine["client_id"] for cid, _ in calls)
+            assert calls[-1][1] is None and any(p and p[2] == 1.0 for _, p in calls)
+            driver.send_text(json.dumps({"type": "release"}))
+            receive_until(driver, lambda m: m["type"] == "driver" and m["driver"] is None)
+            calls.clear()
+            _drag_through_view(ui_client, f"?view_key={mine['view_key']}", 1.0)
+            assert calls == []  # the seat is gone: so is the view's right to drag
 
 
 def test_scene_change_rebuilds_view(ui_client: TestClient) -> None:

@@ -34,6 +34,24 @@ def test_restart_reconciles_catalogue_with_files(tmp_path: Path) -> None:
     assert files == [f"demo_{demos[0]['id']:06d}.hdf5", "junk.hdf5"]  # unreadable file left alone
 
 
+def test_startup_deletes_temp_files_of_interrupted_saves(tmp_path: Path) -> None:
+    demos = tmp_path / "demos"
+    demos.mkdir(parents=True)
+    leftovers = [demos / ".demo_000003.hdf5.0a1b2c3d4e5f.tmp", demos / ".demo_000009.hdf5.ff.tmp"]
+    for p in leftovers:
+        p.write_bytes(b"\x89HDF half-written")  # what a kill -9 during save_demos leaves
+    kept = [demos / ".tmp-partial", demos / "demo_notes.tmp", demos / ".model_000001.npz.aa.tmp"]
+    for p in kept:
+        p.write_bytes(b"not ours to delete")
+    with make_client(tmp_path, pick_up=False) as c:
+        rec = c.app.state.bm.reconciliation
+        assert c.get("/api/demos").json() == []
+    assert rec.removed_temp_files == tuple(f"demos/{p.name}" for p in sorted(leftovers))
+    assert not any(p.exists() for p in leftovers)
+    assert all(p.exists() for p in kept)
+    assert rec.orphan_demo_files == ("demos/demo_notes.tmp",)  # visible, still not deleted
+
+
 @pytest.mark.parametrize(
     "kw", [{"port": 70000}, {"tolerance_mm": 0.0}, {"tolerance_mm": float("nan")},
            {"publish_hz": 0.0}, {"publish_hz": 1000.0}, {"start_margin_m": 1.0}],

@@ -87,9 +87,15 @@ def test_page_and_3d_view_load_through_one_origin(page, live) -> None:
     assert page.title() == "Bimanual"
     assert page.locator("#conn").inner_text() == "live"
     frame_el = page.locator("#viser")
+    # The view's websocket URL carries the page's view key: its drags count as this page's.
+    page.wait_for_function(
+        "decodeURIComponent(document.getElementById('viser').src).includes('/viser/?view_key=')",
+        timeout=10000,
+    )
     src = frame_el.get_attribute("src")
     assert src.startswith("/viser/")
-    viewer = next(f for f in page.frames if "/viser/" in f.url)
+    viewer = frame_el.element_handle().content_frame()
+    viewer.wait_for_url(lambda url: "/viser/" in url, timeout=10000)  # mounted on `hello`
     viewer.wait_for_function(
         "[...document.querySelectorAll('canvas')].some(c => c.width > 100 && c.height > 100)",
         timeout=40000,

@@ -133,6 +133,24 @@ def test_drag_refusal_is_reported_not_raised(session: FakeSession) -> None:
     assert not bridge.dragging
 
 
+def test_drag_stays_with_its_view_and_ends_when_the_driver_leaves(session: FakeSession) -> None:
+    bridge = DragBridge(session, lambda title, body: None)
+    session.driver, session.mode = "alice", "kinesthetic"
+    session.publish()
+    pose = np.array([0.5, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0])
+    bridge.start(pose, source=3)
+    bridge.update(pose + np.array([0.0, 0, 0.2, 0, 0, 0, 0]), source=4)  # another viser client
+    bridge.end(source=4)
+    assert bridge.dragging and len(session.drag_targets) == 1
+    bridge.update(pose + np.array([0.0, 0, 0.1, 0, 0, 0, 0]), source=3)
+    assert session.drag_targets[-1][1][2] == pytest.approx(1.1)
+    session.driver = None  # the driver released the seat mid-drag (its end never arrives)
+    bridge.follow(session.publish())
+    assert not bridge.dragging
+    bridge.update(pose, source=3)
+    assert len(session.drag_targets) == 2
+
+
 def test_gizmo_follows_bracket_only_in_kinesthetic(ui: UiHandle, session: FakeSession) -> None:
     gizmo = ui.gizmo
     session.publish(bracket_xyz=(0.3, 0.0, 1.0))

@@ -18,9 +18,16 @@ const plots = { phase: null, dist: null, wrench: null };
 
 // ---- 3D view: viser through the same origin. Its client derives the websocket URL from the
 // page URL; we pass it explicitly so the sub-path and a trailing slash can never confuse it.
-function mountViewer() {
+// The URL carries this page's secret view key (from the control `hello`): the server lets a
+// gizmo drag through only from the driver's own 3D view. Without a key the view is watch-only.
+const viewer = { key: undefined, fallback: null };
+function mountViewer(viewKey) {
+  if (viewer.key === viewKey) return;
+  viewer.key = viewKey;
+  clearTimeout(viewer.fallback);
   const proto = location.protocol === "https:" ? "wss:" : "ws:";
-  const ws = encodeURIComponent(`${proto}//${location.host}/viser/`);
+  const query = viewKey ? `?view_key=${encodeURIComponent(viewKey)}` : "";
+  const ws = encodeURIComponent(`${proto}//${location.host}/viser/${query}`);
   $("viser").src = `/viser/?websocket=${ws}&hideViserLogo`;
 }
 
@@ -30,6 +37,7 @@ const control = new LiveSocket("/ws/control", {
     if (msg.type === "hello") {
       state.clientId = msg.client_id ?? null;
       state.driver = msg.driver ?? null;
+      mountViewer(msg.view_key ?? null);  // a new control link has a new key: remount
       state.you = state.clientId !== null && state.driver === state.clientId;
       renderDriver();
     } else if (msg.type === "driver") {
@@ -213,7 +221,8 @@ setInterval(() => {
   }
 }, 66);
 
-mountViewer();
+// Show the 3D view (watch-only) even if the control link is slow to say hello.
+viewer.fallback = setTimeout(() => { if (viewer.key === undefined) mountViewer(null); }, 3000);
 renderDriver();
 loadScene();
 record.refresh();
