@@ -28,6 +28,8 @@ from server.runs import RunSettings
 from server.security import install_security
 from server.session import Session, SessionConfig, SessionStateError
 from server.settings import ServerSettings
+from server.spacemouse import OpenDevice
+from server.spacemouse_bridge import SpaceMouseService, start_spacemouse
 from server.ws import Hub, ws_router
 
 log = logging.getLogger(__name__)
@@ -46,7 +48,14 @@ class AppState:
     reconciliation: Reconciliation
     ui: Any = None  # web.ui.UiHandle
     ui_error: str | None = None
+    spacemouse: SpaceMouseService | None = None
     _ui_lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def spacemouse_status(self) -> dict[str, object]:
+        """``{"available": bool, "reason": str | None}`` of the hardware SpaceMouse."""
+        if self.spacemouse is None:
+            return {"available": False, "reason": "not started"}
+        return self.spacemouse.status()
 
     def ui_port(self) -> int | None:
         """Internal viser port, None when the 3D view is not running."""
@@ -240,8 +249,13 @@ def _configure_study(app: FastAPI, catalog: Catalog) -> None:
     app.state.study_demo_stats = study_api.catalog_stats_loader(demo_path)
 
 
-def create_app(settings: ServerSettings | None = None) -> FastAPI:
-    """The whole server; the world, sim thread and 3D view start with the app's lifespan."""
+def create_app(
+    settings: ServerSettings | None = None, *, open_spacemouse: OpenDevice | None = None
+) -> FastAPI:
+    """The whole server; the world, sim thread and 3D view start with the app's lifespan.
+
+    ``open_spacemouse`` replaces hidapi's device opening (the hardware seam, for tests).
+    """
     settings = settings or ServerSettings()
 
     @asynccontextmanager
@@ -272,12 +286,16 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
         if with_study:
             _configure_study(app, catalog)
         session.start()
+        state.spacemouse = await asyncio.to_thread(
+            start_spacemouse, session, settings, open_spacemouse
+        )
         if settings.ui:
             await asyncio.to_thread(state.start_ui)
         try:
             yield
         finally:
             state.stop_ui()
+            state.spacemouse.stop()
             hub.close()
             session.stop_run()
             session.stop()

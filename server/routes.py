@@ -43,6 +43,7 @@ def api_router() -> APIRouter:
             "rtf": f.rtf,
             "scene": st.session.config.scene.scene,
             "ui_port": st.ui_port(),
+            "spacemouse": st.spacemouse_status(),
         }
 
     @r.get("/scene", response_model=s.Scene, tags=["session"])

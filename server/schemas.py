@@ -17,6 +17,11 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
+class SpaceMouseHealth(BaseModel):
+    available: bool = Field(description="a hardware 3Dconnexion SpaceMouse is being read")
+    reason: str | None = Field(description="why not (module missing, no device, disconnected)")
+
+
 class Health(BaseModel):
     status: Literal["ok"]
     sim_running: bool
@@ -24,6 +29,7 @@ class Health(BaseModel):
     rtf: float = Field(description="real-time factor over the last ~1 s")
     scene: Literal["bimanual", "single"]
     ui_port: int | None = Field(description="internal viser port (proxied under /viser/)")
+    spacemouse: SpaceMouseHealth
 
 
 class Scene(_Strict):

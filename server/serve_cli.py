@@ -31,6 +31,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--no-ui", action="store_true", help="do not start the viser 3D view")
     p.add_argument(
+        "--spacemouse",
+        choices=("auto", "off"),
+        default="auto",
+        help="drive with a real 3Dconnexion SpaceMouse when one is found (needs the"
+        " 'spacemouse' extra, hidapi); off: only the virtual one (default auto)",
+    )
+    p.add_argument(
         "--token",
         default=None,
         help="access token required on every request (default: $BIMANUAL_TOKEN);"
@@ -63,6 +70,7 @@ def _serve(args: argparse.Namespace) -> int:
             scene=args.scene,
             tolerance_mm=args.tolerance,
             ui=not args.no_ui,
+            spacemouse=args.spacemouse,
             token=_token(args),
         )
     except SettingsError as exc:

@@ -13,6 +13,7 @@ if TYPE_CHECKING:
     from sim.scene import SceneConfig
 
 SceneName = Literal["bimanual", "single"]
+SpaceMouseSetting = Literal["auto", "off"]
 
 
 class SettingsError(ValueError):
@@ -55,6 +56,11 @@ class ServerSettings:
     """Frames buffered per telemetry client before the oldest is dropped."""
     run_timeout_s: float = 25.0
     """A policy run that has not ended by itself after this much sim time stops [s]."""
+    spacemouse: SpaceMouseSetting = "auto"
+    """``auto``: drive with a real 3Dconnexion SpaceMouse when one is found (``server.spacemouse``);
+    ``off``: never look for one."""
+    spacemouse_speed: float = 1.0
+    """Hardware SpaceMouse speed factor; 1.0 → 0.08 m/s and 0.4 rad/s at full deflection."""
     token: str | None = field(default=None, repr=False)
     """Access token checked on every request (``server.security``); required off loopback."""
 
@@ -79,6 +85,10 @@ class ServerSettings:
             )
         if not (math.isfinite(self.run_timeout_s) and self.run_timeout_s > 0):
             raise SettingsError(f"run_timeout_s must be > 0 [s], got {self.run_timeout_s}")
+        if self.spacemouse not in ("auto", "off"):
+            raise SettingsError(f"spacemouse must be 'auto' or 'off', got {self.spacemouse!r}")
+        if not (math.isfinite(self.spacemouse_speed) and 0.0 < self.spacemouse_speed <= 2.0):
+            raise SettingsError(f"spacemouse_speed must be in (0, 2], got {self.spacemouse_speed}")
         if self.client_queue < 1:
             raise SettingsError(f"client_queue must be >= 1, got {self.client_queue}")
         from server.security import check_bind  # lazy: server.security imports this module

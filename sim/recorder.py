@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 
 from sim.dataset import DEFAULT_ACTION_BOUNDS, ActionBounds, Demo, reference_actions
+from sim.observation import Observation
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 """What ``states`` holds: time, qpos, qvel, act, history, plugin state (``mj_getState`` order)."""
@@ -29,21 +30,6 @@ class RecorderStateError(RuntimeError):
     """A recorder call does not fit its state (e.g. stop without start)."""
 
 
-class _Observation(Protocol):
-    t: float
-    mode: str
-    grasped: bool
-    q: np.ndarray
-    dq: np.ndarray
-    wrench: np.ndarray
-    tcp: np.ndarray
-    ref: np.ndarray
-    bracket: np.ndarray
-    twist_cmd: np.ndarray
-    user_wrench: np.ndarray
-    phase_gt: float
-
-
 class RecordableWorld(Protocol):
     """The part of `sim.world.World` the recorder uses."""
 
@@ -54,12 +40,12 @@ class RecordableWorld(Protocol):
 
     @property
     def time(self) -> float: ...
-    def observe(self) -> _Observation: ...
+    def observe(self) -> Observation: ...
     def success(self) -> bool: ...
     def inserted(self) -> bool: ...
 
 
-def observation_row(obs: _Observation, t_start: float) -> dict[str, np.ndarray]:
+def observation_row(obs: Observation, t_start: float) -> dict[str, np.ndarray]:
     """One sample of every obs key, each a flat float vector (arms concatenated)."""
     return {
         "joint_pos": np.ravel(obs.q),

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import signal
@@ -20,9 +19,18 @@ from starlette.testclient import WebSocketTestSession
 
 from server.app import create_app
 from server.settings import ServerSettings
+from tests import wshelpers
+from tests.wshelpers import receive_json, wait_for  # noqa: F401 (re-exported)
 
 TOKEN = "reliability-test-token-0123456789"
 """Access token of the token-protected test servers (fixed: tests are deterministic)."""
+
+
+def receive_until(
+    ws: WebSocketTestSession, pred: Callable[[dict], bool], *, limit: int = 2000
+) -> dict:
+    """``wshelpers.receive_until`` with room for the floods these tests send first."""
+    return wshelpers.receive_until(ws, pred, limit=limit)
 
 
 def make_client(data_dir: Path, **overrides: object) -> TestClient:
@@ -36,29 +44,6 @@ def make_client(data_dir: Path, **overrides: object) -> TestClient:
 def client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient]:
     with make_client(tmp_path_factory.mktemp("data")) as c:
         yield c
-
-
-def receive_json(ws: WebSocketTestSession) -> dict:
-    return json.loads(ws.receive_text())
-
-
-def receive_until(
-    ws: WebSocketTestSession, pred: Callable[[dict], bool], *, limit: int = 2000
-) -> dict:
-    """First message satisfying ``pred`` within ``limit`` messages."""
-    for _ in range(limit):
-        msg = receive_json(ws)
-        if pred(msg):
-            return msg
-    raise AssertionError(f"no matching message within {limit} messages")
-
-
-def wait_for(pred: Callable[[], bool], timeout_s: float = 10.0, what: str = "condition") -> None:
-    deadline = time.monotonic() + timeout_s
-    while not pred():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"{what} not met within {timeout_s} s")
-        time.sleep(0.02)
 
 
 def free_port() -> int:

@@ -30,7 +30,7 @@ def client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient]:
 def _claim(ws: object) -> str:
     hello = receive_json(ws)  # type: ignore[arg-type]
     ws.send_text(json.dumps({"type": "claim"}))  # type: ignore[attr-defined]
-    receive_until(ws, lambda m: m["type"] == "driver" and m["you"])  # type: ignore[arg-type]
+    receive_until(ws, lambda m: m["type"] == "driver" and m["you"], limit=2000)  # type: ignore[arg-type]
     return str(hello["client_id"])
 
 
@@ -69,7 +69,10 @@ def test_diverging_sim_resets_with_reason_and_everyone_carries_on(
         driver.send_text(json.dumps({"type": "mode", "mode": "space_mouse"}))
         driver.send_text(json.dumps({"type": "twist", "v": [0, 0, 0.01, 0, 0, 0]}))
         driver.send_text(json.dumps({"type": "fly"}))
-        assert "unknown type" in receive_until(driver, lambda m: m["type"] == "error")["message"]
+        assert (
+            "unknown type"
+            in receive_until(driver, lambda m: m["type"] == "error", limit=2000)["message"]
+        )
         driver.send_text(json.dumps({"type": "mode", "mode": "idle"}))
     health = client.get("/api/health").json()
     assert health["sim_running"] and health["rtf"] > 0.8
