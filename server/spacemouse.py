@@ -25,6 +25,7 @@ front down (+ω_y), twisting it counter-clockwise seen from above yaws +ω_z.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import struct
 import threading
@@ -52,7 +53,7 @@ READ_SIZE = 64
 """Bytes asked for per read (reports are at most 13 bytes)."""
 
 
-class SpaceMouseUnavailable(RuntimeError):
+class SpaceMouseUnavailable(RuntimeError):  # noqa: N818 (the name the issue specifies)
     """No SpaceMouse can be used; the message says why (module missing, no device, no access)."""
 
 
@@ -212,7 +213,9 @@ def open_first_device() -> HidDevice:
         raise SpaceMouseUnavailable("no 3Dconnexion device found (USB vendor 0x256f or 0x046d)")
     found.sort(key=lambda d: (d.get("usage_page"), d.get("usage")) != (1, 8))
     info: dict[str, Any] = found[0]
-    name = f"{info.get('product_string') or 'device'} {info['vendor_id']:04x}:{info['product_id']:04x}"
+    name = (
+        f"{info.get('product_string') or 'device'} {info['vendor_id']:04x}:{info['product_id']:04x}"
+    )
     dev = hid.device()
     try:
         dev.open_path(info["path"])
@@ -275,6 +278,7 @@ class SpaceMouseReader:
         dev, cfg = self._device, self.config
         assert dev is not None
         raw, n = RawState(), 0
+        ended: str | None = None
         try:
             while not self._stop.is_set():
                 data = dev.read(READ_SIZE, cfg.read_timeout_ms)
@@ -289,11 +293,13 @@ class SpaceMouseReader:
                 twist = device_twist(raw, cfg)
                 self._latest = SpaceMouseState(twist, raw.buttons, time.monotonic(), n)
         except (OSError, ValueError) as exc:
-            self.reason = f"device disconnected: {exc}"
-            log.warning("SpaceMouse reader ended: %s", self.reason)
+            ended = f"device disconnected: {exc}"
+        except Exception as exc:  # a bug must still leave a reason behind
+            ended = f"reader failed: {type(exc).__name__}: {exc}"
         finally:
-            self._latest = None
-            try:
+            self._latest = None  # no stale deflection survives the reader
+            with contextlib.suppress(OSError):
                 dev.close()
-            except OSError:
-                pass
+        if ended is not None:
+            self.reason = ended
+            log.warning("SpaceMouse reader ended: %s", ended)

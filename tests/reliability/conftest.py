@@ -35,7 +35,13 @@ def receive_until(
 
 def make_client(data_dir: Path, **overrides: object) -> TestClient:
     """A TestClient on an app with the single-arm scene, no 3D view, no pick-up (fast)."""
-    options: dict[str, object] = {"scene": "single", "ui": False, "pick_up": False, **overrides}
+    options: dict[str, object] = {
+        "scene": "single",
+        "ui": False,
+        "pick_up": False,
+        "spacemouse": "off",
+        **overrides,
+    }
     settings = ServerSettings(data_dir=data_dir, **options)  # type: ignore[arg-type]
     return TestClient(create_app(settings))
 
@@ -76,7 +82,8 @@ class ServeProcess:
     def start(self, timeout_s: float = 60.0) -> ServeProcess:
         cmd = [
             *bimanual_command(), "serve", "--host", "127.0.0.1", "--port", str(self.port),
-            "--data", str(self.data_dir), "--scene", "single", "--no-ui", *self.args,
+            "--data", str(self.data_dir), "--scene", "single", "--no-ui", "--spacemouse", "off",
+            *self.args,
         ]  # fmt: skip
         env = {k: v for k, v in os.environ.items() if k != "BIMANUAL_TOKEN"}
         with self.log_path.open("ab") as log:

@@ -14,7 +14,7 @@ from tests.wshelpers import receive_json, receive_until, wait_for  # noqa: F401 
 
 
 def make_client(data_dir: Path, **overrides: object) -> TestClient:
-    options: dict[str, object] = {"scene": "single", "ui": False, **overrides}
+    options: dict[str, object] = {"scene": "single", "ui": False, "spacemouse": "off", **overrides}
     settings = ServerSettings(data_dir=data_dir, **options)  # type: ignore[arg-type]
     return TestClient(create_app(settings))
 

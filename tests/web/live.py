@@ -43,7 +43,7 @@ def running_app(data_dir: Path, **settings: object) -> Iterator[tuple[str, objec
     from server.settings import ServerSettings
 
     port = free_port()
-    opts: dict[str, object] = {"scene": "single", "data_dir": data_dir}
+    opts: dict[str, object] = {"scene": "single", "data_dir": data_dir, "spacemouse": "off"}
     opts.update(settings)
     with mock.patch("viser._client_autobuild.ensure_client_is_built"):
         app = create_app(ServerSettings(host="127.0.0.1", port=port, **opts))
