@@ -2,11 +2,26 @@
 
 from __future__ import annotations
 
+import sqlite3
+
 from server.study import tlx
+from server.study.design import Condition
 from server.study.store import StudyStore
 
 
-def _conditions(store: StudyStore, study_id: int) -> list:
+def _row_head(r: sqlite3.Row, cond: Condition) -> dict:
+    """Columns that identify a row: participant, session, block (1-based) and condition."""
+    return {
+        "participant": r["code"],
+        "session_id": r["session_id"],
+        "block": r["block"] + 1,
+        "condition": cond.label,
+        "method": cond.method,
+        "variant": cond.variant,
+    }
+
+
+def _conditions(store: StudyStore, study_id: int) -> list[Condition]:
     return list(store.study(study_id)["config"].conditions)
 
 
@@ -69,12 +84,7 @@ def tlx_rows(store: StudyStore, study_id: int) -> list[dict]:
         cond = conds[r["condition_index"]]
         out.append(
             {
-                "participant": r["code"],
-                "session_id": r["session_id"],
-                "block": r["block"] + 1,
-                "condition": cond.label,
-                "method": cond.method,
-                "variant": cond.variant,
+                **_row_head(r, cond),
                 "after_trial": r["after_trial"],
                 "performance_scale": r["performance_scale"],
                 "started_at": r["started_at"],
@@ -103,12 +113,7 @@ def demo_rows(store: StudyStore, study_id: int) -> list[dict]:
         cond = conds[r["condition_index"]]
         out.append(
             {
-                "participant": r["code"],
-                "session_id": r["session_id"],
-                "block": r["block"] + 1,
-                "condition": cond.label,
-                "method": cond.method,
-                "variant": cond.variant,
+                **_row_head(r, cond),
                 "trial": r["trial"],
                 "demo_id": r["demo_id"],
                 "linked_at": r["linked_at"],
