@@ -63,15 +63,19 @@ def record(client: TestClient, mode: str, seed: int, *, seconds: float = 14.0) -
             frame = session.latest()
             p, q = np.asarray(frame.bracket[:3]), np.asarray(frame.bracket[3:])
             err = targets[k] - p
-            if k == 0 and np.linalg.norm(err) < (0.004 if mode == "space_mouse" else 0.008):
-                k = 1
+            lateral = float(np.linalg.norm(err[:2]))
+            if k == 0 and lateral < 0.002 and abs(err[2]) < 0.008:
+                k = 1  # aligned above the pegs: go down
+            if k == 1 and lateral > 0.002:
+                err[2] = 0.0  # re-align before pushing down, as a person would
             if mode == "space_mouse":
                 v_w = np.clip(1.5 * err, -0.05, 0.05)
                 v_b = _rot(q).T @ v_w
                 ws.send_text(json.dumps({"type": "twist", "v": [*v_b.tolist(), 0, 0, 0]}))
-            else:
+            else:  # hold the bracket level while pulling it along
                 step = np.clip(err, -0.06, 0.06)
-                ws.send_text(json.dumps({"type": "drag", "pose": [*(p + step).tolist(), *q]}))
+                pose = [*(p + step).tolist(), 1.0, 0.0, 0.0, 0.0]
+                ws.send_text(json.dumps({"type": "drag", "pose": pose}))
             time.sleep(1.0 / TWIST_HZ)
             if k == 1 and frame.inserted:
                 break
@@ -89,6 +93,9 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--data", type=Path, default=None, help="data folder (default: a temp dir)")
     ap.add_argument("--push-n", type=float, default=5.0, help="push on the UR5 gripper [N]")
+    ap.add_argument(
+        "--obstruct-s", type=float, default=0.0, help="block the bracket for this long from t=5 s"
+    )
     ap.add_argument("--space-mouse", type=int, default=3, help="space-mouse demos to record")
     ap.add_argument("--kinesthetic", type=int, default=3, help="kinesthetic demos to record")
     args = ap.parse_args()
@@ -114,7 +121,7 @@ def main() -> int:
         client.post("/api/reset", json={"seed": 7})
         run = client.post("/api/runs", json={"model_id": status["model_id"]}).json()
         trace: list[tuple[float, float, float]] = []
-        t0, pushed = time.monotonic(), False
+        t0, pushed, obstructed = time.monotonic(), False, False
         while time.monotonic() - t0 < 30.0:
             f = session.latest()
             if f.phase_mean is not None:
@@ -125,6 +132,13 @@ def main() -> int:
                     json={"target": "ur5_gripper", "force_n": args.push_n, "duration_s": 1.5},
                 )
                 pushed = True
+            t_run = time.monotonic() - t0
+            if args.obstruct_s > 0 and 5.0 < t_run < 5.0 + args.obstruct_s and not obstructed:
+                client.post("/api/disturbance/obstruction", json={"enabled": True})
+                obstructed = True
+            elif obstructed and t_run >= 5.0 + args.obstruct_s:
+                client.post("/api/disturbance/obstruction", json={"enabled": False})
+                obstructed = False
             runs = client.get("/api/runs").json()
             if runs and runs[-1]["id"] == run["id"] and runs[-1]["stopped"] is not None:
                 break
