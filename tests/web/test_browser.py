@@ -324,7 +324,8 @@ def test_train_and_run_policy_updates_phase_plot(page, live) -> None:
     assert sorted(models[0]["observe"]) == ["ft", "joints"]
     page.click("#modelTable tbody tr button:has-text('Run')")
     page.wait_for_function("window.bimanual.state.frame.mode === 'policy'", timeout=15000)
-    assert not page.locator("#tab-monitor").is_hidden()  # the monitor opens by itself
+    # The monitor opens by itself when the run request returns (may trail the first policy frame).
+    page.locator("#tab-monitor").wait_for(state="visible", timeout=5000)
     page.wait_for_function("window.bimanual.plots.phase.points > 20", timeout=20000)
     n0 = page.evaluate("window.bimanual.plots.phase.data.cols[0].length")
     page.wait_for_timeout(1000)
