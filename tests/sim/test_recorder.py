@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
@@ -11,6 +10,7 @@ import numpy as np
 import pytest
 
 from sim.dataset import actions_to_deltas, load_demos, save_demos, state_qpos
+from sim.observation import Observation
 from sim.recorder import Recorder, RecorderStateError
 
 _XML = """
@@ -18,22 +18,6 @@ _XML = """
   <worldbody><body><freejoint/><geom size="0.1"/></body></worldbody>
 </mujoco>
 """
-
-
-@dataclass(frozen=True)
-class FakeObservation:
-    t: float
-    mode: str
-    grasped: bool
-    q: np.ndarray
-    dq: np.ndarray
-    wrench: np.ndarray
-    tcp: np.ndarray
-    ref: np.ndarray
-    bracket: np.ndarray
-    twist_cmd: np.ndarray
-    user_wrench: np.ndarray
-    phase_gt: float
 
 
 class FakeWorld:
@@ -66,11 +50,11 @@ class FakeWorld:
         pose = np.array([0.3 * np.sin(t), 0.1 * t, 0.5, 1.0, 0.0, 0.0, 0.0])
         return np.stack([pose, pose + 0.2])
 
-    def observe(self) -> FakeObservation:
+    def observe(self) -> Observation:
         self.n_observe += 1
         t = self.time
         q = np.full((2, 6), t)
-        return FakeObservation(
+        return Observation(
             t=t, mode=self.mode, grasped=True, q=q, dq=np.ones((2, 6)),
             wrench=np.zeros((2, 6)), tcp=self.ref(), ref=self.ref(),
             bracket=np.array([0.0, 0.0, t, 1.0, 0.0, 0.0, 0.0]),
