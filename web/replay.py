@@ -43,6 +43,7 @@ class ReplayPanel:
         self._load_states = load_states
         self._period = 1.0 / rate_hz
         self._lock = threading.Lock()
+        self._draw_lock = threading.Lock()  # one writer of the view at a time: replay or live
         self._t = np.zeros(0)
         self._qpos = np.zeros((0, 0))
         self._cursor = 0.0
@@ -178,11 +179,24 @@ class ReplayPanel:
             target = self._t[0] + self._cursor
             i = int(np.clip(np.searchsorted(self._t, target), 0, len(self._t) - 1))
             qpos = self._qpos[i]
-        view = self._view()
-        if len(qpos) != view.model.nq:  # the scene changed under the replay
-            return
-        view.show_qpos(qpos)
-        view.show_wrenches(None, None)
+        with self._draw_lock:
+            view = self._view()
+            if not self._active or len(qpos) != view.model.nq:  # left, or the scene changed
+                return
+            view.show_qpos(qpos)
+            view.show_wrenches(None, None)
+
+    def unless_active(self, draw: Callable[[], None]) -> bool:
+        """Run a live-view ``draw`` unless a replay holds the view; returns whether it ran.
+
+        Serialised with the replay's own drawing, so a live frame that was already being drawn when
+        a demo is loaded or sought can never land on top of the replayed pose.
+        """
+        with self._draw_lock:
+            if self._active:
+                return False
+            draw()
+            return True
 
     def _on_load_click(self, event: viser.GuiEvent) -> None:
         demo_id = int(self._demo_number.value)

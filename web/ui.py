@@ -206,11 +206,12 @@ class UiHandle:
             if delay > 0 and self._stop.wait(delay):
                 break
             frame = self._mailbox.take()
-            if frame is None or self.replay.active:
+            if frame is None:
                 continue
-            next_time = time.monotonic() + period
             try:
-                self._draw(frame)
+                if not self.replay.unless_active(lambda f=frame: self._draw(f)):
+                    continue
+                next_time = time.monotonic() + period
                 self._last_error = None
             except Exception as exc:  # a bad frame must not kill the view
                 message = f"{type(exc).__name__}: {exc}"
