@@ -13,6 +13,11 @@ ClientMode = Literal["idle", "space_mouse", "kinesthetic"]
 """Modes a driving client may select; ``policy``/``scripted`` are entered through runs/scripts."""
 CLIENT_MODES: tuple[str, ...] = get_args(ClientMode)
 PUSH_TARGETS: tuple[str, ...] = ("ur5_gripper", "ur10_gripper", "bracket")
+PushDirection = Literal["backwards", "sideways", "random"]
+"""Horizontal push directions: ``backwards`` along the approach (from the pegs towards the
+bracket, ``sim.bracket.backwards_xy``), ``sideways`` (that turned +90° about world z) or
+``random`` (seeded by ``SessionConfig.seed``)."""
+PUSH_DIRECTIONS: tuple[str, ...] = get_args(PushDirection)
 
 
 class InvalidCommandError(ValueError):
@@ -50,6 +55,8 @@ class Frame:
     run_id: int | None = None  # catalogue id of the running policy run
     last_error: str | None = None  # last server-side problem (e.g. a policy that raised)
     twist_cmd: np.ndarray | None = None  # (6,) twist the world is applying [m/s, rad/s]
+    pushing: bool = False  # a disturbance push is acting now
+    obstruction: bool = False  # the obstruction block is in place
 
     def to_json(self) -> dict[str, object]:
         """Everything but ``xpos``/``xquat`` as plain JSON values (NaN → None)."""
@@ -74,6 +81,8 @@ class Frame:
             "run_id": self.run_id,
             "last_error": self.last_error,
             "twist_cmd": None if self.twist_cmd is None else _list(self.twist_cmd),
+            "pushing": self.pushing,
+            "obstruction": self.obstruction,
         }
 
 
@@ -145,11 +154,22 @@ def validate_mode(value: object) -> ClientMode:
 
 
 def validate_push(
-    target: object, force_n: float, duration_s: float, *, max_n: float, max_s: float
+    target: object,
+    force_n: float,
+    duration_s: float,
+    *,
+    max_n: float,
+    max_s: float,
+    direction: object = "backwards",
 ) -> None:
-    """A push on a known target with force in [0, max_n] N for (0, max_s] s."""
+    """A push on a known target, in a known direction, with force in [0, max_n] N for
+    (0, max_s] s."""
     if target not in PUSH_TARGETS:
         raise InvalidCommandError(f"target must be one of {list(PUSH_TARGETS)}, got {target!r}")
+    if direction not in PUSH_DIRECTIONS:
+        raise InvalidCommandError(
+            f"direction must be one of {list(PUSH_DIRECTIONS)}, got {direction!r}"
+        )
     if not (math.isfinite(force_n) and 0.0 <= force_n <= max_n):
         raise InvalidCommandError(f"force_n must be in [0, {max_n}] N, got {force_n}")
     if not (math.isfinite(duration_s) and 0.0 < duration_s <= max_s):
@@ -195,7 +215,16 @@ def build_frame(
         run_id=run_id,
         last_error=last_error,
         twist_cmd=np.array(obs.twist_cmd, dtype=float),
+        pushing=_pushing(world, float(obs.t)),
+        obstruction=bool(getattr(world, "obstruction", False)),
     )
+
+
+def _pushing(world: Any, t: float) -> bool:
+    """Whether a push of ``world.forces`` (if it has any) acts at sim time ``t`` [s]."""
+    forces = getattr(world, "forces", None)
+    pushes = getattr(forces, "pushes", ())
+    return any(p.t_start <= t < p.t_end for p in pushes)
 
 
 def _wrench_world(obs: Any) -> np.ndarray:

@@ -7,7 +7,7 @@ lock without blocking the event loop that serves the websockets.
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, get_args
 
 from fastapi import APIRouter, Path, Request
 from fastapi.responses import FileResponse
@@ -186,9 +186,25 @@ def api_router() -> APIRouter:
         return [x.to_json() for x in _st(request).catalog.list_runs()]
 
     # ---------------------------------------------------------- disturbance
+    @r.get("/disturbance", response_model=s.Disturbances, tags=["disturbance"])
+    def disturbances(request: Request) -> dict:
+        session = _st(request).session
+        c = session.config
+        return {  # the tighter of the session's limits and the request schema's
+            "max_push_n": min(c.max_push_n, s.PUSH_CEILING_N),
+            "max_push_s": min(c.max_push_s, s.PUSH_CEILING_S),
+            "directions": list(get_args(s.PushDirection)),
+            "obstruction": session.world.obstruction,
+        }
+
     @r.post("/disturbance/push", response_model=s.Ok, tags=["disturbance"])
     def push(body: s.PushRequest, request: Request) -> dict:
-        _st(request).session.push(body.target, force_n=body.force_n, duration_s=body.duration_s)
+        _st(request).session.push(
+            body.target,
+            force_n=body.force_n,
+            duration_s=body.duration_s,
+            direction=body.direction,
+        )
         return {"ok": True}
 
     @r.post("/disturbance/obstruction", response_model=s.Ok, tags=["disturbance"])

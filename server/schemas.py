@@ -9,6 +9,11 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 ModelKind = Literal["enbip", "promp", "promp_dtw", "bc"]
 ObserveGroup = Literal["joints", "ft", "bracket"]
 PushTarget = Literal["ur5_gripper", "ur10_gripper", "bracket"]
+PushDirection = Literal["backwards", "sideways", "random"]
+PUSH_CEILING_N = 50.0
+"""Largest push force the request schema accepts [N] (``SessionConfig.max_push_n`` may be lower)."""
+PUSH_CEILING_S = 5.0
+"""Longest push the request schema accepts [s] (``SessionConfig.max_push_s`` may be lower)."""
 CatalogId = Annotated[int, Field(ge=1, le=2**62, description="catalogue id")]
 """Bounded so that no id overflows SQLite's 64-bit INTEGER."""
 
@@ -148,12 +153,34 @@ class ReplayStatus(BaseModel):
 
 class PushRequest(_Strict):
     target: PushTarget
-    force_n: float = Field(default=5.0, ge=0.0, le=50.0, description="[N]")
-    duration_s: float = Field(default=1.0, gt=0.0, le=5.0, description="[s]")
+    force_n: float = Field(
+        default=5.0,
+        ge=0.0,
+        le=PUSH_CEILING_N,
+        description="[N]; the session's max_push_n also applies",
+    )
+    duration_s: float = Field(
+        default=1.0,
+        gt=0.0,
+        le=PUSH_CEILING_S,
+        description="[s]; the session's max_push_s also applies",
+    )
+    direction: PushDirection = Field(
+        default="backwards",
+        description="horizontal: backwards along the approach (from the pegs towards the "
+        "bracket), sideways (that turned +90° about z) or random (seeded)",
+    )
 
 
 class ObstructionRequest(_Strict):
     enabled: bool
+
+
+class Disturbances(BaseModel):
+    max_push_n: float = Field(description="largest accepted push force [N]")
+    max_push_s: float = Field(description="longest accepted push [s]")
+    directions: list[PushDirection]
+    obstruction: bool = Field(description="whether the obstruction is in place")
 
 
 class Ok(BaseModel):

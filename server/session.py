@@ -174,14 +174,39 @@ class Session(SimLoop):
         self.seat.require(client_id)
         self._inputs.set_drag(p)
 
-    def push(self, target: str, *, force_n: float = 5.0, duration_s: float = 1.0) -> None:
-        """Horizontal push of random (seeded) direction on a gripper or the bracket."""
+    def push(
+        self,
+        target: str,
+        *,
+        force_n: float = 5.0,
+        duration_s: float = 1.0,
+        direction: str = "backwards",
+    ) -> None:
+        """Constant horizontal push of ``force_n`` [N] for ``duration_s`` [s] on a gripper or the
+        bracket, starting at the next tick.
+
+        ``direction`` (``server.frames.PushDirection``): ``backwards`` along the approach, from
+        the pegs towards the bracket where it is when the push starts (the paper's push: the
+        robot looks as if at an earlier phase); ``sideways``, that turned +90° about world z;
+        ``random``, a seeded direction.
+        """
         validate_push(
-            target, force_n, duration_s, max_n=self.config.max_push_n, max_s=self.config.max_push_s
+            target,
+            force_n,
+            duration_s,
+            max_n=self.config.max_push_n,
+            max_s=self.config.max_push_s,
+            direction=direction,
         )
-        ang = float(self._rng.uniform(0.0, 2.0 * np.pi))
-        f = np.array([np.cos(ang), np.sin(ang), 0.0]) * float(force_n)
-        self._pending.append(lambda w: w.add_push(target, f, w.time, w.time + float(duration_s)))
+        ang = float(self._rng.uniform(0.0, 2.0 * np.pi)) if direction == "random" else None
+        mag, dur = float(force_n), float(duration_s)
+
+        def apply(w: World) -> None:
+            f = np.zeros(3)
+            f[:2] = mag * _push_xy(w, direction, ang)
+            w.add_push(target, f, w.time, w.time + dur)
+
+        self._pending.append(apply)
 
     def set_obstruction(self, enabled: bool) -> None:
         """Place or remove the obstruction."""
@@ -302,6 +327,16 @@ class Session(SimLoop):
             self.world.set_mode("idle")
             end = run.end(self.world, outcome)
         return self._store_run_end(run.run_id, end)
+
+
+def _push_xy(world: World, direction: str, angle: float | None) -> np.ndarray:
+    """Unit horizontal push direction (2,) for ``world`` now (``angle`` [rad] for random)."""
+    if angle is not None:
+        return np.array([np.cos(angle), np.sin(angle)])
+    from sim.bracket import backwards_xy
+
+    u = backwards_xy(world.scene.layout, world.bracket_pose()[:2])
+    return u if direction == "backwards" else np.array([-u[1], u[0]])
 
 
 def _default_world(scene: SceneConfig, control_hz: float) -> World:

@@ -198,22 +198,73 @@ def add_fixture(spec: mujoco.MjSpec, layout: BracketLayout) -> None:
     geom = obstruction.add_geom()
     geom.name = "obstruction"
     geom.type = mujoco.mjtGeom.mjGEOM_BOX
-    gap = layout.hole_x[1] - layout.hole_x[0] - 2 * PEG_RADIUS_M
-    geom.size = [gap / 2 - 0.006, 0.045, 0.0175]
+    geom.size = list(obstruction_half_size(layout))
     geom.rgba = [0.85, 0.1, 0.1, 1]
     geom.contype = COLLIDE_ENV
     geom.conaffinity = 0
+    geom.solref = list(CONTACT_SOLREF)
+    geom.solimp = list(CONTACT_SOLIMP)
 
 
 OBSTRUCTION_PARK_DEPTH_M = 50.0
 """How far below its active pose the disabled obstruction is parked [m]."""
+OBSTRUCTION_ABOVE_PEGS_M = 0.015
+"""Height of the enabled obstruction's top above the peg tips [m]: a descending bracket rests on
+it with its grommets this far above the pegs, below the approach (≥ 2.5 cm above the tips)."""
+OBSTRUCTION_GAP_M = 0.001
+"""Gap left under the plate when the block is enabled beneath a bracket already lower [m]."""
 
 
-def obstruction_active_pos(layout: BracketLayout) -> np.ndarray:
-    """World position of the obstruction block when enabled: on the fixture between two pegs."""
+def obstruction_half_size(layout: BracketLayout) -> np.ndarray:
+    """Half sizes (3,) [m] of the obstruction block: a post between the two middle pegs.
+
+    It spans the gap between the middle pegs less 6 mm a side, is wider than the plate (so both
+    long strips rest on it) and stands from the fixture top to ``OBSTRUCTION_ABOVE_PEGS_M``
+    above the peg tips.
+    """
+    i = len(layout.hole_x) // 2
+    gap = layout.hole_x[i] - layout.hole_x[i - 1] - 2 * PEG_RADIUS_M
+    top = layout.peg_tip_z_m + OBSTRUCTION_ABOVE_PEGS_M
+    return np.array([gap / 2 - 0.006, 0.045, (top - FIXTURE_HEIGHT_M) / 2])
+
+
+def obstruction_active_pos(layout: BracketLayout, bracket: np.ndarray | None = None) -> np.ndarray:
+    """World position (3,) [m] of the enabled obstruction block's centre.
+
+    Nominally it stands on the fixture between the two middle pegs, its top
+    ``OBSTRUCTION_ABOVE_PEGS_M`` above the peg tips. Given the bracket pose ``bracket`` (7,), a
+    block enabled under a plate that already hangs lower than that rises only to
+    ``OBSTRUCTION_GAP_M`` below the plate (sinking into the fixture, which it does not collide
+    with): it stalls the bracket where it is and never appears inside it.
+    """
+    i = len(layout.hole_x) // 2
     x0, y0 = layout.fixture_xy
-    xm = (layout.hole_x[0] + layout.hole_x[1]) / 2
-    return np.array([x0 + xm, y0, FIXTURE_HEIGHT_M + 0.0175])
+    h = obstruction_half_size(layout)
+    c = np.array([x0 + (layout.hole_x[i - 1] + layout.hole_x[i]) / 2, y0, FIXTURE_HEIGHT_M + h[2]])
+    if bracket is not None:
+        top = _plate_bottom_over(layout, np.asarray(bracket, dtype=float), c, h)
+        if top is not None and top - OBSTRUCTION_GAP_M < c[2] + h[2]:
+            c[2] = top - OBSTRUCTION_GAP_M - h[2]
+    return c
+
+
+def _plate_bottom_over(
+    layout: BracketLayout, T_wb: np.ndarray, c: np.ndarray, h: np.ndarray
+) -> float | None:
+    """Lowest world z [m] of the plate's bottom plane over the block top (centre ``c``, half
+    sizes ``h``), or None when the plate does not overlap the block in plan view."""
+    R = _rot(T_wb[3:])
+    local = R.T @ (c - T_wb[:3])  # block centre in the bracket frame
+    reach = np.hypot(h[0], h[1])  # any block yaw relative to the plate
+    if abs(local[0]) > layout.half_length_m + reach or abs(local[1]) > PLATE_WIDTH_M / 2 + reach:
+        return None
+    n = R[:, 2]
+    if n[2] < 0.5:  # plate tilted past 60°: no meaningful "below"
+        return None
+    p0 = T_wb[:3] - n * PLATE_THICKNESS_M / 2
+    corners = c[:2] + np.array([[sx * h[0], sy * h[1]] for sx in (-1, 1) for sy in (-1, 1)])
+    z = p0[2] - ((corners - p0[:2]) @ n[:2]) / n[2]
+    return float(z.min())
 
 
 def obstruction_hidden_pos(layout: BracketLayout) -> np.ndarray:
@@ -222,6 +273,18 @@ def obstruction_hidden_pos(layout: BracketLayout) -> np.ndarray:
     Far out of reach and out of sight of the 3D view (1 m below it showed under the table).
     """
     return obstruction_active_pos(layout) + np.array([0.0, 0.0, -OBSTRUCTION_PARK_DEPTH_M])
+
+
+def _rot(q: np.ndarray) -> np.ndarray:
+    """Rotation matrix (3, 3) of a unit quaternion wxyz."""
+    w, x, y, z = q
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 SEAT_SLACK_M = 0.006
@@ -233,14 +296,7 @@ def grommet_offsets(layout: BracketLayout, T_wb: np.ndarray) -> np.ndarray:
 
     ``T_wb`` is the bracket pose (7,); returns shape (n_holes, 3).
     """
-    w, x, y, z = T_wb[3:]
-    R = np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+    R = _rot(T_wb[3:])
     holes_b = np.zeros((len(layout.hole_x), 3))
     holes_b[:, 0] = layout.hole_x
     holes_b[:, 2] = -PLATE_THICKNESS_M / 2
@@ -260,6 +316,24 @@ def start_pose(layout: BracketLayout, margin_m: float, seed: int) -> np.ndarray:
     rng = np.random.default_rng(seed)
     xy = np.asarray(layout.start_xy) + rng.uniform(-margin_m, margin_m, size=2)
     return np.array([xy[0], xy[1], PLATE_THICKNESS_M / 2, 1.0, 0.0, 0.0, 0.0])
+
+
+BACKWARDS_MIN_DIST_M = 0.02
+"""Closer than this to the fixture centre (plan view), "backwards" is the layout's direction [m]."""
+
+
+def backwards_xy(layout: BracketLayout, bracket_xy: np.ndarray) -> np.ndarray:
+    """Unit direction (2,) "backwards along the approach" for a bracket at ``bracket_xy`` [m].
+
+    From the peg fixture towards the bracket, i.e. against the remaining approach (the paper's
+    push makes the robot look as if at an earlier phase). Over the pegs (within
+    ``BACKWARDS_MIN_DIST_M``), where that is undefined, it is the layout's fixture → start
+    direction, the one ``learning.rollout.push_force`` uses.
+    """
+    d = np.asarray(bracket_xy, dtype=float)[:2] - np.asarray(layout.fixture_xy, dtype=float)
+    if not np.hypot(*d) >= BACKWARDS_MIN_DIST_M:
+        d = np.asarray(layout.start_xy, dtype=float) - np.asarray(layout.fixture_xy, dtype=float)
+    return d / np.hypot(*d)
 
 
 @dataclass(frozen=True, kw_only=True)

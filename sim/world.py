@@ -185,7 +185,7 @@ class World:
         d.ctrl[self._act] = q.ravel()
         self.grippers.release()
         d.mocap_pos[s.obstruction_mocap] = (
-            obstruction_active_pos(s.layout)
+            obstruction_active_pos(s.layout, T_wb)
             if self._obstruction
             else obstruction_hidden_pos(s.layout)
         )
@@ -298,10 +298,11 @@ class World:
         self.forces.active = True
 
     def set_obstruction(self, enabled: bool) -> None:
-        """Put (or remove) a block on the fixture between two pegs, in the bracket's way."""
-        self._obstruction = bool(enabled)
-        L = self.scene.layout
-        pos = obstruction_active_pos(L) if self._obstruction else obstruction_hidden_pos(L)
+        """Put (or remove) a block between the middle pegs that stops the descending bracket
+        above the peg tips; enabled under a lower bracket it rises only to just below the plate."""
+        L, on = self.scene.layout, bool(enabled)
+        self._obstruction = on
+        pos = obstruction_active_pos(L, self.bracket_pose()) if on else obstruction_hidden_pos(L)
         self.data.mocap_pos[self.scene.obstruction_mocap] = pos
 
     def grasp(self) -> None:

@@ -347,6 +347,32 @@ def test_train_and_run_policy_updates_phase_plot(page, live) -> None:
     assert "stopped" in row.inner_text() and " s" in row.inner_text()
 
 
+def test_monitor_push_form_and_obstruction_reach_the_world(page, live) -> None:
+    session = _session(live)
+    page.click(".tabs button[data-tab=monitor]")
+    page.wait_for_function("document.getElementById('pushLimits').textContent.includes('50 N')")
+    page.fill("#pushForm input[name=force_n]", "30")
+    page.fill("#pushForm input[name=duration_s]", "0.5")
+    page.select_option("#pushForm select[name=direction]", "sideways")
+    page.click("[data-push=bracket]")
+    page.wait_for_function(
+        "(() => { const s = window.bimanual.plots.phase.spans.push;"
+        " return s.length > 0 && !s[s.length - 1].open; })()",
+        timeout=10000,
+    )
+    t0, t1 = page.evaluate("window.bimanual.plots.phase.spans.push.at(-1).slice(0, 2)")
+    assert t1 - t0 == pytest.approx(0.5, abs=0.1)  # the frames' "pushing" flag, shaded
+    page.wait_for_selector(".toast:has-text('30 N sideways for 0.5 s')", timeout=5000)
+    page.fill("#pushForm input[name=force_n]", "500")
+    page.click("[data-push=bracket]")
+    page.wait_for_selector(".toast.error:has-text('less than or equal to 50')", timeout=5000)
+    page.check("#obstruction")
+    _wait(lambda: session.world.obstruction, 5.0, "the obstruction to be placed")
+    page.wait_for_function("window.bimanual.plots.phase.spans.obstruct.length > 0")
+    page.uncheck("#obstruction")
+    _wait(lambda: not session.world.obstruction, 5.0, "the obstruction to be removed")
+
+
 def test_scene_form_rebuilds_world_and_page_follows(page, live) -> None:
     base, app = live
     page.click(".tabs button[data-tab=teleop]")

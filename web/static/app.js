@@ -151,10 +151,27 @@ $("phasePause").addEventListener("click", () => {
   if (!plots.phase) return;
   $("phasePause").textContent = plots.phase.togglePause() ? "Follow" : "Pause";
 });
+// Push magnitude, duration and direction come from the form; the server validates them against
+// its limits (GET /api/disturbance) and its message shows as a toast when they are out of range.
+const pushForm = $("pushForm");
+pushForm.addEventListener("submit", (ev) => ev.preventDefault());
+async function loadDisturbances() {
+  const d = await api("GET", "/api/disturbance", undefined, { quiet: true }).catch(() => null);
+  if (!d) return;
+  pushForm.elements.force_n.max = d.max_push_n;
+  pushForm.elements.duration_s.max = d.max_push_s;
+  $("pushLimits").textContent = `limits: ≤ ${d.max_push_n} N, ≤ ${d.max_push_s} s`;
+  $("obstruction").checked = Boolean(d.obstruction);
+}
 for (const b of document.querySelectorAll("[data-push]")) {
   b.addEventListener("click", async () => {
-    const r = await api("POST", "/api/disturbance/push", { target: b.dataset.push }).catch(() => null);
-    if (r !== null) toast(`Pushed ${b.dataset.push.replace("_", " ")}`);
+    const el = pushForm.elements;
+    const body = { target: b.dataset.push, force_n: Number(el.force_n.value),
+      duration_s: Number(el.duration_s.value), direction: el.direction.value };
+    const r = await api("POST", "/api/disturbance/push", body).catch(() => null);
+    if (r !== null) {
+      toast(`Pushed ${b.dataset.push.replace("_", " ")}: ${body.force_n} N ${body.direction} for ${body.duration_s} s`);
+    }
   });
 }
 $("obstruction").addEventListener("change", async (ev) => {
@@ -176,6 +193,7 @@ function onFrame(f) {
   if (plots.phase) {
     if (prev && f.t < prev.t) { plots.phase.clear(); plots.wrench.clear(); }  // reset rewinds time
     plots.phase.push(f.t, f.phase_mean, f.phase_var);
+    plots.phase.mark(f.t, { push: Boolean(f.pushing), obstruct: Boolean(f.obstruction) });
     plots.dist.set(f.phase_mean, f.phase_var);
     if (Array.isArray(f.wrench) && f.wrench.length !== plots.wrench.arms.length) {
       plots.wrench.plot.destroy();  // the scene changed (one arm <-> two arms)
@@ -191,6 +209,8 @@ function onFrame(f) {
   state.lastReset = reason ?? state.lastReset;
   if (f.last_error && f.last_error !== state.lastError) toast(f.last_error, "error", 8000);
   state.lastError = f.last_error ?? null;
+  // Keep the checkbox true to the world (another client or a reset may have changed it).
+  if (prev && f.obstruction !== undefined && f.obstruction !== prev.obstruction) $("obstruction").checked = f.obstruction;
   if (prev && prev.recording && !f.recording) record.refresh();
 }
 
@@ -225,6 +245,7 @@ setInterval(() => {
 viewer.fallback = setTimeout(() => { if (viewer.key === undefined) mountViewer(null); }, 3000);
 renderDriver();
 loadScene();
+loadDisturbances();
 record.refresh();
 learn.refresh();
 learn.refreshRuns();

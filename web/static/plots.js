@@ -34,10 +34,29 @@ function timeScale(cols, paused, view) {
   return [Math.max(end - WINDOW_S, x[0]), Math.max(end, x[0] + 1)];
 }
 
+const SHADE = { push: "#f0a23c55", obstruct: "#d6454533" };
+
+/** Shade the x-intervals [t0, t1] of `spans` (kind → list) behind the series. */
+function shadeSpans(u, spans) {
+  const { top, height } = u.bbox;
+  const ctx = u.ctx;
+  ctx.save();
+  for (const [kind, list] of Object.entries(spans)) {
+    ctx.fillStyle = SHADE[kind];
+    for (const [t0, t1] of list) {
+      const x0 = u.valToPos(t0, "x", true);
+      const x1 = u.valToPos(t1, "x", true);
+      if (x1 > x0) ctx.fillRect(x0, top, x1 - x0, height);
+    }
+  }
+  ctx.restore();
+}
+
 export class PhasePlot {
   constructor(el) {
     this.el = el;
     this.data = new Columns(4);  // t, mean, mean+2σ, mean-2σ
+    this.spans = { push: [], obstruct: [] };  // [t0, t1] sim-time intervals of disturbances
     this.paused = false;
     this.pausedAt = 0;
     this.points = 0;  // frames with a phase estimate (for tests / readouts)
@@ -50,7 +69,21 @@ export class PhasePlot {
         { label: "+2σ", stroke: "#2f6fdb55" }, { label: "−2σ", stroke: "#2f6fdb55" }],
       bands: [{ series: [2, 3], fill: "#2f6fdb22" }],
       legend: { show: false },
+      hooks: { drawClear: [(u) => shadeSpans(u, this.spans)] },
     }, this.data.cols, el);
+  }
+
+  /** Record which disturbances act at sim time t (frames arrive in time order). */
+  mark(t, active) {
+    for (const kind of Object.keys(this.spans)) {
+      const list = this.spans[kind];
+      const last = list[list.length - 1];
+      if (!active[kind]) { if (last) last.open = false; continue; }
+      if (last && last.open) last[1] = t;
+      else { const span = [t, t]; span.open = true; list.push(span); }
+      const x = this.data.cols[0];
+      if (x.length && list[0][1] < x[0]) list.shift();  // scrolled out of the data window
+    }
   }
 
   push(t, mean, variance) {
@@ -67,7 +100,7 @@ export class PhasePlot {
     return this.paused;
   }
 
-  clear() { this.data.clear(); this.points = 0; }
+  clear() { this.data.clear(); this.points = 0; this.spans = { push: [], obstruct: [] }; }
   draw() { if (!this.paused) this.plot.setData(this.data.cols); }
   resize() { this.plot.setSize({ width: widthOf(this.el), height: 170 }); }
 }
