@@ -35,6 +35,12 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         overrides["lookahead"] = args.lookahead
     if args.noise_scale is not None:
         overrides["noise_scale"] = args.noise_scale
+    if args.phase_noise_scale is not None:
+        overrides["phase_noise_scale"] = args.phase_noise_scale
+    if args.velocity_reversion is not None:
+        overrides["velocity_reversion_s"] = args.velocity_reversion or None  # 0: constant φ̇
+    if args.ensemble_size is not None:
+        overrides["ensemble_size"] = args.ensemble_size
     if args.velocity_range is not None:
         lo, hi = (float(v) for v in args.velocity_range.split(","))
         overrides["velocity_range"] = (lo, hi)
@@ -96,6 +102,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--timeout", type=float, default=25.0, help="per-trial timeout [s]")
     p.add_argument("--lookahead", type=float, default=None, help="control lookahead [s]")
     p.add_argument("--noise-scale", type=float, default=None, help="multiplier of R")
+    pn_help = "EnBIP: multiplier of the phase process noise q fitted from the demos"
+    p.add_argument("--phase-noise-scale", type=float, default=None, help=pn_help)
+    vrev_help = "EnBIP: phase-velocity reversion time constant [s] (0: constant velocity)"
+    p.add_argument("--velocity-reversion", type=float, default=None, metavar="S", help=vrev_help)
+    p.add_argument("--ensemble-size", type=int, default=None, help="EnBIP ensemble size E")
     vr_help = "EnBIP phase-velocity bounds, multiples of the mean demo velocity"
     p.add_argument("--velocity-range", default=None, metavar="LO,HI", help=vr_help)
     p.add_argument("--no-progress", action="store_true")

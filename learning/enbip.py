@@ -248,12 +248,14 @@ class EnBIP:
         phase_noise: float | None = None,
         clip_phase: bool = True,
         velocity_bounds: tuple[float, float] | None = None,
+        velocity_reversion_s: float | None = None,
     ) -> EnBIPFilter:
         """Start a filter observing the named dimensions (the rest are latent).
 
         ``dt`` [s] default step (None → the training sample interval); ``noise_scale`` multiplies R
         of the observed dimensions; ``phase_noise`` overrides q [1/s³]; ``velocity_bounds``
-        [1/s] clips the members' phase velocity (None: unbounded).
+        [1/s] clips the members' phase velocity (None: unbounded); ``velocity_reversion_s`` [s]
+        makes φ̇ revert to each member's prior rate (None: the paper's constant velocity).
         """
         observed = tuple(observed)
         idx = self.index(observed)
@@ -268,6 +270,7 @@ class EnBIP:
             rng=rng,
             clip_phase=clip_phase,
             velocity_bounds=velocity_bounds,
+            velocity_reversion_s=velocity_reversion_s,
         )
         return EnBIPFilter(self, enkf, observed)
 

@@ -84,6 +84,12 @@ class PhaseEnKF:
         a closed loop from running away; None = unbounded).
     resolution: Φ is cached on a phase grid of this many cells per unit phase (nearest cell, so
         h sees φ to within 0.5 / resolution).
+    velocity_reversion_s: optional time constant τ [s] of a mean-reverting phase velocity
+        (extension, not in the paper): φ̇_j ← v_j + (φ̇_j − v_j)·exp(−Δt/τ), with v_j the
+        member's initial φ̇ (its demonstration's rate). None = the paper's constant velocity.
+        Where the demonstrations are stationary the observations carry no phase information;
+        constant velocity then keeps whatever φ̇ the last update left (zero after a tracking
+        lag or a push), reversion lets the prior rate take over again within ≈τ.
     """
 
     _PAD = 0.01  # phase margin of the cached basis table beyond [0, 1]
@@ -101,6 +107,7 @@ class PhaseEnKF:
         clip_phase: bool = True,
         resolution: int = 10_000,
         velocity_bounds: tuple[float, float] | None = None,
+        velocity_reversion_s: float | None = None,
     ) -> None:
         X0 = np.asarray(X0, dtype=float)
         B = spec.n_basis
@@ -139,6 +146,13 @@ class PhaseEnKF:
         if velocity_bounds is not None and not velocity_bounds[0] < velocity_bounds[1]:
             raise ConfigError(f"velocity_bounds: expected lo < hi, got {velocity_bounds}")
         self.velocity_bounds = velocity_bounds
+        if velocity_reversion_s is not None and not velocity_reversion_s > 0:
+            raise ConfigError(
+                f"velocity_reversion_s: expected a positive time constant [s] or None, "
+                f"got {velocity_reversion_s!r}"
+            )
+        self.velocity_reversion_s = velocity_reversion_s
+        self._v0 = X0[:, 1].copy()  # each member's prior phase velocity [1/s]
         self._noise = np.empty((0, E, 2 + self.m))
         self._block = max(8, 20_000 // (E * (2 + self.m)))  # steps per refill
         limit_blas_threads()
@@ -209,6 +223,9 @@ class PhaseEnKF:
         # Paper eq. 2: x_j ← g(x_j) + ε_x, constant velocity φ ← φ + Δt φ̇, noise on [φ, φ̇] only.
         self._F[0, 1] = h
         np.matmul(X[:, :2], self._F.T, out=self._P2)
+        if self.velocity_reversion_s is not None:  # φ̇ ← v + (φ̇ − v)·e^(−Δt/τ) (extension)
+            a = -np.expm1(-h / self.velocity_reversion_s)
+            self._P2[:, 1] += a * (self._v0 - self._P2[:, 1])
         np.add(self._P2, eps_x, out=X[:, :2])
         if m:
             # Paper eq. 3: H X = [h(x_1) … h(x_E)], h(x_j) = Φ(φ_j)ᵀ w_j with each member's own φ_j

@@ -75,6 +75,7 @@ class EnBIPPolicy:
         noise_scale: float = 1.0,
         velocity_range: tuple[float, float] | None = None,
         phase_noise_scale: float = 1.0,
+        velocity_reversion_s: float | None = None,
         seed: int = 0,
     ) -> None:
         if lookahead < 0:
@@ -96,6 +97,7 @@ class EnBIPPolicy:
         if not phase_noise_scale > 0:
             raise ConfigError(f"phase_noise_scale: expected > 0, got {phase_noise_scale}")
         self._q = model.phase_noise * phase_noise_scale
+        self.velocity_reversion_s = velocity_reversion_s
         self.last_estimate: PhaseEstimate | None = None
         self.reset(seed=seed)
 
@@ -104,6 +106,7 @@ class EnBIPPolicy:
         self._filter: EnBIPFilter = self.model.filter(
             observed=self.observed, ensemble_size=self.ensemble_size, seed=seed,
             noise_scale=self.noise_scale, velocity_bounds=self._vb, phase_noise=self._q,
+            velocity_reversion_s=self.velocity_reversion_s,
         )  # fmt: skip
         self.last_estimate = None
 

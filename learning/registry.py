@@ -31,8 +31,11 @@ MODEL_KINDS: tuple[str, ...] = get_args(ModelKind)
 class PolicySettings:
     """Run-time options of the policy a model makes."""
 
-    ensemble_size: int | None = None
-    """EnBIP ensemble size E (None → the number of demonstrations N)."""
+    ensemble_size: int | None = 60
+    """EnBIP ensemble size E (None → the number of demonstrations N; beyond N the extra members
+    come from the Gaussian fitted to the demonstrations). With E = N = 30 the sampled
+    cross-covariances sent the phase *forward* under the paper's push in 2 of 30 trials; 60
+    members held it back in both (docs/results.md); 60 is also the benchmarked size."""
     lookahead: float = 0.0
     """Control lookahead [s] (EnBIP / ProMP): references lead the phase estimate by this much.
     With R inflated (``noise_scale``) the closed loop tracks the demo speed without a lead;
@@ -46,8 +49,17 @@ class PolicySettings:
     see the learning report)."""
     dtw_every: int = 5
     """ProMP + DTW: re-align every this many policy steps."""
-    phase_noise_scale: float = 1.0
-    """EnBIP: multiplier of the phase process noise q fitted from the demos."""
+    phase_noise_scale: float = 300.0
+    """EnBIP: multiplier of the phase process noise q fitted from the demos. The fitted q lets
+    φ̇ wander by ≈10 % of its mean over one task (scripted demos all take the same time); the
+    ensemble's phase spread then stays ≈0.03, and under the paper's push the phase
+    dead-reckoned on while the gripper was displaced. 300× lets the observations hold it back
+    (docs/results.md, "What changed and why")."""
+    velocity_reversion_s: float | None = 1.5
+    """EnBIP: time constant [s] of the phase velocity's reversion to each member's prior rate
+    (None = the paper's constant-velocity transition). With the larger phase noise a push or a
+    stationary stretch of the demos drives φ̇ towards zero, and constant velocity then keeps it
+    there; reversion lets the demonstrated rate take over again within ≈τ."""
     velocity_range: tuple[float, float] | None = (-1.0, 1.5)
     """EnBIP: bound the members' phase velocity to [lo, hi] × the mean demo phase velocity
     (a guard against closed-loop runaway; None = unbounded)."""
@@ -64,6 +76,15 @@ class TrainedModel:
     """Control dimension names (``"ref_pose[0]"``, …)."""
     model: EnBIP | ProMP | BCModel
     settings: PolicySettings = field(default_factory=PolicySettings)
+
+    @property
+    def demo_durations(self) -> np.ndarray | None:
+        """Durations of the training demonstrations [s], shape (N,); None for BC."""
+        if isinstance(self.model, EnBIP):
+            return self.model.durations
+        if isinstance(self.model, ProMP):
+            return self.model.base.durations
+        return None
 
     def save(self, path: str | Path) -> Path:
         """Write the model (npz + JSON header with kind, observed, controls); returns the path."""
@@ -98,7 +119,8 @@ class TrainedModel:
             "settings": {"ensemble_size": s.ensemble_size, "lookahead": s.lookahead,
                          "noise_scale": s.noise_scale, "dtw_every": s.dtw_every,
                          "velocity_range": s.velocity_range,
-                         "phase_noise_scale": s.phase_noise_scale},
+                         "phase_noise_scale": s.phase_noise_scale,
+                         "velocity_reversion_s": s.velocity_reversion_s},
         }  # fmt: skip
         return save_model_file(path, kind=self.kind, meta=meta, arrays=arrays)
 
@@ -112,7 +134,7 @@ class TrainedModel:
                 m, observed=self.observed, controls=self.controls, ensemble_size=s.ensemble_size,
                 lookahead=s.lookahead, noise_scale=s.noise_scale, velocity_range=s.velocity_range,
                 phase_noise_scale=s.phase_noise_scale,
-                seed=seed,
+                velocity_reversion_s=s.velocity_reversion_s, seed=seed,
             )  # fmt: skip
         if self.kind in ("promp", "promp_dtw"):
             assert isinstance(m, ProMP)

@@ -99,12 +99,18 @@ class AppState:
             raise SessionStateError(f"run {self.session.run_id} is active; stop it first")
         from learning.registry import load_model
 
-        policy = load_model(self.catalog.path_of(record.file)).make_policy()
+        trained = load_model(self.catalog.path_of(record.file))
+        policy = trained.make_policy()
+        timeout_s = self.session.config.run.timeout_s
+        durations = trained.demo_durations
+        if durations is not None:  # a model of slow demos gets time to finish
+            timeout_s = max(timeout_s, RUN_TIMEOUT_PER_DEMO * float(max(durations)))
         run = self.catalog.add_run(model_id)
         try:
             self.session.start_run(
-                policy, run_id=run.id, model_id=model_id, observed=tuple(policy.observed)
-            )
+                policy, run_id=run.id, model_id=model_id, observed=tuple(policy.observed),
+                timeout_s=timeout_s,
+            )  # fmt: skip
         except Exception as exc:
             self.catalog.finish_run(run.id, f"error: {exc}")
             raise
@@ -112,6 +118,10 @@ class AppState:
 
     def stop_run(self) -> RunRecord | None:
         return self.session.stop_run()
+
+
+RUN_TIMEOUT_PER_DEMO = 2.5
+"""A run's timeout is at least this many times the model's longest training demo [-]."""
 
 
 @contextmanager

@@ -284,9 +284,19 @@ class Session(SimLoop):
 
     # ------------------------------------------------------------------ runs
     def start_run(
-        self, policy: PolicyLike, *, run_id: int, model_id: int, observed: Sequence[str]
+        self,
+        policy: PolicyLike,
+        *,
+        run_id: int,
+        model_id: int,
+        observed: Sequence[str],
+        timeout_s: float | None = None,
     ) -> None:
-        """Hand the sim thread a policy; it is queried at ``policy_hz``."""
+        """Hand the sim thread a policy; it is queried at ``policy_hz``. ``timeout_s`` [s]
+        overrides the configured run timeout for this run."""
+        settings = self.config.run
+        if timeout_s is not None:
+            settings = replace(settings, timeout_s=float(timeout_s))
         with self.lock:
             if self._run is not None:
                 raise SessionStateError(f"run {self._run.run_id} is active; stop it first")
@@ -299,7 +309,7 @@ class Session(SimLoop):
                 policy=policy,
                 observed=tuple(observed),
                 t_start=self.world.time,
-                settings=self.config.run,
+                settings=settings,
             )
             self._last_error = None
 

@@ -40,6 +40,19 @@ def _cmd_generate(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
+    if not 0.0 < args.descent_start <= args.approach_end < 1.0:
+        print(
+            "error: expected 0 < --descent-start <= --approach-end < 1, "
+            f"got {args.descent_start} and {args.approach_end}",
+            file=sys.stderr,
+        )
+        return 2
+    if not 0.0 <= args.start_margin <= 0.05:
+        print(
+            f"error: --start-margin must be in [0, 0.05] m, got {args.start_margin}",
+            file=sys.stderr,
+        )
+        return 2
     if args.duration * (1.0 - args.duration_jitter) < 3.0:
         print("error: the shortest --duration (with jitter) must be >= 3 s", file=sys.stderr)
         return 2
@@ -50,6 +63,9 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         seed=args.seed,
         duration_s=args.duration,
         duration_jitter=args.duration_jitter,
+        start_margin_m=args.start_margin,
+        approach_end=args.approach_end,
+        descent_start=args.descent_start,
         rate_hz=args.rate_hz,
         max_attempts=args.max_attempts,
     )
@@ -100,6 +116,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     gen.add_argument(
         "--duration-jitter", type=float, default=0.0, help="duration spread, fraction [-]"
     )
+    gen.add_argument(
+        "--approach-end", type=float, default=0.85, metavar="F",
+        help="fraction of the approach + descent time at which the Bézier approach ends",
+    )  # fmt: skip
+    gen.add_argument(
+        "--descent-start", type=float, default=0.7, metavar="F",
+        help="fraction at which the descent starts (< --approach-end: they overlap)",
+    )  # fmt: skip
+    gen.add_argument(
+        "--start-margin", type=float, default=0.01, metavar="M",
+        help="bracket start randomised within ± this [m] (0.03: Table I's extended dataset)",
+    )  # fmt: skip
     gen.add_argument("--rate-hz", type=float, default=100.0, help="recording rate [Hz]")
     gen.add_argument("--max-attempts", type=int, default=3, help="tries per demo")
     gen.set_defaults(func=_cmd_generate)

@@ -40,19 +40,27 @@ class GenerateConfig:
     duration_jitter: float = 0.0
     """Per-demo duration drawn uniformly in ``duration_s · (1 ± jitter)`` [-] (0: the paper's
     curvature-only randomisation)."""
+    approach_end: float = 0.85
+    """Fraction of the approach + descent time at which the Bézier approach ends."""
+    descent_start: float = 0.7
+    """Fraction at which the descent starts (< ``approach_end``: the two overlap; 0.7 / 0.7 is
+    the sequential profile of earlier datasets)."""
+    start_margin_m: float = 0.01
+    """Bracket start randomised within ± this margin [m] (paper: ±1 cm; ±3 cm for the
+    "extended" datasets of Table I)."""
     rate_hz: float = 100.0
     """Recording rate [Hz] (sim time)."""
     max_attempts: int = 3
     """Attempts per demo before keeping a failed one (marked ``success=False``)."""
 
 
-def _world(scene: SceneKind, tolerance_mm: float) -> World:
+def _world(scene: SceneKind, tolerance_mm: float, start_margin_m: float = 0.01) -> World:
     """A freshly built world (≈0.1 s): ``World.reset(seed)`` alone is not history-free (the IK
     seed of the pre-grasp pose carries over), and demos must not depend on generation order."""
     from sim.scene import SceneConfig
     from sim.world import World
 
-    return World(SceneConfig(scene=scene, tolerance_mm=tolerance_mm))
+    return World(SceneConfig(scene=scene, tolerance_mm=tolerance_mm, start_margin_m=start_margin_m))
 
 
 def record_scripted_demo(config: GenerateConfig, index: int, attempt: int = 0) -> Demo | None:
@@ -60,10 +68,10 @@ def record_scripted_demo(config: GenerateConfig, index: int, attempt: int = 0) -
 
     Returns None when the world reset itself (divergence) during the demo.
     """
-    from sim.planner import scripted_insertion
+    from sim.planner import InsertionTiming, scripted_insertion
     from sim.recorder import Recorder
 
-    world = _world(config.scene, config.tolerance_mm)
+    world = _world(config.scene, config.tolerance_mm, config.start_margin_m)
     seq = np.random.SeedSequence([config.seed, index, attempt])
     reset_seed = int(seq.generate_state(1)[0] & 0x7FFFFFFF)
     world.reset(reset_seed, pick_up=True)
@@ -82,10 +90,15 @@ def record_scripted_demo(config: GenerateConfig, index: int, attempt: int = 0) -
         )
         rng = np.random.default_rng(seq)
         stretch = 1.0 + config.duration_jitter * rng.uniform(-1.0, 1.0)
+        timing = InsertionTiming.for_duration(
+            config.duration_s * stretch,
+            approach_end=config.approach_end,
+            descent_start=config.descent_start,
+        )
         ok = scripted_insertion(
             world,
             rng,
-            duration_s=config.duration_s * stretch,
+            timing=timing,
             on_tick=lambda _w: recorder.tick(),
         )
         if not recorder.recording:  # the world reset itself (divergence) mid-demo

@@ -3,9 +3,12 @@
 Pick-up (not learned): descend onto the handles, close the fingers, engage the grasp, lift the
 bracket straight up to the approach start pose. Scripted demo (what the policy learns): a cubic
 Bézier path for the bracket reference from the approach start to above the pegs, with randomised
-inner control points that alter the curvature (paper, "Data Collection"), then a straight descent
-to seat depth, release, and the grippers backing off. Segments are time-scaled with the
-minimum-jerk profile s(τ) = 10τ³ − 15τ⁴ + 6τ⁵.
+inner control points that alter the curvature (paper, "Data Collection"), and a straight descent
+to seat depth that starts while the approach finishes (by default the approach ends at 85 % of
+the time, the descent starts at 70 %), then release and the grippers backing off. Both motions
+are time-scaled with the minimum-jerk profile s(τ) = 10τ³ − 15τ⁴ + 6τ⁵. One motion after the
+other (0.7 / 0.7) leaves the bracket dwelling above the pegs: there the joints carry no phase
+information, and a closed-loop EnBIP both stalled there and misread a push (docs/results.md).
 """
 
 from __future__ import annotations
@@ -34,12 +37,18 @@ class PlannerError(RuntimeError):
 
 @dataclass(frozen=True, kw_only=True)
 class InsertionTiming:
-    """Time split of a scripted insertion of total ``duration_s``."""
+    """Time split of a scripted insertion of total ``duration_s``.
+
+    The descent may start before the approach ends (``overlap`` > 0): the bracket then lowers
+    while its sideways motion finishes, as a person moves, instead of stopping above the pegs.
+    """
 
     approach: float
     """Bézier approach to above the pegs [s]."""
     descent: float
     """Straight descent to seat depth [s]."""
+    overlap: float = 0.0
+    """How long before the end of the approach the descent starts [s] (0: one after the other)."""
     hold: float = 0.3
     """Pause at seat depth before release [s]."""
     release: float = 0.4
@@ -47,13 +56,30 @@ class InsertionTiming:
     retreat: float = 0.4
     """Grippers backing off upwards [s]."""
 
+    @property
+    def active(self) -> float:
+        """Approach + descent time, the span over which the phase runs 0 → 1 [s]."""
+        return self.approach + self.descent - self.overlap
+
     @classmethod
-    def for_duration(cls, duration_s: float) -> InsertionTiming:
-        """Split ``duration_s`` [s]: 1.1 s for hold/release/retreat, the rest 70/30."""
+    def for_duration(
+        cls, duration_s: float, *, approach_end: float = 0.85, descent_start: float = 0.7
+    ) -> InsertionTiming:
+        """Split ``duration_s`` [s]: 1.1 s for hold/release/retreat; of the rest, the approach
+        ends at ``approach_end`` and the descent starts at ``descent_start`` (fractions)."""
         if not duration_s >= 3.0:
             raise PlannerError(f"expected duration_s >= 3 s, got {duration_s}")
+        if not 0.0 < descent_start <= approach_end < 1.0:
+            raise PlannerError(
+                "expected 0 < descent_start <= approach_end < 1, "
+                f"got descent_start={descent_start}, approach_end={approach_end}"
+            )
         active = duration_s - 1.1
-        return cls(approach=0.7 * active, descent=0.3 * active)
+        return cls(
+            approach=approach_end * active,
+            descent=(1.0 - descent_start) * active,
+            overlap=(approach_end - descent_start) * active,
+        )
 
 
 def min_jerk(tau: np.ndarray | float) -> np.ndarray:
@@ -182,45 +208,43 @@ def scripted_insertion(
     rng: np.random.Generator,
     *,
     duration_s: float = 9.0,
+    timing: InsertionTiming | None = None,
     on_tick: TickCallback | None = None,
 ) -> bool:
     """Run the scripted approach + insertion + release from the post-pick-up pose.
 
-    Calls ``on_tick(world)`` after every control tick; sets ``world.phase_gt`` (0 → 1 over the
-    approach + descent, 1 afterwards). Returns ``world.success()`` at the end (False if the
-    world reset itself on the way).
+    ``timing`` overrides the default split of ``duration_s``. Calls ``on_tick(world)`` after
+    every control tick; sets ``world.phase_gt`` (0 → 1 over the approach + descent, 1
+    afterwards). Returns ``world.success()`` at the end (False if the world reset itself on
+    the way).
     """
-    timing = InsertionTiming.for_duration(duration_s)
+    timing = timing or InsertionTiming.for_duration(duration_s)
     reset_seen: list[str] = []
     world.on_reset.append(reset_seen.append)
     try:
         world.set_mode("scripted")
         P, above, seat = insertion_path(world, rng)
-        T_active = timing.approach + timing.descent
+        T_active = timing.active
+        t_a, t_d0, t_d = timing.approach, timing.approach - timing.overlap, timing.descent
         # Per-tick maths on plain floats; the reference goes straight to the (validated once)
         # bracket reference, skipping the per-call checks of World.set_bracket_reference.
         c0, c1, c2, c3 = (tuple(map(float, c)) for c in bezier_coefficients(P))
-        a0, s0 = tuple(map(float, above)), tuple(map(float, seat))
+        drop = tuple(map(float, seat - above))
         T_ref = world.bracket_reference()
         T_ref[3:] = [1.0, 0.0, 0.0, 0.0]  # level bracket, no yaw
         world.set_bracket_reference(T_ref)
         follow = world.bracket_ref.set
 
-        def approach(tau: float) -> None:
-            world.phase_gt = tau * timing.approach / T_active
-            s = _min_jerk1(tau)
-            # Horner form of the Bézier, per coordinate.
-            T_ref[:3] = [c0[k] + s * (c1[k] + s * (c2[k] + s * c3[k])) for k in range(3)]
+        def move(tau: float) -> None:
+            t = tau * T_active
+            world.phase_gt = tau
+            s = _min_jerk1(t / t_a)  # Bézier to above the pegs (Horner form, per coordinate)
+            d = _min_jerk1((t - t_d0) / t_d)  # plus the straight drop to seat depth
+            T_ref[:3] = [c0[k] + s * (c1[k] + s * (c2[k] + s * c3[k])) + d * drop[k]
+                         for k in range(3)]  # fmt: skip
             follow(T_ref)
 
-        def descend(tau: float) -> None:
-            world.phase_gt = (timing.approach + tau * timing.descent) / T_active
-            s = _min_jerk1(tau)
-            T_ref[:3] = [(1 - s) * a0[k] + s * s0[k] for k in range(3)]
-            follow(T_ref)
-
-        _run(world, timing.approach, approach, on_tick)
-        _run(world, timing.descent, descend, on_tick)
+        _run(world, T_active, move, on_tick)
         world.phase_gt = 1.0
         _run(world, timing.hold, None, on_tick)
         world.release()

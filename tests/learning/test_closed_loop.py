@@ -94,3 +94,24 @@ def test_evaluation_harness_writes_results_table_and_figures(demo_file: Path, tm
     assert rows[0].startswith("model,trial,seed,outcome,success") and len(rows) == 3
     assert (tmp_path / "phase_enbip.png").stat().st_size > 1000
     assert (tmp_path / "models" / "enbip.npz").is_file()
+
+
+def test_push_holds_enbip_phase_back_while_a_clock_runs_on(
+    demo_file: Path, enbip: TrainedModel, world
+) -> None:
+    """A backwards push over the end of the approach (φ ≈ 0.55, as the paper's 4.5–7.5 s is in
+    9 s demos; these demos take 5.5 s): EnBIP's phase holds and the run inserts, ProMP's clock
+    runs on and it descends displaced."""
+    from learning.rollout import PushSpec
+    from sim.dataset import load_demos
+
+    promp = train("promp", list(load_demos(demo_file)), observe=["joints", "ft"])
+    cfg = RolloutConfig(push=PushSpec(magnitude_n=2.5, t_start=3.0, t_end=6.0))
+    seed = 1
+    rs = {m.kind: run_policy(world, m.make_policy(seed=seed), seed=seed, config=cfg)
+          for m in (enbip, promp)}  # fmt: skip
+    gain = {k: np.subtract(*np.interp([6.0, 3.0], r.t, r.phase_mean)) for k, r in rs.items()}
+    assert gain["promp"] > 0.35  # the fixed clock: 3 s of a 5.5 s task
+    assert gain["enbip"] < 0.05  # held back while displaced
+    assert rs["enbip"].outcome == "success"
+    assert rs["promp"].outcome != "success"

@@ -115,6 +115,24 @@ def test_stalled_observation_holds_the_phase_then_recovers(model: EnBIP, demos) 
     assert est.phase_mean > 0.95
 
 
+def test_velocity_reversion_relaxes_phase_velocity_to_each_members_prior(model: EnBIP) -> None:
+    """φ̇_j → v_j + (φ̇_j − v_j) e^(−t/τ) without observations or noise; None keeps φ̇."""
+    v0 = np.array([0.1, 0.2, 0.4])
+    X0 = np.zeros((3, 2 + 4 * model.spec.n_basis))
+    X0[:, 1] = v0
+    kw = dict(spec=model.spec, observed=np.array([], dtype=int), R=np.array([]), q=0.0, dt=0.01)
+    rev = PhaseEnKF(X0, rng=np.random.default_rng(0), velocity_reversion_s=0.5, **kw)
+    cv = PhaseEnKF(X0, rng=np.random.default_rng(0), **kw)
+    for f in (rev, cv):
+        f.X[:, 1] = 0.0  # e.g. a push left every member stalled
+        for _ in range(50):  # 0.5 s = one time constant
+            f.step(np.array([]))
+    np.testing.assert_allclose(rev.X[:, 1], v0 * (1 - np.exp(-1.0)), rtol=1e-12)
+    np.testing.assert_array_equal(cv.X[:, 1], 0.0)
+    with pytest.raises(ConfigError, match="velocity_reversion_s: expected a positive time"):
+        PhaseEnKF(X0, rng=np.random.default_rng(0), velocity_reversion_s=0.0, **kw)
+
+
 def test_more_members_than_demos_come_from_the_gaussian_prior(model: EnBIP) -> None:
     X = model.initial_ensemble(120, np.random.default_rng(0))
     assert X.shape == (120, 2 + 4 * model.spec.n_basis)

@@ -140,7 +140,10 @@ def test_trained_policy_run_ends_by_itself(client: TestClient) -> None:
     assert rec["id"] == run["id"]
     assert rec["outcome"] in ("success", "released_not_seated", "timeout"), rec
     assert rec["success"] is (rec["outcome"] == "success")
-    assert 0.0 < rec["duration_s"] <= 1.5 + 0.3 + 0.05 and wall < 10
+    # timeout: the configured 1.5 s, raised to 2.5 × the longest demo (0.8 s) = 2.0 s
+    assert 0.0 < rec["duration_s"] <= 2.0 + 0.3 + 0.05 and wall < 10
+    if rec["outcome"] == "timeout":
+        assert rec["duration_s"] >= 2.0 - 0.05
     assert rec["final_phase"] is not None and 0.0 <= rec["final_phase"] <= 1.5
     wait_for(lambda: session.latest().mode == "idle" and session.latest().run_id is None)
     assert client.post("/api/runs/stop").json() is None  # nothing left to stop

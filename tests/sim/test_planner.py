@@ -58,6 +58,45 @@ def test_timing_rejects_too_short_durations() -> None:
         InsertionTiming.for_duration(1.0)
 
 
+def test_timing_split_and_overlap() -> None:
+    t = InsertionTiming.for_duration(9.1, approach_end=0.85, descent_start=0.7)
+    assert (t.approach, t.descent, t.overlap) == pytest.approx((6.8, 2.4, 1.2))
+    assert t.active == pytest.approx(8.0)
+    assert InsertionTiming.for_duration(9.1) == t  # the default profile overlaps
+    seq = InsertionTiming.for_duration(9.1, approach_end=0.7, descent_start=0.7)
+    assert seq.overlap == 0.0 and seq.active == pytest.approx(8.0)
+    with pytest.raises(PlannerError, match="expected 0 < descent_start <= approach_end < 1"):
+        InsertionTiming.for_duration(9.0, approach_end=0.6, descent_start=0.7)
+
+
+def test_overlapping_descent_lowers_the_bracket_while_it_still_moves_sideways(
+    world: World,
+) -> None:
+    """approach_end 0.85 / descent_start 0.7: between 72 and 78 % of the active time the
+    reference moves sideways and down at once; sequential timing has it dwell above the pegs."""
+    speeds = {}
+    for name, timing in {
+        "overlap": InsertionTiming.for_duration(6.0),
+        "sequential": InsertionTiming.for_duration(6.0, approach_end=0.7, descent_start=0.7),
+    }.items():
+        world.reset(seed=1)
+        refs: list[np.ndarray] = []
+        ok = scripted_insertion(
+            world, np.random.default_rng(1), timing=timing,
+            on_tick=lambda w, refs=refs: refs.append(w.bracket_reference()[:3]),
+        )  # fmt: skip
+        assert ok and world.success()
+        r = np.array(refs[: round(timing.active / world.control_dt)])
+        v = np.diff(r, axis=0) / world.control_dt
+        k = np.arange(len(v)) / len(v)
+        speeds[name] = np.linalg.norm(v[:, :2], axis=1), -v[:, 2], k
+    xy, down, k = speeds["overlap"]
+    both = (k > 0.72) & (k < 0.78)
+    assert xy[both].min() > 2e-3 and down[both].min() > 2e-3  # [m/s]: sideways and down
+    xy, down, k = speeds["sequential"]
+    assert np.linalg.norm([xy[np.argmin(abs(k - 0.7))], down[np.argmin(abs(k - 0.7))]]) < 1e-3
+
+
 def test_insertion_paths_vary_with_rng_and_repeat_with_seed(world: World) -> None:
     world.reset(seed=0)
     a, above, seat = insertion_path(world, np.random.default_rng(1))
