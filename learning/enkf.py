@@ -165,7 +165,6 @@ class PhaseEnKF:
         self._P2 = np.empty((E, 2))
         self._noise_maps: dict[float, np.ndarray] = {}
         self._Rc = np.diag(self._R_over_c)
-        self._I = np.eye(E)
         self._tmp = np.empty(E)
         self._Phi = np.empty((E, B))
         self._HX = np.empty((E, self.m))
@@ -242,23 +241,24 @@ class PhaseEnKF:
             Dy = np.subtract(y, HX, out=self._Dy)
             Dy += nz[:, 2:]
             # Paper eqs. 6–7, K = 1/(E−1) A (HA)ᵀ W⁻¹, applied in ensemble space: the update
-            # X ← X + Dy Kᵀ equals X ← X + T A with T = Dy W'⁻¹ HAᵀ (one Cholesky solve). The
-            # rows of T sum to zero (HA is centred), so T A = T X and A is never formed.
+            # X ← X + Dy Kᵀ equals X ← X + T A with T = Dy G, G = W'⁻¹ HAᵀ (one Cholesky
+            # solve). The rows of T sum to zero (HA is centred), so T A = T X = Dy (G X): A and
+            # the (E, E) matrix T are never formed, O(E·m·S) instead of O(E²·S).
             _, G, info = dposv(Wp, HA.T, lower=1)
             if info != 0:
                 raise FilterDivergedError(
                     f"innovation covariance: expected positive definite, got LAPACK info={info}"
                 )
-            T = Dy @ G
-            T += self._I
             self._cur ^= 1
-            X = np.matmul(T, X, out=self._bufs[self._cur])
+            X = np.add(X, Dy @ (G @ X), out=self._bufs[self._cur])
         p = X[:, 0]
         if self.clip_phase:
             np.maximum(p, 0.0, out=p)
             np.minimum(p, 1.0, out=p)
-        if self.velocity_bounds is not None:
-            np.clip(X[:, 1], *self.velocity_bounds, out=X[:, 1])
+        if self.velocity_bounds is not None:  # (np.clip costs 3× two ufuncs at this size)
+            v = X[:, 1]
+            np.maximum(v, self.velocity_bounds[0], out=v)
+            np.minimum(v, self.velocity_bounds[1], out=v)
         mean = self._mean_w @ X
         mu = float(mean[0])
         var = max(float(p @ p) - self.E * mu * mu, 0.0) * self._c
