@@ -153,6 +153,7 @@ class PhaseEnKF:
             )
         self.velocity_reversion_s = velocity_reversion_s
         self._v0 = X0[:, 1].copy()  # each member's prior phase velocity [1/s]
+        self._reversion_maps: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self._noise = np.empty((0, E, 2 + self.m))
         self._block = max(8, 20_000 // (E * (2 + self.m)))  # steps per refill
         limit_blas_threads()
@@ -205,6 +206,16 @@ class PhaseEnKF:
             self._noise_maps[dt] = M
         return M
 
+    def _reversion(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Transition F (2, 2) and φ̇ offset (E,) of the mean-reverting velocity for step dt."""
+        cached = self._reversion_maps.get(dt)
+        if cached is None:
+            assert self.velocity_reversion_s is not None
+            decay = float(np.exp(-dt / self.velocity_reversion_s))
+            cached = np.array([[1.0, dt], [0.0, decay]]), (1.0 - decay) * self._v0
+            self._reversion_maps[dt] = cached
+        return cached
+
     def step(self, y: np.ndarray, dt: float | None = None) -> tuple[float, float, np.ndarray]:
         """One predict + correct cycle with observation y, shape (m,); dt [s] overrides the default.
 
@@ -221,10 +232,12 @@ class PhaseEnKF:
             eps_x = eps_x @ self._phase_noise_map(h).T
         # Paper eq. 2: x_j ← g(x_j) + ε_x, constant velocity φ ← φ + Δt φ̇, noise on [φ, φ̇] only.
         self._F[0, 1] = h
-        np.matmul(X[:, :2], self._F.T, out=self._P2)
-        if self.velocity_reversion_s is not None:  # φ̇ ← v + (φ̇ − v)·e^(−Δt/τ) (extension)
-            a = -np.expm1(-h / self.velocity_reversion_s)
-            self._P2[:, 1] += a * (self._v0 - self._P2[:, 1])
+        if self.velocity_reversion_s is None:
+            np.matmul(X[:, :2], self._F.T, out=self._P2)
+        else:  # φ̇ ← v + (φ̇ − v)·e^(−Δt/τ) (extension): F[1, 1] = e^(−Δt/τ), plus (1 − F[1, 1]) v
+            F, bias = self._reversion(h)
+            np.matmul(X[:, :2], F.T, out=self._P2)
+            self._P2[:, 1] += bias
         np.add(self._P2, eps_x, out=X[:, :2])
         if m:
             # Paper eq. 3: H X = [h(x_1) … h(x_E)], h(x_j) = Φ(φ_j)ᵀ w_j with each member's own φ_j
