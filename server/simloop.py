@@ -8,6 +8,9 @@ from typing import Protocol
 
 import numpy as np
 
+from sim.admittance import wrench_to_world as rotate_wrench
+from sim.ik import quat_to_mat
+
 
 class RealTimeClock:
     """Tracks how many control ticks are due so sim time follows wall time.
@@ -84,18 +87,6 @@ def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
-def quat_to_mat(q: np.ndarray) -> np.ndarray:
-    """(3, 3) rotation matrix of a wxyz quaternion (normalised first)."""
-    w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
 def drag_wrench(bracket: np.ndarray, target: np.ndarray, cfg: _DragConfig) -> np.ndarray:
     """(6,) world wrench [N, N m]: saturated spring pulling pose ``bracket`` toward ``target``."""
     kp, kr = cfg.drag_stiffness
@@ -116,10 +107,6 @@ def drag_wrench(bracket: np.ndarray, target: np.ndarray, cfg: _DragConfig) -> np
 
 def wrench_to_world(wrench_s: np.ndarray, frames: np.ndarray) -> np.ndarray:
     """(n, 6) sensor-frame wrenches rotated to the world by the (n, 7) poses of their frames."""
-    wrench_s = np.asarray(wrench_s, dtype=float)
-    out = np.empty_like(wrench_s)
-    for i, (w, pose) in enumerate(zip(wrench_s, np.asarray(frames, dtype=float), strict=True)):
-        R = quat_to_mat(pose[3:])
-        out[i, :3] = R @ w[:3]
-        out[i, 3:] = R @ w[3:]
-    return out
+    q = np.asarray(frames, dtype=float)[:, 3:]
+    R_ws = quat_to_mat(q / np.linalg.norm(q, axis=1, keepdims=True))  # (n, 3, 3)
+    return rotate_wrench(np.asarray(wrench_s, dtype=float), R_ws)

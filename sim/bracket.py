@@ -15,6 +15,7 @@ import mujoco
 import numpy as np
 
 from sim.grippers import COLLIDE_BRACKET, COLLIDE_ENV, COLLIDE_GRIPPER
+from sim.ik import quat_to_mat
 
 SceneKind = Literal["bimanual", "single"]
 
@@ -253,7 +254,7 @@ def _plate_bottom_over(
 ) -> float | None:
     """Lowest world z [m] of the plate's bottom plane over the block top (centre ``c``, half
     sizes ``h``), or None when the plate does not overlap the block in plan view."""
-    R = _rot(T_wb[3:])
+    R = quat_to_mat(T_wb[3:])
     local = R.T @ (c - T_wb[:3])  # block centre in the bracket frame
     reach = np.hypot(h[0], h[1])  # any block yaw relative to the plate
     if abs(local[0]) > layout.half_length_m + reach or abs(local[1]) > PLATE_WIDTH_M / 2 + reach:
@@ -275,18 +276,6 @@ def obstruction_hidden_pos(layout: BracketLayout) -> np.ndarray:
     return obstruction_active_pos(layout) + np.array([0.0, 0.0, -OBSTRUCTION_PARK_DEPTH_M])
 
 
-def _rot(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix (3, 3) of a unit quaternion wxyz."""
-    w, x, y, z = q
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
 SEAT_SLACK_M = 0.006
 """A grommet is seated when the plate bottom is within this of the fixture top [m]."""
 
@@ -296,7 +285,7 @@ def grommet_offsets(layout: BracketLayout, T_wb: np.ndarray) -> np.ndarray:
 
     ``T_wb`` is the bracket pose (7,); returns shape (n_holes, 3).
     """
-    R = _rot(T_wb[3:])
+    R = quat_to_mat(T_wb[3:])
     holes_b = np.zeros((len(layout.hole_x), 3))
     holes_b[:, 0] = layout.hole_x
     holes_b[:, 2] = -PLATE_THICKNESS_M / 2

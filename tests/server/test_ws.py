@@ -9,7 +9,7 @@ import time
 import numpy as np
 from fastapi.testclient import TestClient
 
-from server.simloop import quat_to_mat
+from sim.ik import quat_to_mat
 from tests.server.conftest import receive_json, receive_until, wait_for
 
 
