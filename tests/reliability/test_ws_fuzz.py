@@ -11,16 +11,19 @@ import json
 import random
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from pathlib import Path
 from unittest import mock
 
+import httpx
 import pytest
 import viser
 from fastapi.testclient import TestClient
 from starlette.testclient import WebSocketTestSession
 from starlette.websockets import WebSocketDisconnect
+from websockets.sync.client import ClientConnection, connect
 
-from tests.reliability.conftest import make_client, receive_json, receive_until
+from tests.reliability.conftest import ServeProcess, make_client, receive_json, receive_until
 
 SEED = 20261213
 BAD_CONTROL_TEXT = (
@@ -130,21 +133,30 @@ def test_telemetry_socket_ignores_what_clients_send(client: TestClient) -> None:
         assert later["t"] > first["t"]
 
 
+def _recv_until(ws: ClientConnection, pred: Callable[[dict], bool], *, limit: int) -> dict:
+    """First JSON message on a real-socket client satisfying ``pred`` within ``limit``."""
+    for _ in range(limit):
+        msg = json.loads(ws.recv(timeout=10))
+        if pred(msg):
+            return msg
+    raise AssertionError(f"no matching message within {limit} messages")
+
+
 class _Viewer(threading.Thread):
     """Counts telemetry frames and sim time on its own connection while something else runs."""
 
-    def __init__(self, client: TestClient, seconds: float) -> None:
+    def __init__(self, url: str, seconds: float) -> None:
         super().__init__(daemon=True)
-        self.client, self.seconds = client, seconds
+        self.url, self.seconds = url, seconds
         self.frames: list[tuple[float, float, int]] = []  # (wall, sim t, seq)
         self.error: BaseException | None = None
 
     def run(self) -> None:
         try:
-            with self.client.websocket_connect("/ws/telemetry") as ws:
+            with connect(self.url, max_size=2**20) as ws:
                 end = time.monotonic() + self.seconds
                 while time.monotonic() < end:
-                    m = receive_json(ws)
+                    m = json.loads(ws.recv(timeout=5))
                     self.frames.append((time.monotonic(), m["t"], m["seq"]))
         except BaseException as exc:  # reported by the test
             self.error = exc
@@ -158,36 +170,50 @@ class _Viewer(threading.Thread):
         return (t1 - t0) / (w1 - w0)
 
 
-def test_flood_of_1000_messages_per_second_keeps_sim_real_time(client: TestClient) -> None:
-    """One driver sends 1,000 msgs/s (valid twists and garbage) for 3 s; a viewer watches."""
-    client.post("/api/reset", json={"seed": 0})
+def test_flood_of_1000_messages_per_second_keeps_sim_real_time(tmp_path: Path) -> None:
+    """One driver sends 1,000 msgs/s (valid twists and garbage) for 3 s; a viewer watches.
+
+    Against a real ``bimanual serve`` process over loopback: with the in-process test client the
+    flooding client, the viewer and the server share one GIL, and on the 2-core CI machine the
+    sender starved itself in one full-suite run (1,692 of the 2,000 messages due).
+    """
     rng = random.Random(SEED + 2)
-    ws, _ = _driver(client)
-    ws.send_text(json.dumps({"type": "mode", "mode": "space_mouse"}))
-    viewer = _Viewer(client, seconds=3.5)
-    viewer.start()
-    sent, seconds = 0, 3.0
-    t0 = time.monotonic()
-    try:
-        while (elapsed := time.monotonic() - t0) < seconds:
-            for _ in range(int(elapsed * 1000) - sent):
-                if rng.random() < 0.5:
-                    v = [rng.uniform(-0.01, 0.01) for _ in range(3)] + [0.0, 0.0, 0.0]
-                    ws.send_text(json.dumps({"type": "twist", "v": v}))
-                else:
-                    ws.send_text(rng.choice(FLOOD_GARBAGE))
-                sent += 1
-            time.sleep(0.001)
-        _still_drives(ws)
-        ws.send_text(json.dumps({"type": "mode", "mode": "idle"}))
-    finally:
-        ws.__exit__(None, None, None)
-    viewer.join(timeout=10)
+    with ServeProcess(tmp_path / "data") as srv:
+        ws_url = srv.url.replace("http://", "ws://")
+        httpx.post(f"{srv.url}/api/reset", json={"seed": 0}, timeout=10).raise_for_status()
+        # max_queue=None: the server's error replies to the garbage are buffered, not back-pressured
+        with connect(f"{ws_url}/ws/control", max_size=2**20, max_queue=None) as ws:
+            json.loads(ws.recv(timeout=10))  # hello
+            ws.send(json.dumps({"type": "claim"}))
+            _recv_until(ws, lambda m: m["type"] == "driver" and m["you"], limit=100)
+            ws.send(json.dumps({"type": "mode", "mode": "space_mouse"}))
+            viewer = _Viewer(f"{ws_url}/ws/telemetry", seconds=3.5)
+            viewer.start()
+            sent, seconds = 0, 3.0
+            t0 = time.monotonic()
+            while (elapsed := time.monotonic() - t0) < seconds:
+                for _ in range(int(elapsed * 1000) - sent):
+                    if rng.random() < 0.5:
+                        v = [rng.uniform(-0.01, 0.01) for _ in range(3)] + [0.0, 0.0, 0.0]
+                        ws.send(json.dumps({"type": "twist", "v": v}))
+                    else:
+                        ws.send(rng.choice(FLOOD_GARBAGE))
+                    sent += 1
+                time.sleep(0.001)
+            probe = f"probe-{next(_probes)}"  # the connection still answers, in order
+            ws.send(json.dumps({"type": probe}))
+            msg = _recv_until(
+                ws, lambda m: m["type"] == "error" and probe in m["message"], limit=10_000
+            )
+            assert "unknown type" in msg["message"]
+            ws.send(json.dumps({"type": "mode", "mode": "idle"}))
+        viewer.join(timeout=10)
+        rtf = httpx.get(f"{srv.url}/api/health", timeout=10).json()["rtf"]
     assert viewer.error is None, viewer.error
     assert sent >= 2000, f"flood only reached {sent} messages in {seconds} s (client starved)"
     assert viewer.rate_hz() >= 50.0, f"viewer got {viewer.rate_hz():.1f} Hz during the flood"
     assert viewer.sim_over_wall() >= 0.9, f"sim ran at {viewer.sim_over_wall():.2f}x real time"
-    assert client.get("/api/health").json()["rtf"] >= 0.9
+    assert rtf >= 0.9
 
 
 # --------------------------------------------------------------------- viser GUI socket
