@@ -9,6 +9,7 @@ import threading
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import replace
+from functools import partial
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -57,7 +58,9 @@ class Session(SimLoop):
     ) -> None:
         self.config = config
         self.catalog = catalog
-        self._factory = world_factory or _default_world
+        self._factory = world_factory or partial(
+            _default_world, reference_feedforward=config.reference_feedforward
+        )
         self.lock = threading.Lock()
         self.world: World = self._factory(config.scene, config.control_hz)
         self.world.on_reset.append(self._on_world_reset)
@@ -349,7 +352,7 @@ def _push_xy(world: World, direction: str, angle: float | None) -> np.ndarray:
     return u if direction == "backwards" else np.array([-u[1], u[0]])
 
 
-def _default_world(scene: SceneConfig, control_hz: float) -> World:
+def _default_world(scene: SceneConfig, control_hz: float, *, reference_feedforward: bool) -> World:
     from sim.world import World
 
-    return World(scene, control_hz=control_hz)
+    return World(scene, control_hz=control_hz, reference_feedforward=reference_feedforward)

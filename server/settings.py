@@ -120,6 +120,11 @@ class SessionConfig:
     """Scene of the world the session owns."""
     control_hz: float = 500.0
     """World control tick rate [Hz]."""
+    reference_feedforward: bool = True
+    """Feed policy references' velocity forward to the admittance (``sim/reference_ff.py``), as
+    the space-mouse mode feeds its twist: a policy taught in the app then tracks its references
+    with the lag of its demos (off: it lagged ≈8 mm more and ran at ≈0.6× the demos' pace,
+    docs/results.md). ``bimanual eval`` and scripted demos keep the paper's ṗ_d = 0."""
     publish_hz: float = 60.0
     """Frame publish rate [Hz]."""
     policy_hz: float = 50.0

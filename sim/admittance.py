@@ -4,8 +4,9 @@ Virtual dynamics (eq. 8): M p̃'' + D p̃' + K p̃ = f_ext, p̃ = p − p_d. The
 target (ṗ_d = 0). Extension: when the reference velocity ṗ_d is known (space-mouse mode: the
 commanded twist), it is set in ``ref_vel`` and eq. 8 is integrated in the error velocity
 p̃' = ṗ − ṗ_d, so the commanded pose tracks a moving reference without the spring lag while
-external wrenches still act through M, D, K. With ``ref_vel`` = 0 (policy/scripted references)
-this is exactly the paper's form. Solved for the acceleration (eq. 9):
+external wrenches still act through M, D, K. With ``ref_vel`` = 0 (policy/scripted references
+by default; ``sim/reference_ff.py`` can estimate theirs) this is exactly the paper's form.
+Solved for the acceleration (eq. 9):
 p̃'' = −M⁻¹(D p̃' + K p̃) + M⁻¹ f_ext, and integrated at the control rate with backward
 (implicit) Euler, which is unconditionally stable and keeps a critically damped setting
 (D = 2√(KM)) free of overshoot:

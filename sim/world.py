@@ -40,6 +40,7 @@ from sim.ik import DifferentialIK
 from sim.observation import Observation
 from sim.planner import grasp_tcp_poses
 from sim.planner import pick_up as pick_up_bracket
+from sim.reference_ff import ReferenceFeedForward
 from sim.scene import SceneConfig, build_scene
 
 InputMode = Literal["idle", "space_mouse", "kinesthetic", "policy", "scripted"]
@@ -84,6 +85,7 @@ class World:
         *,
         control_hz: float = 500.0,
         admittance: dict[str, AdmittanceParams] | None = None,
+        reference_feedforward: bool = False,
     ) -> None:
         self.config = config
         self.scene = build_scene(config)
@@ -130,6 +132,8 @@ class World:
         self.bracket_ref = BracketReference(self.admittance.ref)
         self._twist_b = np.zeros(6)
         self._ref_twists = np.zeros((n, 6))
+        # ṗ_d of scripted/policy references (sim/reference_ff.py); off: the paper's ṗ_d = 0
+        self._ref_ff = ReferenceFeedForward(n) if reference_feedforward else None
         self.forces = ExternalForces(
             self.data, bodies=np.array([self._b_body, *s.gripper_body]), bracket_body=self._b_body
         )
@@ -198,6 +202,8 @@ class World:
         self._twist_b[:] = 0.0
         self.forces.clear()
         self.sensors.clear()
+        if self._ref_ff is not None:
+            self._ref_ff.reset()
         self.phase_gt = math.nan
         self.mode = "idle"
         self._warn_counts = [w.number for w in self._warn]
@@ -250,6 +256,8 @@ class World:
         if mode != self.mode:
             self._twist_b[:] = 0.0
             self.admittance.set_target_velocity(None)
+            if self._ref_ff is not None:
+                self._ref_ff.reset()
             self.forces.user_wrench_w = np.zeros(6)
             self.forces.active = True
         self.mode = mode
@@ -334,6 +342,10 @@ class World:
                 self.admittance.set_target_velocity(
                     self.bracket_ref.arm_twists(twist, self._ref_twists)
                 )
+        elif self._ref_ff is not None and mode in ("scripted", "policy"):
+            v = self._ref_ff.tick(self.admittance.ref, self.data.time, self.control_dt)
+            if v.any() or self.admittance.ref_vel.any():
+                self.admittance.set_target_velocity(v)
         elif mode == "kinesthetic":
             # References follow the arm's sensed pose, taken as the pose the position-controlled
             # arm is commanded to (within its servo error). The measured TCP would feed the

@@ -65,7 +65,7 @@ def test_demos_are_contact_rich_and_driven_through_admittance(generated) -> None
     tcp = demo.obs["tcp_pose"].reshape(-1, 2, 7)[:, :, :3]
     ref = demo.obs["ref_pose"].reshape(-1, 2, 7)[:, :, :3]
     lag = np.linalg.norm(tcp - ref, axis=2).max(axis=1)
-    assert lag.max() > 0.01  # compliant: the TCP lags a moving reference
+    assert lag.max() > 0.01  # compliant: the TCP lags a moving reference (ṗ_d = 0)
     assert lag[0] < 0.005  # but catches up with it (at rest after the pick-up)
 
 
