@@ -19,6 +19,7 @@ from server.frames import (
     Frame,
     InvalidCommandError,
     NotDriverError,
+    PushDirection,
     validate_mode,
     validate_pose,
     validate_push,
@@ -183,7 +184,7 @@ class Session(SimLoop):
         *,
         force_n: float = 5.0,
         duration_s: float = 1.0,
-        direction: str = "backwards",
+        direction: PushDirection = "backwards",
     ) -> None:
         """Constant horizontal push of ``force_n`` [N] for ``duration_s`` [s] on a gripper or the
         bracket, starting at the next tick.
@@ -342,7 +343,7 @@ class Session(SimLoop):
         return self._store_run_end(run.run_id, end)
 
 
-def _push_xy(world: World, direction: str, angle: float | None) -> np.ndarray:
+def _push_xy(world: World, direction: PushDirection, angle: float | None) -> np.ndarray:
     """Unit horizontal push direction (2,) for ``world`` now (``angle`` [rad] for random)."""
     if angle is not None:
         return np.array([np.cos(angle), np.sin(angle)])
