@@ -67,8 +67,13 @@ def _rot(q: np.ndarray) -> np.ndarray:
     )
 
 
-def record(client: TestClient, mode: str, seed: int, *, seconds: float = 14.0) -> int:
-    """Record one demonstration in ``mode`` ("space_mouse" or "kinesthetic"); returns its id."""
+def record(
+    client: TestClient, mode: str, seed: int, *, seconds: float = 14.0, pause_s: float = 0.0
+) -> int:
+    """Record one demonstration in ``mode`` ("space_mouse" or "kinesthetic"); returns its id.
+
+    Once aligned above the pegs (within 2 mm) the 'user' lets go of the input for ``pause_s``
+    [s] of sim time, as people stop and look before they descend."""
     session = client.app.state.bm.session
     client.post("/api/reset", json={"seed": seed})
     with client.websocket_connect("/ws/control") as ws:
@@ -78,14 +83,27 @@ def record(client: TestClient, mode: str, seed: int, *, seconds: float = 14.0) -
         time.sleep(0.2)
         targets = _waypoints(session.world)
         assert client.post("/api/recording/start", json={"operator": "P01"}).status_code == 200
-        k, t_end = 0, time.monotonic() + seconds
+        k, t_end = 0, time.monotonic() + seconds + pause_s
+        pause_until = None
         while time.monotonic() < t_end:
             frame = session.latest()
             p, q = np.asarray(frame.bracket[:3]), np.asarray(frame.bracket[3:])
             err = targets[k] - p
             lateral = float(np.linalg.norm(err[:2]))
             if k == 0 and lateral < 0.002 and abs(err[2]) < 0.008:
-                k = 1  # aligned above the pegs: go down
+                if pause_until is None:
+                    pause_until = frame.t + pause_s  # stop and look (sim time)
+                    hold = [*p.tolist(), 1.0, 0.0, 0.0, 0.0]
+                if frame.t >= pause_until:
+                    k = 1  # aligned above the pegs: go down
+                elif mode == "space_mouse":
+                    ws.send_text(json.dumps({"type": "twist", "v": [0.0] * 6}))
+                    time.sleep(1.0 / TWIST_HZ)
+                    continue
+                else:  # keep holding the bracket where it is
+                    ws.send_text(json.dumps({"type": "drag", "pose": hold}))
+                    time.sleep(1.0 / TWIST_HZ)
+                    continue
             if k == 1 and lateral > 0.002:
                 err[2] = 0.0  # re-align before pushing down, as a person would
             if mode == "space_mouse":
@@ -109,11 +127,14 @@ def record(client: TestClient, mode: str, seed: int, *, seconds: float = 14.0) -
     return demo["id"]
 
 
-def teach(client: TestClient, n_sm: int, n_k: int) -> int | None:
+def teach(client: TestClient, n_sm: int, n_k: int, pause_s: float = 0.0) -> int | None:
     """Record the demos and train EnBIP on joints; returns the model id (None if it failed)."""
     print(f"recording {n_sm} space-mouse + {n_k} kinesthetic demonstrations (real time)...")
-    ids = [record(client, "space_mouse", 1 + i) for i in range(n_sm)]
-    ids += [record(client, "kinesthetic", 1 + n_sm + i, seconds=20.0) for i in range(n_k)]
+    ids = [record(client, "space_mouse", 1 + i, pause_s=pause_s) for i in range(n_sm)]
+    ids += [
+        record(client, "kinesthetic", 1 + n_sm + i, seconds=20.0, pause_s=pause_s)
+        for i in range(n_k)
+    ]
     return train(client, ids)
 
 
@@ -292,6 +313,7 @@ def main() -> int:
     ap.add_argument("--space-mouse", type=int, default=3, help="space-mouse demos to record")
     ap.add_argument("--kinesthetic", type=int, default=3, help="kinesthetic demos to record")
     ap.add_argument("--seed", type=int, default=7, help="scene seed of the policy run")
+    ap.add_argument("--pause", type=float, default=0.0, help="stop and look above the pegs [s]")
     ap.add_argument(
         "--push-n", type=float, default=20.0, help="push force [N] (0: no push); the page's default"
     )
@@ -330,7 +352,7 @@ def main() -> int:
                 print(f"no model {args.model or ''} in {data}; run without --skip-teach first")
                 return 1
             model_id = models[-1] if args.model is None else args.model
-        elif (model_id := teach(client, args.space_mouse, args.kinesthetic)) is None:
+        elif (model_id := teach(client, args.space_mouse, args.kinesthetic, args.pause)) is None:
             return 1
         base = None
         if args.baseline:

@@ -155,6 +155,7 @@ class BCPolicy:
     def __init__(self, model: BCModel) -> None:
         self.model = model
         self.observed, self.controls = model.observed, model.controls
+        self.inputs = self.observed
 
     def reset(self, *, seed: int) -> None:
         """Stateless: nothing to reset."""

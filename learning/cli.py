@@ -26,6 +26,18 @@ def _csv(choices: tuple[str, ...]):
     return parse
 
 
+def _window(text: str) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected START,END in seconds, e.g. 4.5,7.5, got {text!r}"
+        ) from None
+    if not 0 <= lo < hi:
+        raise argparse.ArgumentTypeError(f"expected 0 <= START < END, got {text!r}")
+    return lo, hi
+
+
 def _cmd_eval(args: argparse.Namespace) -> int:
     from learning.errors import LearningError
     from learning.evaluate import EvalConfig, evaluate
@@ -49,6 +61,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
             scene=args.scene, models=args.models, trials=args.trials, seed=args.seed,
             tolerance_mm=args.tolerance, disturbance=args.disturbance,
             push_mean_n=args.push_mean, push_var_n2=args.push_var,
+            push_start_s=args.push_window[0], push_end_s=args.push_window[1],
+            push_direction=args.push_direction,
             varied_start=args.varied_start, observe=args.observe, train_path=args.train,
             n_demos=args.n_demos, n_basis=args.n_basis, workers=args.workers,
             policy_hz=args.policy_hz, timeout_s=args.timeout, policy_overrides=overrides,
@@ -91,6 +105,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--push-mean", type=float, default=1.75, metavar="N", help="[N]")
     p.add_argument("--push-var", type=float, default=0.5, metavar="N2",
                    help="variance of the push magnitude [N²] (paper: 0.5)")  # fmt: skip
+    p.add_argument("--push-window", type=_window, default=(4.5, 7.5), metavar="START,END",
+                   help="push start and end [s] after the run begins (paper: 4.5,7.5)")  # fmt: skip
+    dir_help = "horizontal push direction: against the approach (paper) or across it"
+    p.add_argument("--push-direction", choices=("backwards", "sideways"), default="backwards",
+                   help=dir_help)  # fmt: skip
     p.add_argument("--varied-start", action="store_true", help="bracket start within ±3 cm")
     p.add_argument("--observe", type=_csv(_GROUPS), default=("joints", "ft"))
     train_help = "demos to train on (default: 30 generated scripted 1 mm demos)"

@@ -92,14 +92,15 @@ class EnBIPFilter:
         self._m = len(observed)
         self._offset = model.offset[model.index(observed)]
 
-    def step(self, y: np.ndarray, dt: float | None = None) -> PhaseEstimate:
-        """Filter one observation y (shape (len(observed),)); dt [s] overrides the default step."""
+    def step(self, y: np.ndarray, dt: float | None = None, *, hold: float = 1.0) -> PhaseEstimate:
+        """Filter one observation y (shape (len(observed),)); dt [s] overrides the default step;
+        ``hold`` ∈ (0, 1] slows the phase and discounts y (see :meth:`PhaseEnKF.step`)."""
         y = np.asarray(y, dtype=float)
         if y.shape != (self._m,):
             raise ShapeError(f"observation: expected shape ({self._m},), got {y.shape}")
         if not np.isfinite(y).all():
             raise ShapeError(f"observation: expected finite values, got {y}")
-        mu, var, mean = self.enkf.step(y - self._offset, dt)
+        mu, var, mean = self.enkf.step(y - self._offset, dt, hold=hold)
         return PhaseEstimate(mu, var, mean, self)
 
 

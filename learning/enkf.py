@@ -216,8 +216,14 @@ class PhaseEnKF:
             self._reversion_maps[dt] = cached
         return cached
 
-    def step(self, y: np.ndarray, dt: float | None = None) -> tuple[float, float, np.ndarray]:
+    def step(
+        self, y: np.ndarray, dt: float | None = None, *, hold: float = 1.0
+    ) -> tuple[float, float, np.ndarray]:
         """One predict + correct cycle with observation y, shape (m,); dt [s] overrides the default.
+
+        ``hold`` s ∈ (0, 1] (extension, :mod:`learning.tracking`): the phase advances s·Δt·φ̇
+        (φ̇ itself is kept), the phase noise is scaled by √s and R by 1/s, so a disturbed robot's
+        own observations neither move the phase nor its weights. 1 is the paper's filter.
 
         Returns (phase mean, phase variance, mean state in internal order shape (S,)).
         """
@@ -230,6 +236,11 @@ class PhaseEnKF:
             if not h > 0:
                 raise ConfigError(f"dt: expected a positive step in seconds, got {dt!r}")
             eps_x = eps_x @ self._phase_noise_map(h).T
+        held = hold != 1.0
+        if held:
+            if not 0.0 < hold <= 1.0:
+                raise ConfigError(f"hold: expected a factor in (0, 1], got {hold!r}")
+            eps_x = eps_x * np.sqrt(hold)
         # Paper eq. 2: x_j ← g(x_j) + ε_x, constant velocity φ ← φ + Δt φ̇, noise on [φ, φ̇] only.
         self._F[0, 1] = h
         if self.velocity_reversion_s is None:
@@ -238,6 +249,8 @@ class PhaseEnKF:
             F, bias = self._reversion(h)
             np.matmul(X[:, :2], F.T, out=self._P2)
             self._P2[:, 1] += bias
+        if held:  # phase advance s·Δt·φ̇ instead of Δt·φ̇
+            self._P2[:, 0] -= (1.0 - hold) * h * X[:, 1]
         np.add(self._P2, eps_x, out=X[:, :2])
         if m:
             # Paper eq. 3: H X = [h(x_1) … h(x_E)], h(x_j) = Φ(φ_j)ᵀ w_j with each member's own φ_j
@@ -249,10 +262,14 @@ class PhaseEnKF:
             HA = self._C @ HX  # paper eq. 4: deviations from the ensemble mean of h
             # Paper eq. 5, W = 1/(E−1) HA (HA)ᵀ + R, kept as W' = (E−1) W = HAᵀHA + (E−1) R.
             Wp = HA.T @ HA
-            Wp += self._Rc
             # Innovation against perturbed observations y + ε_j, ε_j ~ N(0, R) (std √R).
             Dy = np.subtract(y, HX, out=self._Dy)
-            Dy += nz[:, 2:]
+            if held:  # R / s: perturbations of std √(R / s)
+                Wp += self._Rc / hold
+                Dy += nz[:, 2:] / np.sqrt(hold)
+            else:
+                Wp += self._Rc
+                Dy += nz[:, 2:]
             # Paper eqs. 6–7, K = 1/(E−1) A (HA)ᵀ W⁻¹, applied in ensemble space: the update
             # X ← X + Dy Kᵀ equals X ← X + T A with T = Dy G, G = W'⁻¹ HAᵀ (one Cholesky
             # solve). The rows of T sum to zero (HA is centred), so T A = T X = Dy (G X): A and

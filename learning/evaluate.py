@@ -55,6 +55,12 @@ class EvalConfig:
     """Variance of the push magnitude [N²] (paper: "variance of 0.5")."""
     push_target: Literal["ur5_gripper", "ur10_gripper", "bracket"] = "ur5_gripper"
     """Body pushed."""
+    push_start_s: float = 4.5
+    """Push start [s] after the policy run begins (paper: 4.5 s)."""
+    push_end_s: float = 7.5
+    """Push end [s] after the policy run begins (paper: 7.5 s)."""
+    push_direction: Literal["backwards", "sideways"] = "backwards"
+    """Horizontal push direction: backwards along the approach (paper) or perpendicular to it."""
     varied_start: bool = False
     """Bracket start varied within ±3 cm instead of ±1 cm."""
     observe: tuple[str, ...] = ("joints", "ft")
@@ -86,6 +92,15 @@ class EvalConfig:
             raise ConfigError(f"disturbance: expected 'none' or 'push', got {self.disturbance!r}")
         if self.push_var_n2 < 0:
             raise ConfigError(f"push variance: expected >= 0 N², got {self.push_var_n2}")
+        if not 0 <= self.push_start_s < self.push_end_s:
+            raise ConfigError(
+                f"push window: expected 0 <= start < end [s], got {self.push_start_s}, "
+                f"{self.push_end_s}"
+            )
+        if self.push_direction not in ("backwards", "sideways"):
+            raise ConfigError(
+                f"push direction: expected 'backwards' or 'sideways', got {self.push_direction!r}"
+            )
 
 
 def push_magnitudes(config: EvalConfig) -> np.ndarray:
@@ -130,7 +145,10 @@ def run_trial(task: dict[str, Any]) -> dict[str, Any]:
     world = _world(task["scene"], task["tolerance_mm"], task["margin"])
     push = None
     if task["push_n"] is not None:
-        push = PushSpec(target=task["push_target"], magnitude_n=task["push_n"])
+        push = PushSpec(
+            target=task["push_target"], magnitude_n=task["push_n"], t_start=task["push_start_s"],
+            t_end=task["push_end_s"], direction=task["push_direction"],
+        )  # fmt: skip
     cfg = RolloutConfig(policy_hz=task["policy_hz"], timeout_s=task["timeout_s"], push=push)
     policy = tm.make_policy(seed=task["seed"], **task["overrides"])
     t0 = time.perf_counter()
@@ -280,6 +298,9 @@ def evaluate(config: EvalConfig, out: str | Path, *, progress: bool = True) -> d
             "margin": margin,
             "push_n": None if pushes is None else float(pushes[i]),
             "push_target": config.push_target,
+            "push_start_s": config.push_start_s,
+            "push_end_s": config.push_end_s,
+            "push_direction": config.push_direction,
             "policy_hz": config.policy_hz,
             "timeout_s": config.timeout_s,
             "overrides": dict(config.policy_overrides),

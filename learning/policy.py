@@ -14,6 +14,8 @@ import numpy as np
 
 from learning.enbip import EnBIP, EnBIPFilter, PhaseEstimate
 from learning.errors import ConfigError, ShapeError
+from learning.features import key_names
+from learning.tracking import TrackingModel, position_columns
 
 
 @dataclass(frozen=True)
@@ -35,10 +37,15 @@ class Policy(Protocol):
     name: str
     observed: tuple[str, ...]
     controls: tuple[str, ...]  # extension: the dimension names of PolicyOutput.control
+    inputs: tuple[str, ...]
+    """What ``act`` receives, in order: ``observed`` first, then any monitored dimensions (the
+    tool and reference positions a disturbance-aware EnBIP compares, :mod:`learning.tracking`)."""
 
     def reset(self, *, seed: int) -> None: ...
 
-    def act(self, y: np.ndarray, dt: float) -> PolicyOutput: ...
+    def act(self, y: np.ndarray, dt: float) -> PolicyOutput:
+        """y: the ``inputs`` values, shape (len(inputs),); dt [s] since the last call."""
+        ...
 
 
 def check_step(name: str, y: np.ndarray, n: int, dt: float) -> np.ndarray:
@@ -76,6 +83,7 @@ class EnBIPPolicy:
         velocity_range: tuple[float, float] | None = None,
         phase_noise_scale: float = 1.0,
         velocity_reversion_s: float | None = None,
+        tracking: TrackingModel | None = None,
         seed: int = 0,
     ) -> None:
         if lookahead < 0:
@@ -98,6 +106,15 @@ class EnBIPPolicy:
             raise ConfigError(f"phase_noise_scale: expected > 0, got {phase_noise_scale}")
         self._q = model.phase_noise * phase_noise_scale
         self.velocity_reversion_s = velocity_reversion_s
+        self.tracking = tracking
+        self.inputs = self.observed
+        if tracking is not None:  # monitored: tool and reference positions of every arm
+            cols = position_columns(tracking.n_arms)
+            n = 7 * tracking.n_arms
+            tcp, ref = key_names("tcp_pose", n), key_names("ref_pose", n)
+            self.inputs += tuple(tcp[c] for c in cols) + tuple(ref[c] for c in cols)
+        self.last_hold = 1.0
+        """The phase-stopping factor of the last step (1: not held)."""
         self.last_estimate: PhaseEstimate | None = None
         self.reset(seed=seed)
 
@@ -112,8 +129,16 @@ class EnBIPPolicy:
 
     def act(self, y: np.ndarray, dt: float) -> PolicyOutput:
         """Filter y (shape (len(observed),)) over dt [s]; control shape (len(controls),)."""
-        y = check_step(self.name, y, len(self.observed), dt)
-        est = self._filter.step(y, dt)
+        y = check_step(self.name, y, len(self.inputs), dt)
+        m = len(self.observed)
+        hold = 1.0
+        if self.tracking is not None:
+            k = 3 * self.tracking.n_arms
+            dev = (y[m : m + k] - y[m + k : m + 2 * k]).reshape(-1, 3)
+            phase = 0.0 if self.last_estimate is None else self.last_estimate.phase_mean
+            hold = max(self.tracking.hold(phase, dev), 1e-3)
+        self.last_hold = hold
+        est = self._filter.step(y[:m], dt, hold=hold)
         self.last_estimate = est
         phi = est.phase_mean + self._dphi
         Phi = self.model.spec.evaluate(min(max(phi, 0.0), 1.0))[0]

@@ -185,6 +185,7 @@ class ProMPPolicy:
             raise ConfigError(f"lookahead: expected >= 0 s, got {lookahead}")
         self.model, self.name = model, name
         self.observed, self.controls = tuple(observed), tuple(controls)
+        self.inputs = self.observed
         self._obs = model.base.index(self.observed)
         self._ctrl = model.base.index(self.controls)
         self.clock: PhaseClock = clock if clock is not None else FixedClock(model.base.durations)

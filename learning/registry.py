@@ -17,11 +17,18 @@ import numpy as np
 from learning.bc import BCModel, BCPolicy
 from learning.dtw import DTWClock
 from learning.enbip import EnBIP
-from learning.errors import ConfigError, DimensionNameError, ModelFileError, ShapeError
+from learning.errors import (
+    ConfigError,
+    DimensionNameError,
+    LearningError,
+    ModelFileError,
+    ShapeError,
+)
 from learning.features import CONTROL_KEY, OBSERVE_GROUPS, demo_matrix
 from learning.modelio import load_model_file
 from learning.policy import EnBIPPolicy, Policy
 from learning.promp import ProMP, ProMPPolicy
+from learning.tracking import TrackingModel
 
 ModelKind = Literal["enbip", "promp", "promp_dtw", "bc"]
 MODEL_KINDS: tuple[str, ...] = get_args(ModelKind)
@@ -60,6 +67,10 @@ class PolicySettings:
     (None = the paper's constant-velocity transition). With the larger phase noise a push or a
     stationary stretch of the demos drives φ̇ towards zero, and constant velocity then keeps it
     there; reversion lets the demonstrated rate take over again within ≈τ."""
+    tracking_hold: bool = True
+    """EnBIP: hold the phase while the robot is further from its reference than the demos ever
+    were at that phase (push, obstruction, jam; :mod:`learning.tracking`; extension). False: the
+    paper's filter, which must read every disturbance from the observations alone."""
     velocity_range: tuple[float, float] | None = (-1.0, 1.5)
     """EnBIP: bound the members' phase velocity to [lo, hi] × the mean demo phase velocity
     (a guard against closed-loop runaway; None = unbounded)."""
@@ -76,6 +87,8 @@ class TrainedModel:
     """Control dimension names (``"ref_pose[0]"``, …)."""
     model: EnBIP | ProMP | BCModel
     settings: PolicySettings = field(default_factory=PolicySettings)
+    tracking: TrackingModel | None = None
+    """The demos' tracking-deviation statistics (EnBIP; None for files written before them)."""
 
     @property
     def demo_durations(self) -> np.ndarray | None:
@@ -105,6 +118,8 @@ class TrainedModel:
                       "offset": base.offset}  # fmt: skip
             if isinstance(inner, ProMP):
                 arrays["cov_w"] = inner.cov_w
+            if self.tracking is not None:
+                arrays |= {"tracking_mu": self.tracking.mu, "tracking_sigma": self.tracking.sigma}
             meta = {
                 "dim_names": list(base.dim_names),
                 "basis": {"kind": base.spec.kind, "n_basis": base.spec.n_basis,
@@ -120,7 +135,8 @@ class TrainedModel:
                          "noise_scale": s.noise_scale, "dtw_every": s.dtw_every,
                          "velocity_range": s.velocity_range,
                          "phase_noise_scale": s.phase_noise_scale,
-                         "velocity_reversion_s": s.velocity_reversion_s},
+                         "velocity_reversion_s": s.velocity_reversion_s,
+                         "tracking_hold": s.tracking_hold},
         }  # fmt: skip
         return save_model_file(path, kind=self.kind, meta=meta, arrays=arrays)
 
@@ -134,7 +150,8 @@ class TrainedModel:
                 m, observed=self.observed, controls=self.controls, ensemble_size=s.ensemble_size,
                 lookahead=s.lookahead, noise_scale=s.noise_scale, velocity_range=s.velocity_range,
                 phase_noise_scale=s.phase_noise_scale,
-                velocity_reversion_s=s.velocity_reversion_s, seed=seed,
+                velocity_reversion_s=s.velocity_reversion_s,
+                tracking=self.tracking if s.tracking_hold else None, seed=seed,
             )  # fmt: skip
         if self.kind in ("promp", "promp_dtw"):
             assert isinstance(m, ProMP)
@@ -244,6 +261,7 @@ def train(
     keys = [*observe_keys(observe), CONTROL_KEY]
     Ys, names = [], None
     dts, durs = [], []
+    tcps, refs = [], []
     for i, d in enumerate(demos):
         Y, n = demo_matrix(d, keys)
         if names is not None and n != names:
@@ -251,6 +269,9 @@ def train(
         names = n
         span = grasp_span(d, trim)
         Ys.append(Y[span])
+        if "tcp_pose" in d.obs and CONTROL_KEY in d.obs:
+            tcps.append(np.asarray(d.obs["tcp_pose"], dtype=float)[span])
+            refs.append(np.asarray(d.obs[CONTROL_KEY], dtype=float)[span])
         dt, dur = _demo_dt(d, span)
         dts.append(dt)
         durs.append(dur)
@@ -266,10 +287,13 @@ def train(
         model = ProMP.fit(Ys, dim_names=names, n_basis=n_basis, dt=dt, durations=durs)
     else:
         model = BCModel.fit(Ys, dim_names=names, observed=observed, controls=controls, seed=seed)
+    tracking = None
+    if kind == "enbip" and len(tcps) == len(demos):
+        tracking = TrackingModel.fit(tcps, refs)
     report(1.0)
     return TrainedModel(
         kind=kind, observed=observed, controls=controls, model=model,
-        settings=settings or PolicySettings(),
+        settings=settings or PolicySettings(), tracking=tracking,
     )  # fmt: skip
 
 
@@ -303,11 +327,20 @@ def load_model(path: str | Path) -> TrainedModel:
     else:
         model = BCModel.from_file_contents(path, header, arrays)
     observed, controls = tuple(header["observed"]), tuple(header["controls"])
+    tracking = None
+    if "tracking_mu" in arrays and "tracking_sigma" in arrays:
+        try:
+            tracking = TrackingModel(
+                mu=arrays["tracking_mu"].astype(float), sigma=arrays["tracking_sigma"].astype(float)
+            )
+        except LearningError as exc:
+            raise ModelFileError(f"{path}: expected valid tracking statistics ({exc})") from exc
     if not isinstance(model, BCModel):
         try:
             model.base.index(observed) if isinstance(model, ProMP) else model.index(observed)
         except DimensionNameError as exc:
             raise ModelFileError(f"{path}: observed names do not match the model ({exc})") from exc
     return TrainedModel(
-        kind=kind, observed=observed, controls=controls, model=model, settings=settings
-    )
+        kind=kind, observed=observed, controls=controls, model=model, settings=settings,
+        tracking=tracking,
+    )  # fmt: skip

@@ -149,7 +149,7 @@ def run_policy(
                     obstructed = want
             obs = world.observe()
             try:
-                out = policy.act(observation_vector(obs, policy.observed), dt)
+                out = policy.act(observation_vector(obs, policy.inputs), dt)
                 world.set_references(np.asarray(out.control, dtype=float).reshape(n_arms, 7))
             except Exception as exc:  # a failing policy ends the run, it is not a crash
                 outcome, error = "policy_error", f"{type(exc).__name__}: {exc}"

@@ -108,7 +108,7 @@ class AppState:
         run = self.catalog.add_run(model_id)
         try:
             self.session.start_run(
-                policy, run_id=run.id, model_id=model_id, observed=tuple(policy.observed),
+                policy, run_id=run.id, model_id=model_id, observed=tuple(policy.inputs),
                 timeout_s=timeout_s,
             )  # fmt: skip
         except Exception as exc:

@@ -112,6 +112,27 @@ def test_push_holds_enbip_phase_back_while_a_clock_runs_on(
           for m in (enbip, promp)}  # fmt: skip
     gain = {k: np.subtract(*np.interp([6.0, 3.0], r.t, r.phase_mean)) for k, r in rs.items()}
     assert gain["promp"] > 0.35  # the fixed clock: 3 s of a 5.5 s task
-    assert gain["enbip"] < 0.05  # held back while displaced
+    assert gain["enbip"] < 0.1  # held back while displaced (undisturbed: ≈ 0.5 in 3 s)
     assert rs["enbip"].outcome == "success"
     assert rs["promp"].outcome != "success"
+
+
+def test_tracking_hold_keeps_a_push_in_a_dwell_from_reading_as_progress(world) -> None:
+    """Demos that stop above the pegs (sequential profile: the joints do not change with phase
+    there) and a push in that dwell: the paper's filter reads the displaced arm and its F/T as
+    progress, descends displaced and jams; holding the phase while the tool is further from its
+    reference than the demos ever were keeps it back, and the run inserts once the push ends."""
+    from learning.rollout import PushSpec
+    from sim.cli import GenerateConfig, generate_demos
+
+    demos, _ = generate_demos(
+        GenerateConfig(scene="single", tolerance_mm=1.0, n=5, seed=0, duration_s=7.0,
+                       approach_end=0.7, descent_start=0.7)
+    )  # fmt: skip
+    tm = train("enbip", demos, observe=["joints", "ft"])
+    cfg = RolloutConfig(push=PushSpec(magnitude_n=1.75, t_start=4.0, t_end=6.0))
+    rs = {hold: run_policy(world, tm.make_policy(seed=1, tracking_hold=hold), seed=1, config=cfg)
+          for hold in (True, False)}  # fmt: skip
+    gain = {k: np.subtract(*np.interp([6.0, 4.0], r.t, r.phase_mean)) for k, r in rs.items()}
+    assert rs[True].outcome == "success" and gain[True] < 0.06
+    assert rs[False].outcome != "success" and gain[False] > 0.1
