@@ -66,7 +66,14 @@ def _cmd_eval(args: argparse.Namespace) -> int:
             varied_start=args.varied_start, observe=args.observe, train_path=args.train,
             n_demos=args.n_demos, n_basis=args.n_basis, workers=args.workers,
             policy_hz=args.policy_hz, timeout_s=args.timeout, policy_overrides=overrides,
+            reference_feedforward=args.feedforward,
         )  # fmt: skip
+        if args.push_sweep is not None:
+            from learning.sweep import parse_starts, push_sweep
+
+            sweep = push_sweep(config, parse_starts(args.push_sweep), args.out)
+            print(f"sweep written to {args.out}/sweep.json, sweep.md")
+            return 0 if sweep["windows"] else 1
         result = evaluate(config, args.out, progress=not args.no_progress)
     except LearningError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -128,6 +135,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--ensemble-size", type=int, default=None, help="EnBIP ensemble size E")
     vr_help = "EnBIP phase-velocity bounds, multiples of the mean demo velocity"
     p.add_argument("--velocity-range", default=None, metavar="LO,HI", help=vr_help)
+    sweep_help = "evaluate with the push window moved to each START [s] (START:STOP:STEP or a,b,c)"
+    p.add_argument("--push-sweep", default=None, metavar="STARTS", help=sweep_help)
+    ff_help = "feed the references' velocity forward to the admittance (as the app does)"
+    p.add_argument("--feedforward", action=argparse.BooleanOptionalAction, default=False,
+                   help=ff_help)  # fmt: skip
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--out", required=True, metavar="DIR")
     p.set_defaults(func=_cmd_eval)

@@ -79,6 +79,9 @@ class EvalConfig:
     """Policy rate [Hz]."""
     timeout_s: float = 25.0
     """Per-trial timeout [s]."""
+    reference_feedforward: bool = False
+    """Feed the policy references' velocity forward to the admittance controllers, as the app's
+    sessions do (``sim.reference_ff``); False: the paper's static targets."""
     policy_overrides: dict[str, Any] = field(default_factory=dict)
     """Extra :class:`learning.registry.PolicySettings` fields (e.g. lookahead)."""
 
@@ -120,15 +123,16 @@ _WORLD: dict[tuple, Any] = {}
 _MODELS: dict[str, Any] = {}
 
 
-def _world(scene: str, tolerance_mm: float | None, margin: float) -> Any:
+def _world(scene: str, tolerance_mm: float | None, margin: float, ff: bool = False) -> Any:
     from sim.scene import SceneConfig
     from sim.world import World
 
-    key = (scene, tolerance_mm, margin)
+    key = (scene, tolerance_mm, margin, ff)
     if key not in _WORLD:
         _WORLD.clear()
         _WORLD[key] = World(
-            SceneConfig(scene=scene, tolerance_mm=tolerance_mm, start_margin_m=margin)
+            SceneConfig(scene=scene, tolerance_mm=tolerance_mm, start_margin_m=margin),
+            reference_feedforward=ff,
         )
     return _WORLD[key]
 
@@ -142,7 +146,7 @@ def run_trial(task: dict[str, Any]) -> dict[str, Any]:
     if path not in _MODELS:
         _MODELS[path] = load_model(path)
     tm = _MODELS[path]
-    world = _world(task["scene"], task["tolerance_mm"], task["margin"])
+    world = _world(task["scene"], task["tolerance_mm"], task["margin"], task["feedforward"])
     push = None
     if task["push_n"] is not None:
         push = PushSpec(
@@ -303,6 +307,7 @@ def evaluate(config: EvalConfig, out: str | Path, *, progress: bool = True) -> d
             "push_direction": config.push_direction,
             "policy_hz": config.policy_hz,
             "timeout_s": config.timeout_s,
+            "feedforward": config.reference_feedforward,
             "overrides": dict(config.policy_overrides),
         }
         for i in range(config.trials)

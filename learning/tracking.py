@@ -11,8 +11,12 @@ deviation into a factor s ∈ (0, 1] that scales the phase advance and the weigh
 own observations (extension of the paper's model, after the "phase stopping" of dynamic movement
 primitives, Ijspeert et al. 2013, eq. 2.21: τ ẋ = −α x / (1 + α_e ‖ỹ − y‖²)).
 
-    e_a(φ) ≈ μ_a(φ) ± σ_a(φ) per arm a (3-vectors [m]), z = max_a ‖e_a − μ_a(φ)‖ / σ_a(φ),
+    e_a(φ) ≈ μ_a(φ) ± σ_a(φ) per arm a (3-vectors [m]), z = max_a (‖e_a‖ − ‖μ_a(φ)‖) / σ_a(φ),
     s = 1 / (1 + max(0, z − z₀)²).
+
+Only a tool *further* from its reference than the demos' counts: a robot that tracks better than
+the demonstrations did (its references' velocity fed forward where the demos had static targets)
+is not disturbed.
 """
 
 from __future__ import annotations
@@ -107,11 +111,11 @@ class TrackingModel:
         return cls(mu=mu, sigma=np.maximum(wide, SIGMA_FLOOR_M))
 
     def z(self, phase: float, deviation: np.ndarray) -> float:
-        """Normalised excess of ``deviation`` (shape (n_arms, 3) [m]) at ``phase`` [-]."""
+        """Normalised excess distance of ``deviation`` (shape (n_arms, 3) [m]) at ``phase`` [-]."""
         n_bins = self.mu.shape[0]
         j = min(max(int(phase * n_bins), 0), n_bins - 1)
-        d = np.linalg.norm(deviation - self.mu[j], axis=1) / self.sigma[j]
-        return float(d.max())
+        far = np.linalg.norm(deviation, axis=1) - np.linalg.norm(self.mu[j], axis=1)
+        return float((far / self.sigma[j]).max())
 
     def hold(self, phase: float, deviation: np.ndarray) -> float:
         """Phase-stopping factor s = 1 / (1 + max(0, z − z₀)²) ∈ (0, 1]."""

@@ -136,3 +136,19 @@ def test_tracking_hold_keeps_a_push_in_a_dwell_from_reading_as_progress(world) -
     gain = {k: np.subtract(*np.interp([6.0, 4.0], r.t, r.phase_mean)) for k, r in rs.items()}
     assert rs[True].outcome == "success" and gain[True] < 0.06
     assert rs[False].outcome != "success" and gain[False] > 0.1
+
+
+def test_push_sweep_moves_the_window_and_the_clock_passes_each_window_on_time(
+    demo_file: Path, tmp_path
+) -> None:
+    from learning.sweep import push_sweep
+
+    cfg = EvalConfig(scene="single", models=("promp",), trials=1, seed=0, train_path=str(demo_file),
+                     disturbance="push", push_start_s=1.0, push_end_s=2.0, workers=1)  # fmt: skip
+    res = push_sweep(cfg, [1.0, 3.0], tmp_path)
+    assert [(w["start_s"], w["end_s"]) for w in res["windows"]] == [(1.0, 2.0), (3.0, 4.0)]
+    for w in res["windows"]:
+        rec = json.loads((tmp_path / f"push_{w['start_s']:g}s" / "results.json").read_text())
+        assert rec["config"]["push_start_s"] == w["start_s"]
+        assert rec["config"]["push_end_s"] == w["end_s"]
+    assert (tmp_path / "sweep.md").read_text().count("\n") == 4

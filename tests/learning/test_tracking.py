@@ -38,6 +38,8 @@ def test_fit_learns_the_lag_per_phase_and_floors_the_spread() -> None:
     lag = np.array([[-0.02, 0.0, 0.0]])
     assert tm.hold(0.2, lag) == 1.0
     assert tm.hold(0.9, lag) < 0.01
+    assert tm.hold(0.2, np.zeros((1, 3))) == 1.0  # tracking better than the demos is no push
+    assert tm.hold(0.2, np.array([[-0.02, 0.02, 0.0]])) < 0.2  # pushed sideways while lagging
 
 
 def test_hold_is_one_inside_the_deadband_and_falls_monotonically_outside() -> None:
