@@ -21,7 +21,8 @@ from server.docs import install_docs
 from server.frames import InvalidCommandError, NotDriverError
 from server.jobs import JobNotFoundError, JobRunner
 from server.proxy import viser_proxy_router
-from server.recording import DemoStateError, store_demo
+from server.recording import DemoStateError
+from server.recovery import import_orphans
 from server.replay_routes import replay_router
 from server.routes import api_router
 from server.runs import RunSettings
@@ -145,22 +146,6 @@ def packaged_viser_client() -> Iterator[None]:
         autobuild.ensure_client_is_built = original
 
 
-def _import_orphans(catalog: Catalog, rec: Reconciliation) -> None:
-    """Catalogue demo files that have no row (e.g. the catalogue was deleted); skip bad ones."""
-    from sim.dataset import DemoFileError, load_demos
-
-    for rel in rec.orphan_demo_files:
-        try:
-            demos = load_demos(catalog.path_of(rel))
-        except DemoFileError as exc:
-            log.warning("ignoring unreadable demo file %s: %s", rel, exc)
-            continue
-        for demo in demos:
-            record = store_demo(catalog, demo)
-            log.info("catalogued orphan %s as demo %d", rel, record.id)
-        catalog.path_of(rel).unlink()
-
-
 def _may_drag(app: FastAPI, view_key: str | None) -> bool:
     """The proxy's 3D-view gate: does ``view_key`` belong to the current driver?"""
     state: AppState | None = getattr(app.state, "bm", None)
@@ -280,7 +265,7 @@ def create_app(
             )
         if rec.removed_temp_files:
             log.warning("temp files of interrupted saves deleted: %s", rec.removed_temp_files)
-        _import_orphans(catalog, rec)
+        import_orphans(catalog, rec)
         session = await asyncio.to_thread(Session, _session_config(settings), catalog=catalog)
         hub = Hub(session, asyncio.get_running_loop(), queue_size=settings.client_queue)
         state = AppState(

@@ -57,6 +57,10 @@ class NotFoundError(LookupError):
     """A catalogue id does not exist."""
 
 
+class CatalogError(RuntimeError):
+    """The catalogue file cannot be used (e.g. it is not a SQLite database); names the file."""
+
+
 @dataclass(frozen=True, kw_only=True)
 class DemoRecord:
     """One demo row; ``file`` is relative to the data folder."""
@@ -145,14 +149,22 @@ class Catalog:
         (self.data_dir / "demos").mkdir(parents=True, exist_ok=True)
         (self.data_dir / "models").mkdir(parents=True, exist_ok=True)
         self._lock = threading.Lock()
-        self._db = sqlite3.connect(
-            self.data_dir / "catalog.sqlite3", check_same_thread=False, isolation_level=None
-        )
-        self._db.row_factory = sqlite3.Row
-        self._db.execute("PRAGMA journal_mode=WAL")
-        self._db.execute("PRAGMA foreign_keys=ON")
-        self._db.executescript(_SCHEMA)
-        self._migrate()
+        self.file = self.data_dir / "catalog.sqlite3"
+        self._db = sqlite3.connect(self.file, check_same_thread=False, isolation_level=None)
+        try:
+            self._db.row_factory = sqlite3.Row
+            self._db.execute("PRAGMA journal_mode=WAL")
+            self._db.execute("PRAGMA foreign_keys=ON")
+            self._db.executescript(_SCHEMA)
+            self._migrate()
+        except sqlite3.DatabaseError as exc:
+            self._db.close()
+            raise CatalogError(
+                f"catalogue {self.file} is not a usable SQLite database ({exc}); nothing was"
+                f" changed. To rebuild the demo list from the files in {self.data_dir / 'demos'},"
+                " move it aside (e.g. to catalog.sqlite3.bad; its study and model rows stay in"
+                " it) and start again"
+            ) from exc
 
     def _migrate(self) -> None:
         """Add run-outcome columns missing from catalogues written by older versions."""
@@ -193,16 +205,23 @@ class Catalog:
         duration_s: float,
         success: bool,
         file: str | None = None,
+        demo_id: int | None = None,
+        created: float | None = None,
     ) -> DemoRecord:
-        """Insert a demo row; the file name defaults to ``demos/demo_<id>.hdf5``."""
+        """Insert a demo row; the file name defaults to ``demos/demo_<id>.hdf5``.
+
+        ``demo_id`` and ``created`` are given when a row is rebuilt for a file already on disk
+        (``server.recovery``); otherwise the next id and the current time are used.
+        """
         with self._tx() as db:
             placeholder = file or f"demos/.pending-{time.monotonic_ns()}"
             cur = db.execute(
-                "INSERT INTO demos (file, created, operator, scene, tolerance_mm, mode, n_samples,"
-                " duration_s, success) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                "INSERT INTO demos (id, file, created, operator, scene, tolerance_mm, mode,"
+                " n_samples, duration_s, success) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 (
+                    demo_id,
                     placeholder,
-                    time.time(),
+                    time.time() if created is None else float(created),
                     operator,
                     scene,
                     tolerance_mm,
@@ -241,6 +260,11 @@ class Catalog:
         if cur.rowcount == 0:
             raise NotFoundError(f"no demo with id {demo_id}")
         return self.get_demo(demo_id)
+
+    def forget_demo(self, demo_id: int) -> None:
+        """Remove a demo row only, leaving whatever file has its name alone."""
+        with self._tx() as db:
+            db.execute("DELETE FROM demos WHERE id = ?", (demo_id,))
 
     def delete_demo(self, demo_id: int) -> DemoRecord:
         """Remove the row and its file; returns the removed record."""

@@ -3,6 +3,7 @@ back for replay. File names come from the catalogue, never from clients."""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -31,26 +32,40 @@ def scene_attrs(scene: SceneConfig) -> dict[str, object]:
     }
 
 
-def store_demo(catalog: Catalog, demo: Demo, *, success: bool | None = None) -> DemoRecord:
-    """Catalogue ``demo`` and write it to ``DATA/demos/demo_<id>.hdf5`` (row removed on failure)."""
-    if success is not None:
-        demo.attrs["success"] = bool(success)
+def demo_fields(demo: Demo) -> dict[str, object]:
+    """Catalogue columns of a demo, from its own arrays and attrs (also used to rebuild rows)."""
     time_col = np.asarray(demo.obs["time"]).ravel()
     operator = demo.attrs.get("operator") or None
     tolerance = demo.attrs.get("tolerance_mm")
-    record = catalog.add_demo(
-        operator=None if operator is None else str(operator),
-        scene=str(demo.attrs.get("scene", "bimanual")),
-        tolerance_mm=None if tolerance is None else float(tolerance),  # type: ignore[arg-type]
-        mode=str(demo.attrs.get("mode", "idle")),
-        n_samples=demo.n_samples,
-        duration_s=float(time_col[-1] - time_col[0]) if time_col.size else 0.0,
-        success=bool(demo.attrs.get("success", False)),
-    )
+    return {
+        "operator": None if operator is None else str(operator),
+        "scene": str(demo.attrs.get("scene", "bimanual")),
+        "tolerance_mm": None if tolerance is None else float(tolerance),  # type: ignore[arg-type]
+        "mode": str(demo.attrs.get("mode", "idle")),
+        "n_samples": demo.n_samples,
+        "duration_s": float(time_col[-1] - time_col[0]) if time_col.size else 0.0,
+        "success": bool(demo.attrs.get("success", False)),
+    }
+
+
+def store_demo(catalog: Catalog, demo: Demo, *, success: bool | None = None) -> DemoRecord:
+    """Catalogue ``demo`` and write it to ``DATA/demos/demo_<id>.hdf5`` (row removed on failure).
+
+    Never replaces a file already on disk (a file no row knew of is not ours to overwrite).
+    """
+    if success is not None:
+        demo.attrs["success"] = bool(success)
+    record = catalog.add_demo(**demo_fields(demo))  # type: ignore[arg-type]
+    path = catalog.path_of(record.file)
     try:
-        save_demos(catalog.path_of(record.file), [demo])
+        if os.path.lexists(path):
+            raise FileExistsError(
+                f"{path} already exists; refusing to overwrite a demo file (restart the server"
+                " to catalogue it)"
+            )
+        save_demos(path, [demo])
     except BaseException:
-        catalog.delete_demo(record.id)
+        catalog.forget_demo(record.id)
         raise
     return record
 

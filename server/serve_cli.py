@@ -76,6 +76,13 @@ def _serve(args: argparse.Namespace) -> int:
     except SettingsError as exc:
         print(f"bimanual serve: {exc}")
         return 2
+    from server.catalog import Catalog, CatalogError
+
+    try:  # a catalogue that cannot be opened is named here, not in a start-up traceback
+        Catalog(settings.data_dir).close()
+    except CatalogError as exc:
+        print(f"bimanual serve: {exc}")
+        return 2
     print(f"Bimanual: http://{settings.host}:{settings.port}/  (API docs at /docs)")
     uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="info")
     return 0

@@ -28,10 +28,14 @@ def test_restart_reconciles_catalogue_with_files(tmp_path: Path) -> None:
     with make_client(tmp_path, pick_up=False) as c:
         demos = c.get("/api/demos").json()
         rec = c.app.state.bm.reconciliation
+        row = c.app.state.bm.catalog.get_demo(demos[0]["id"])
     assert rec.dropped_demos == (first, second)
-    assert len(demos) == 1 and demos[0]["id"] > second  # the orphan was catalogued anew
+    assert len(demos) == 1 and demos[0]["id"] > second  # the orphan was catalogued in place
     files = sorted(p.name for p in (tmp_path / "demos").iterdir())
-    assert files == [f"demo_{demos[0]['id']:06d}.hdf5", "junk.hdf5"]  # unreadable file left alone
+    assert files == ["copied-in.hdf5"]
+    assert row.file == "demos/copied-in.hdf5"
+    quarantined = sorted(p.name for p in (tmp_path / "quarantine").iterdir())
+    assert quarantined == ["junk.hdf5"]  # unreadable file moved aside, not deleted
 
 
 def test_startup_deletes_temp_files_of_interrupted_saves(tmp_path: Path) -> None:
@@ -40,9 +44,10 @@ def test_startup_deletes_temp_files_of_interrupted_saves(tmp_path: Path) -> None
     leftovers = [demos / ".demo_000003.hdf5.0a1b2c3d4e5f.tmp", demos / ".demo_000009.hdf5.ff.tmp"]
     for p in leftovers:
         p.write_bytes(b"\x89HDF half-written")  # what a kill -9 during save_demos leaves
-    kept = [demos / ".tmp-partial", demos / "demo_notes.tmp", demos / ".model_000001.npz.aa.tmp"]
+    kept = [demos / ".tmp-partial", demos / ".model_000001.npz.aa.tmp"]
     for p in kept:
         p.write_bytes(b"not ours to delete")
+    (demos / "demo_notes.tmp").write_bytes(b"not ours to delete")
     with make_client(tmp_path, pick_up=False) as c:
         rec = c.app.state.bm.reconciliation
         assert c.get("/api/demos").json() == []
@@ -50,6 +55,7 @@ def test_startup_deletes_temp_files_of_interrupted_saves(tmp_path: Path) -> None
     assert not any(p.exists() for p in leftovers)
     assert all(p.exists() for p in kept)
     assert rec.orphan_demo_files == ("demos/demo_notes.tmp",)  # visible, still not deleted
+    assert (tmp_path / "quarantine" / "demo_notes.tmp").exists()  # unreadable: moved aside
 
 
 @pytest.mark.parametrize(
