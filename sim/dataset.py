@@ -35,6 +35,7 @@ from sim.demo_actions import (
     actions_to_deltas,
     reference_actions,
 )
+from sim.demo_confine import check_file, check_path
 from sim.demo_errors import DemoFileError, InvalidDemoError
 
 __all__ = [
@@ -325,23 +326,27 @@ def _read_attrs(group: h5py.Group) -> dict[str, object]:
 def load_demos(path: str | os.PathLike[str]) -> DemoFile:
     """Read and validate a demo file.
 
+    The file is checked first (``sim.demo_confine``): no symlinked path, no links, external or
+    virtual storage, and no dataset declaring more than it stores, so nothing outside the file
+    is read and memory stays in proportion to the file's size.
+
     Raises:
         DemoFileError: naming the file and the problem (unreadable, truncated, checksum mismatch,
-            missing key, wrong dtype or shape).
+            missing key, wrong dtype or shape, not confined to itself).
     """
     path = Path(path)
-    if not path.is_file():
-        raise DemoFileError(path, "no such file")
+    check_path(path)
     try:
         f = h5py.File(path, "r")
     except OSError as exc:
         raise DemoFileError(path, f"not a readable HDF5 file ({exc})") from exc
     try:
         with f:
+            check_file(path, f)  # before any data is read
             return _read_file(path, f)
     except DemoFileError:
         raise
-    except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError, MemoryError) as exc:
         raise DemoFileError(path, f"corrupt or unreadable content ({exc})") from exc
 
 
