@@ -31,6 +31,7 @@ from server.session import Session, SessionConfig, SessionStateError
 from server.settings import ServerSettings
 from server.spacemouse import OpenDevice
 from server.spacemouse_bridge import SpaceMouseService, start_spacemouse
+from server.viser_guard import SECRET_HEADER, guarded_viser_port, new_secret
 from server.ws import Hub, ws_router
 
 log = logging.getLogger(__name__)
@@ -50,6 +51,7 @@ class AppState:
     ui: Any = None  # web.ui.UiHandle
     ui_error: str | None = None
     spacemouse: SpaceMouseService | None = None
+    view_secret: str = field(default_factory=new_secret)  # the /viser/ relay's upstream secret
     _ui_lock: threading.Lock = field(default_factory=threading.Lock)
 
     def spacemouse_status(self) -> dict[str, object]:
@@ -72,7 +74,7 @@ class AppState:
             try:
                 from web.ui import start_ui
 
-                with packaged_viser_client():
+                with packaged_viser_client(), guarded_viser_port(self.view_secret):
                     self.ui = start_ui(
                         self.session, host="127.0.0.1", port=self.settings.viser_port
                     )
@@ -275,6 +277,7 @@ def create_app(
             jobs=JobRunner(),
             hub=hub,
             reconciliation=rec,
+            view_secret=view_secret,
         )
         app.state.bm = state
         app.state.hub = hub
@@ -311,10 +314,12 @@ def create_app(
     app.include_router(api_router())
     app.include_router(replay_router())
     app.include_router(ws_router())
+    view_secret = new_secret()  # known to this process only: viser refuses requests without it
     app.include_router(
         viser_proxy_router(
             lambda: app.state.bm.ui_port() if hasattr(app.state, "bm") else None,
             may_drag=lambda key: _may_drag(app, key),
+            upstream_headers={SECRET_HEADER: view_secret},
         )
     )
     with_study = _include_study(app)

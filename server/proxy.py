@@ -52,12 +52,17 @@ def viser_proxy_router(
     prefix: str = "/viser",
     timeout_s: float = 10.0,
     may_drag: Callable[[str | None], bool] | None = None,
+    upstream_headers: dict[str, str] | None = None,
 ) -> APIRouter:
     """Router relaying ``prefix`` + ``/...`` to ``127.0.0.1:get_port()`` (None → 503).
 
     ``may_drag(view_key)`` decides, per gizmo message, whether a browser's drag reaches viser
-    (None: no gate, every message is relayed).
+    (None: no gate, every message is relayed). ``upstream_headers`` are added to every upstream
+    request and handshake (the secret of ``server.viser_guard``); a browser's headers of the same
+    names are dropped, and they never come back in responses.
     """
+    extra = dict(upstream_headers or {})
+    own = {k.lower() for k in extra}
     router = APIRouter(tags=["viser"])
 
     @router.get(prefix, include_in_schema=False)
@@ -80,7 +85,8 @@ def viser_proxy_router(
         if port is None:
             return Response("the 3D view is not running", status_code=503)
         url = f"http://127.0.0.1:{port}/{path}"
-        headers = {k: v for k, v in request.headers.items() if k.lower() not in _HOP}
+        headers = {k: v for k, v in request.headers.items() if k.lower() not in _HOP | own}
+        headers.update(extra)
         try:
             async with httpx.AsyncClient(timeout=timeout_s) as client:
                 req = client.build_request("GET", url, params=request.query_params, headers=headers)
@@ -93,7 +99,7 @@ def viser_proxy_router(
             return Response("no such file in the viser client", status_code=404)
         except httpx.HTTPError as exc:
             return Response(f"viser server unreachable: {exc}", status_code=502)
-        out_headers = {k: v for k, v in upstream.headers.items() if k.lower() not in _HOP}
+        out_headers = {k: v for k, v in upstream.headers.items() if k.lower() not in _HOP | own}
         return Response(content=body, status_code=upstream.status_code, headers=out_headers)
 
     def _allowed(data: bytes, view_key: str | None) -> bool:
@@ -109,6 +115,7 @@ def viser_proxy_router(
             upstream = await websockets.asyncio.client.connect(
                 f"ws://127.0.0.1:{port}/",
                 subprotocols=offered or None,
+                additional_headers=extra or None,
                 max_size=None,
                 compression=None,
                 open_timeout=timeout_s,

@@ -42,7 +42,7 @@ def api_router() -> APIRouter:
             "t": f.t,
             "rtf": f.rtf,
             "scene": st.session.config.scene.scene,
-            "ui_port": st.ui_port(),
+            "ui": st.ui_port() is not None,  # the port itself is never revealed
             "spacemouse": st.spacemouse_status(),
         }
 

@@ -33,7 +33,7 @@ class Health(BaseModel):
     t: float = Field(description="sim time [s]")
     rtf: float = Field(description="real-time factor over the last ~1 s")
     scene: Literal["bimanual", "single"]
-    ui_port: int | None = Field(description="internal viser port (proxied under /viser/)")
+    ui: bool = Field(description="the 3D view is running (served under /viser/ only)")
     spacemouse: SpaceMouseHealth
 
 

@@ -250,7 +250,7 @@ def test_viser_socket_garbage_closes_only_that_socket(client: TestClient) -> Non
     finally:
         fresh.__exit__(None, None, None)
     health = client.get("/api/health").json()
-    assert health["ui_port"] is not None and health["sim_running"] is True
+    assert health["ui"] is True and health["sim_running"] is True
 
 
 def test_a_watcher_cannot_drag_the_bracket_through_the_3d_view(client: TestClient) -> None:
@@ -338,4 +338,4 @@ def test_bad_gui_value_gets_a_clear_error_in_the_3d_view(client: TestClient, val
         ws.__exit__(None, None, None)
     assert notes, f"no notification for demo number {value!r}"
     assert "replay" in json.dumps(notes).lower()
-    assert client.get("/api/health").json()["ui_port"] is not None
+    assert client.get("/api/health").json()["ui"] is True

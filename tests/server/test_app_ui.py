@@ -32,7 +32,7 @@ def ui_client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient]:
 
 def test_one_origin_serves_page_api_and_viser(ui_client: TestClient) -> None:
     health = ui_client.get("/api/health").json()
-    assert health["ui_port"] is not None and health["ui_port"] != 8000
+    assert health["ui"] is True and ui_client.app.state.bm.ui.port != 8000
     page = ui_client.get("/")
     index = Path(__file__).parents[2] / "web" / "static" / "index.html"
     if index.exists():
@@ -98,12 +98,49 @@ def test_only_the_drivers_own_view_drags(ui_client: TestClient) -> None:
 
 
 def test_scene_change_rebuilds_view(ui_client: TestClient) -> None:
-    port0 = ui_client.get("/api/health").json()["ui_port"]
+    port0 = ui_client.app.state.bm.ui.port
     scene = ui_client.get("/api/scene").json()
     r = ui_client.put("/api/scene", json={**scene, "tolerance_mm": 3.0})
     assert r.status_code == 200 and r.json()["tolerance_mm"] == 3.0
     health = ui_client.get("/api/health").json()
-    assert health["ui_port"] is not None
+    assert health["ui"] is True
     assert ui_client.app.state.bm.ui is not None and ui_client.app.state.bm.ui_error is None
     assert ui_client.get("/viser/").status_code == 200
     assert isinstance(port0, int)
+
+
+def test_internal_view_port_refuses_direct_clients(ui_client: TestClient) -> None:
+    """viser's own port (found e.g. by a port scan) refuses anyone but the gated /viser/ relay."""
+    import httpx
+    import websockets.exceptions
+    import websockets.sync.client
+
+    health = ui_client.get("/api/health").json()
+    assert "ui_port" not in health and health["ui"] is True  # the port is not revealed
+    port = ui_client.app.state.bm.ui.port
+    protocol = f"viser-v{viser.__version__}"
+    session = ui_client.app.state.bm.session
+    calls: list[object] = []
+    drag = mock.patch.object(session, "set_drag_target", side_effect=lambda *a: calls.append(a))
+    with (
+        drag,
+        pytest.raises(websockets.exceptions.InvalidStatus) as err,
+        websockets.sync.client.connect(
+            f"ws://127.0.0.1:{port}/", subprotocols=[protocol], open_timeout=5
+        ) as ws,
+    ):  # what an attacker would do next: drag the bracket
+        ws.recv(timeout=5)
+        pose = {"position": (0.5, 0.0, 1.0), "wxyz": (1.0, 0.0, 0.0, 0.0)}
+        for msg in (
+            {"type": "TransformControlsDragStartMessage", "name": "/bracket_drag"},
+            {"type": "TransformControlsUpdateMessage", "name": "/bracket_drag", **pose},
+        ):
+            ws.send(msgspec.msgpack.encode(msg))
+        time.sleep(0.5)
+    assert err.value.response.status_code == 403
+    assert calls == []
+    direct = httpx.get(f"http://127.0.0.1:{port}/", timeout=5)
+    assert direct.status_code == 403 and "<html" not in direct.text.lower()
+    assert ui_client.get("/viser/").status_code == 200  # the relay still gets through
+    with ui_client.websocket_connect("/viser/", subprotocols=[protocol]) as ws:
+        assert decode_viser(ws.receive_bytes())["messages"]

@@ -19,7 +19,7 @@ def test_health_reports_running_sim(client: TestClient) -> None:
     h2 = client.get("/api/health").json()
     assert h1["status"] == "ok" and h1["sim_running"] is True
     assert h2["t"] > h1["t"]  # the sim thread advances sim time on its own
-    assert h1["scene"] == "single" and h1["ui_port"] is None
+    assert h1["scene"] == "single" and h1["ui"] is False
 
 
 def test_openapi_and_docs(client: TestClient) -> None:
