@@ -31,6 +31,7 @@ from server.session import Session, SessionConfig, SessionStateError
 from server.settings import ServerSettings
 from server.spacemouse import OpenDevice
 from server.spacemouse_bridge import SpaceMouseService, start_spacemouse
+from server.storage import install_storage_errors
 from server.viser_guard import SECRET_HEADER, guarded_viser_port, new_secret
 from server.ws import Hub, ws_router
 
@@ -309,6 +310,7 @@ def create_app(
         redoc_url=None,
     )
     install_docs(app)
+    install_storage_errors(app)
     _error_handlers(app)
     install_security(app, settings)
     app.include_router(api_router())

@@ -6,6 +6,7 @@ stored relative to the data folder, so no client-sent string ever becomes a path
 
 from __future__ import annotations
 
+import contextlib
 import json
 import sqlite3
 import threading
@@ -14,6 +15,8 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+
+from server.storage import StorageFullError, is_disk_full
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS demos (
@@ -180,14 +183,27 @@ class Catalog:
 
     @contextmanager
     def _tx(self) -> Iterator[sqlite3.Connection]:
+        """One write transaction; a full disk becomes ``StorageFullError`` naming the file."""
         with self._lock:
-            self._db.execute("BEGIN IMMEDIATE")
             try:
-                yield self._db
-            except BaseException:
-                self._db.execute("ROLLBACK")
+                self._db.execute("BEGIN IMMEDIATE")
+                try:
+                    yield self._db
+                except BaseException:
+                    if self._db.in_transaction:
+                        self._db.execute("ROLLBACK")
+                    raise
+                self._db.execute("COMMIT")
+            except sqlite3.OperationalError as exc:
+                if self._db.in_transaction:
+                    with contextlib.suppress(sqlite3.Error):
+                        self._db.execute("ROLLBACK")
+                if is_disk_full(exc):
+                    raise StorageFullError(
+                        f"disk full: the catalogue {self.file} could not be updated ({exc});"
+                        f" nothing was changed. Free space in {self.data_dir} and try again"
+                    ) from exc
                 raise
-            self._db.execute("COMMIT")
 
     def path_of(self, relative: str) -> Path:
         """Absolute path of a catalogue file (built from catalogue data, never from user input)."""
@@ -311,6 +327,11 @@ class Catalog:
         with self._lock:
             rows = self._db.execute("SELECT * FROM models ORDER BY id").fetchall()
         return [_model(r) for r in rows]
+
+    def forget_model(self, model_id: int) -> None:
+        """Remove a model row only (its file was never written)."""
+        with self._tx() as db:
+            db.execute("DELETE FROM models WHERE id = ?", (model_id,))
 
     def delete_model(self, model_id: int) -> ModelRecord:
         """Remove the row and its file (or directory)."""

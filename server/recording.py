@@ -3,19 +3,24 @@ back for replay. File names come from the catalogue, never from clients."""
 
 from __future__ import annotations
 
+import logging
 import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sim.dataset import Demo, load_demos, save_demos, state_qpos
+from server.storage import StorageFullError, is_disk_full, need_space
+from sim.dataset import Demo, encode_demos, load_demos, state_qpos, write_file_atomic
 
 if TYPE_CHECKING:
     import mujoco
 
     from server.catalog import Catalog, DemoRecord
     from sim.scene import SceneConfig
+
+
+log = logging.getLogger(__name__)
 
 
 class DemoStateError(ValueError):
@@ -51,10 +56,14 @@ def demo_fields(demo: Demo) -> dict[str, object]:
 def store_demo(catalog: Catalog, demo: Demo, *, success: bool | None = None) -> DemoRecord:
     """Catalogue ``demo`` and write it to ``DATA/demos/demo_<id>.hdf5`` (row removed on failure).
 
+    The file is built in memory first and the free space checked before the row is added, so a
+    full disk raises ``StorageFullError`` with nothing written; the file is written atomically.
     Never replaces a file already on disk (a file no row knew of is not ours to overwrite).
     """
     if success is not None:
         demo.attrs["success"] = bool(success)
+    image = encode_demos([demo])
+    need_space(catalog.data_dir / "demos", len(image), f"the demo file ({demo.n_samples} samples)")
     record = catalog.add_demo(**demo_fields(demo))  # type: ignore[arg-type]
     path = catalog.path_of(record.file)
     try:
@@ -63,9 +72,14 @@ def store_demo(catalog: Catalog, demo: Demo, *, success: bool | None = None) -> 
                 f"{path} already exists; refusing to overwrite a demo file (restart the server"
                 " to catalogue it)"
             )
-        save_demos(path, [demo])
-    except BaseException:
-        catalog.forget_demo(record.id)
+        write_file_atomic(path, image)
+    except BaseException as exc:
+        try:
+            catalog.forget_demo(record.id)
+        except Exception as forget:  # the row points at no file; start-up drops it
+            log.warning("could not remove catalogue row %d: %s", record.id, forget)
+        if is_disk_full(exc):
+            raise StorageFullError(f"disk full: could not write {path} ({exc})") from exc
         raise
     return record
 

@@ -16,12 +16,13 @@ from server import schemas as s
 from server.catalog import NotFoundError
 from server.jobs import ProgressFn
 from server.recording import load_demo
+from server.storage import need_space, save_via_temp
 
 if TYPE_CHECKING:
     from server.app import AppState
 
 Id = Annotated[int, Path(ge=1, le=2**62, description="catalogue id")]
-_ERRORS: dict[int | str, dict] = {404: {"model": s.ErrorBody}, 409: {"model": s.ErrorBody}}
+_ERRORS: dict[int | str, dict] = {code: {"model": s.ErrorBody} for code in (404, 409, 413, 507)}
 
 
 def _st(request: Request) -> AppState:
@@ -152,12 +153,13 @@ def api_router() -> APIRouter:
                 kind=body.kind, observe=observe, demo_ids=demo_ids, suffix=".npz"
             )
             try:
-                model.save(st.catalog.path_of(record.file))
+                save_via_temp(st.catalog.path_of(record.file), model.save, "the model file")
             except BaseException:
-                st.catalog.delete_model(record.id)
+                st.catalog.forget_model(record.id)
                 raise
             return record.id
 
+        need_space(st.catalog.data_dir / "models", 0, "a new model file")  # 507 now, not later
         return {"job_id": st.jobs.submit(job).id}
 
     @r.get("/jobs/{job_id}", response_model=s.JobState, tags=["models"])

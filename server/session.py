@@ -31,12 +31,14 @@ from server.runs import PolicyLike, PolicyRun
 from server.session_loop import SimLoop
 from server.settings import SessionConfig
 from server.simloop import RealTimeClock
+from server.storage import StorageFullError
 from sim.recorder import Recorder
 
 if TYPE_CHECKING:
     import mujoco
 
     from server.catalog import Catalog, DemoRecord, RunRecord
+    from sim.dataset import Demo
     from sim.scene import SceneConfig
     from sim.world import World
 
@@ -67,6 +69,8 @@ class Session(SimLoop):
         self.world.on_reset.append(self._on_world_reset)
         self._recorder = Recorder(self.world, rate_hz=config.record_hz)
         self._rec_ticks = 0
+        self._unsaved: Demo | None = None  # a stopped recording whose save failed (kept)
+        self._save_lock = threading.Lock()
         self._subs: list[Callable[[Frame], None]] = []
         self._subs_lock = threading.Lock()
         self._pending: deque[Callable[[World], None]] = deque()
@@ -253,31 +257,63 @@ class Session(SimLoop):
         with self.lock:
             if self._recorder.recording:
                 raise SessionStateError("already recording; stop or discard first")
+            if self._unsaved is not None:
+                raise SessionStateError(self._unsaved_message())
             self._recorder.start(operator=operator or "", **scene_attrs(self.config.scene))
             self._rec_ticks = 0
 
     def discard_recording(self) -> None:
-        """Drop the current recording."""
+        """Drop the current recording (or the stopped one that could not be saved)."""
         with self.lock:
-            if not self._recorder.discard():
-                raise SessionStateError(self._not_recording())
+            if self._recorder.discard():
+                return
+            if self._unsaved is not None:
+                self._unsaved = None
+                return
+            raise SessionStateError(self._not_recording())
 
     def _not_recording(self) -> str:
         why = self._recorder.last_discard_reason
         return "not recording" + (f" (last recording discarded: {why})" if why else "")
 
+    def _unsaved_message(self) -> str:
+        n = 0 if self._unsaved is None else self._unsaved.n_samples
+        return (
+            f"an unsaved recording ({n} samples) is kept in memory: POST /api/recording/stop"
+            " to save it again, or POST /api/recording/discard to drop it"
+        )
+
     def stop_recording(self) -> DemoRecord:
-        """Stop, write the demo atomically under ``DATA/demos/`` and catalogue it."""
+        """Stop, write the demo atomically under ``DATA/demos/`` and catalogue it.
+
+        If the save fails (e.g. the disk is full) the demo stays in memory and the error says
+        so; calling this again saves it (nothing else can be recorded until then).
+        """
         if self.catalog is None:
             raise SessionStateError("this session has no catalogue to store demos in")
-        with self.lock:
-            if not self._recorder.recording:
-                raise SessionStateError(self._not_recording())
-            if self._recorder.n_samples < 2:
-                self._recorder.discard()
-                raise SessionStateError("recording too short to store (< 2 samples); discarded")
-            demo = self._recorder.stop()
-        return store_demo(self.catalog, demo)
+        with self._save_lock:
+            with self.lock:
+                if self._unsaved is None:
+                    if not self._recorder.recording:
+                        raise SessionStateError(self._not_recording())
+                    if self._recorder.n_samples < 2:
+                        self._recorder.discard()
+                        raise SessionStateError(
+                            "recording too short to store (< 2 samples); discarded"
+                        )
+                    self._unsaved = self._recorder.stop()
+                demo = self._unsaved
+            try:
+                record = store_demo(self.catalog, demo)
+            except StorageFullError as exc:
+                raise StorageFullError(f"{exc}. {self._unsaved_message()}") from exc
+            except Exception as exc:
+                raise SessionStateError(
+                    f"could not save the demo ({exc}); {self._unsaved_message()}"
+                ) from exc
+            with self.lock:
+                self._unsaved = None
+            return record
 
     def load_demo_states(self, demo_id: int) -> tuple[np.ndarray, np.ndarray]:
         """(t (N,), qpos (N, nq)) of a catalogued demo, for replay."""

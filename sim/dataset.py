@@ -18,6 +18,8 @@ imports MuJoCo.
 
 from __future__ import annotations
 
+import errno
+import io
 import json
 import os
 import re
@@ -40,8 +42,8 @@ from sim.demo_errors import DemoFileError, InvalidDemoError
 
 __all__ = [
     "DEFAULT_ACTION_BOUNDS", "FIXED_DIMS", "OBS_KEYS", "PER_ARM_DIMS", "ActionBounds", "Demo",
-    "DemoFile", "DemoFileError", "InvalidDemoError", "actions_to_deltas", "load_demos",
-    "reference_actions", "save_demos", "state_qpos",
+    "DemoFile", "DemoFileError", "InvalidDemoError", "actions_to_deltas", "encode_demos",
+    "load_demos", "reference_actions", "save_demos", "state_qpos", "write_file_atomic",
 ]  # fmt: skip
 
 OBS_KEYS: tuple[str, ...] = (
@@ -232,10 +234,30 @@ def save_demos(
     env_kwargs: Mapping[str, object] | None = None,
     masks: Mapping[str, Sequence[int]] | None = None,
 ) -> Path:
-    """Write demos atomically (temp file in the same folder, fsync, ``os.replace``).
+    """Write demos atomically: ``encode_demos`` in memory, then ``write_file_atomic``.
 
     Args:
         path: target ``.hdf5`` file; replaced whole or left untouched.
+        demos, env_kwargs, masks: as for `encode_demos`.
+
+    Raises:
+        InvalidDemoError: a demo breaks the schema (nothing is written).
+        OSError: the file could not be written (``errno.ENOSPC`` when the disk is full, checked
+            before anything is written); the target is untouched and no temp file is left.
+    """
+    return write_file_atomic(path, encode_demos(demos, env_kwargs=env_kwargs, masks=masks))
+
+
+def encode_demos(
+    demos: Sequence[Demo],
+    *,
+    env_kwargs: Mapping[str, object] | None = None,
+    masks: Mapping[str, Sequence[int]] | None = None,
+) -> bytes:
+    """The bytes of a demo file, built in memory (libhdf5 never writes to disk, so a full disk
+    surfaces as a plain ``OSError`` of ``write_file_atomic``, never inside libhdf5).
+
+    Args:
         demos: at least one demo; they are named ``demo_0 .. demo_<n-1>``.
         env_kwargs: stored in ``env_args``; None takes scene, tolerance_mm and start_margin_m from
             the first demo's attrs.
@@ -243,9 +265,8 @@ def save_demos(
             demos' ``success`` attr.
 
     Raises:
-        InvalidDemoError: a demo breaks the schema (nothing is written).
+        InvalidDemoError: a demo breaks the schema.
     """
-    path = Path(path)
     if not demos:
         raise InvalidDemoError("save_demos needs at least one demo, got 0")
     for i, demo in enumerate(demos):
@@ -263,23 +284,56 @@ def save_demos(
             n = len(demos)
             raise InvalidDemoError(f"mask {key!r}: indices must be in [0, {n}), got {indices}")
     env_args = {"env_name": ENV_NAME, "type": ENV_TYPE, "env_kwargs": dict(env_kwargs)}
+    buffer = io.BytesIO()
+    with h5py.File(buffer, "w", libver="latest") as f:
+        data = f.create_group("data")
+        data.attrs["total"] = int(sum(d.n_samples for d in demos))
+        _write_str_attr(data.attrs, "env_args", json.dumps(env_args))
+        for name, demo in zip(names, demos, strict=True):
+            _write_demo(data.create_group(name), demo)
+        mask = f.create_group("mask")
+        for key, indices in all_masks.items():
+            _dataset(mask, key, np.array([names[i].encode() for i in indices], dtype="S16"))
+    return buffer.getvalue()
+
+
+WRITE_MARGIN_BYTES = 1 << 20
+"""Free space left over after a write (for the catalogue and logs) that `write_file_atomic`
+insists on [bytes]."""
+
+
+def write_file_atomic(path: str | os.PathLike[str], content: bytes) -> Path:
+    """Write ``content`` to ``path`` atomically: temp file in the same folder, fsync,
+    ``os.replace``, fsync of the folder. Checks free space first.
+
+    Raises:
+        OSError: ``errno.ENOSPC`` naming the bytes needed and free when the disk cannot hold
+            ``content`` plus `WRITE_MARGIN_BYTES`; any write error. The target is then untouched
+            and the temp file removed.
+    """
+    path = Path(path)
+    st = os.statvfs(path.parent)
+    free = st.f_bavail * st.f_frsize
+    if free < len(content) + WRITE_MARGIN_BYTES:
+        raise OSError(
+            errno.ENOSPC,
+            f"not enough free space to write {path.name}: need {len(content)} bytes"
+            f" + {WRITE_MARGIN_BYTES} spare, {free} free",
+            str(path),
+        )
     tmp = path.parent / f".{path.name}.{secrets.token_hex(6)}.tmp"
-    os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))  # umask applies
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o666)  # umask
     try:
-        with h5py.File(tmp, "w", libver="latest") as f:
-            data = f.create_group("data")
-            data.attrs["total"] = int(sum(d.n_samples for d in demos))
-            _write_str_attr(data.attrs, "env_args", json.dumps(env_args))
-            for name, demo in zip(names, demos, strict=True):
-                _write_demo(data.create_group(name), demo)
-            mask = f.create_group("mask")
-            for key, indices in all_masks.items():
-                _dataset(mask, key, np.array([names[i].encode() for i in indices], dtype="S16"))
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
+        try:
+            view = memoryview(content)
+            while view:
+                view = view[os.write(fd, view) :]
+            os.fsync(fd)
+        finally:
+            os.close(fd)
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
     dir_fd = os.open(path.parent, os.O_RDONLY)
     try:
