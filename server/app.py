@@ -16,7 +16,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 
-from server.catalog import Catalog, NotFoundError, Reconciliation, RunRecord
+from server.catalog import Catalog, NotFoundError, Reconciliation, RunRecord, UnsafePathError
 from server.docs import install_docs
 from server.frames import InvalidCommandError, NotDriverError
 from server.jobs import JobNotFoundError, JobRunner
@@ -207,6 +207,7 @@ def _error_handlers(app: FastAPI) -> None:
     app.add_exception_handler(NotDriverError, handler(403))
     app.add_exception_handler(SessionStateError, handler(409))
     app.add_exception_handler(DemoStateError, handler(409))
+    app.add_exception_handler(UnsafePathError, handler(409))
     try:
         from learning.errors import ModelFileError
 

@@ -8,7 +8,10 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
+import shutil
 import sqlite3
+import stat
 import threading
 import time
 from collections.abc import Iterator
@@ -58,6 +61,10 @@ _RUN_OUTCOME_COLUMNS = (("success", "INTEGER"), ("duration_s", "REAL"), ("final_
 
 class NotFoundError(LookupError):
     """A catalogue id does not exist."""
+
+
+class UnsafePathError(RuntimeError):
+    """A data-folder path is a symbolic link (never followed); names the path."""
 
 
 class CatalogError(RuntimeError):
@@ -206,8 +213,25 @@ class Catalog:
                 raise
 
     def path_of(self, relative: str) -> Path:
-        """Absolute path of a catalogue file (built from catalogue data, never from user input)."""
-        return self.data_dir / relative
+        """Absolute path of a catalogue file (built from catalogue data, never from user input).
+
+        Symbolic links are never followed: if any component below the data folder (``demos``,
+        the file itself) is a link, `UnsafePathError` names it. A missing file is fine here.
+        """
+        path = self.data_dir / relative
+        part = self.data_dir
+        for name in Path(relative).parts:
+            part = part / name
+            try:
+                st = os.lstat(part)
+            except FileNotFoundError:
+                break
+            if stat.S_ISLNK(st.st_mode):
+                raise UnsafePathError(
+                    f"{part} is a symbolic link; files in the data folder are never followed"
+                    " through links (replace the link with the file itself, or remove it)"
+                )
+        return path
 
     # ----------------------------------------------------------------- demos
     def add_demo(
@@ -285,9 +309,10 @@ class Catalog:
     def delete_demo(self, demo_id: int) -> DemoRecord:
         """Remove the row and its file; returns the removed record."""
         record = self.get_demo(demo_id)
+        path = self.path_of(record.file)  # refuses a link before anything is deleted
         with self._tx() as db:
             db.execute("DELETE FROM demos WHERE id = ?", (demo_id,))
-        self.path_of(record.file).unlink(missing_ok=True)
+        path.unlink(missing_ok=True)
         return record
 
     # ---------------------------------------------------------------- models
@@ -336,9 +361,10 @@ class Catalog:
     def delete_model(self, model_id: int) -> ModelRecord:
         """Remove the row and its file (or directory)."""
         record = self.get_model(model_id)
+        path = self.path_of(record.file)  # refuses a link before anything is deleted
         with self._tx() as db:
             db.execute("DELETE FROM models WHERE id = ?", (model_id,))
-        _remove(self.path_of(record.file))
+        _remove(path)
         return record
 
     # ------------------------------------------------------------------ runs
@@ -393,8 +419,12 @@ class Catalog:
         removed = self._remove_temp_demo_files()
         demos = self.list_demos()
         models = self.list_models()
-        dropped_demos = tuple(d.id for d in demos if not self.path_of(d.file).exists())
-        dropped_models = tuple(m.id for m in models if not self.path_of(m.file).exists())
+
+        def gone(relative: str) -> bool:  # a link (even dangling) is not "gone": it is refused
+            return not os.path.lexists(self.data_dir / relative)
+
+        dropped_demos = tuple(d.id for d in demos if gone(d.file))
+        dropped_models = tuple(m.id for m in models if gone(m.file))
         with self._tx() as db:
             db.executemany("DELETE FROM demos WHERE id = ?", [(i,) for i in dropped_demos])
             db.executemany("DELETE FROM models WHERE id = ?", [(i,) for i in dropped_models])
@@ -441,9 +471,8 @@ def _model(row: sqlite3.Row) -> ModelRecord:
 
 
 def _remove(path: Path) -> None:
-    if path.is_dir():
-        for child in sorted(path.rglob("*"), reverse=True):
-            child.rmdir() if child.is_dir() else child.unlink()
-        path.rmdir()
+    """Remove a file or a directory tree; links inside are removed, never followed."""
+    if stat.S_ISDIR(os.lstat(path).st_mode) if os.path.lexists(path) else False:
+        shutil.rmtree(path)
     else:
         path.unlink(missing_ok=True)

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from server.catalog import UnsafePathError
 from server.recording import demo_fields, store_demo
 
 if TYPE_CHECKING:
@@ -43,18 +44,27 @@ class OrphanImport:
     quarantined: dict[str, str] = field(default_factory=dict)  # file -> problem
 
 
-def quarantine(data_dir: Path, relative: str, problem: str) -> Path:
-    """Move ``DATA/relative`` (a link itself, never its target) into ``DATA/quarantine/``."""
+def quarantine(data_dir: Path, relative: str, problem: str) -> Path | None:
+    """Move ``DATA/relative`` (a link itself, never its target) into ``DATA/quarantine/``.
+
+    Never fatal: if the move fails the file stays where it is and a warning says why.
+    """
     src = data_dir / relative
     folder = data_dir / QUARANTINE
-    folder.mkdir(exist_ok=True)
-    name = Path(relative).name
-    dst = folder / name
-    n = 0
-    while os.path.lexists(dst):  # never overwrite an earlier quarantined file
-        n += 1
-        dst = folder / f"{name}.{n}"
-    os.rename(src, dst)
+    try:
+        folder.mkdir(exist_ok=True)
+        if folder.is_symlink():
+            raise UnsafePathError(f"{folder} is a symbolic link")
+        name = Path(relative).name
+        dst = folder / name
+        n = 0
+        while os.path.lexists(dst):  # never overwrite an earlier quarantined file
+            n += 1
+            dst = folder / f"{name}.{n}"
+        os.rename(src, dst)
+    except (OSError, UnsafePathError) as exc:
+        log.warning("%s: %s; could not move it to %s (%s)", relative, problem, folder, exc)
+        return None
     log.warning("moved %s to %s: %s", relative, dst, problem)
     return dst
 

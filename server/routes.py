@@ -95,10 +95,11 @@ def api_router() -> APIRouter:
     def demo_file(demo_id: Id, request: Request) -> FileResponse:
         cat = _st(request).catalog
         record = cat.get_demo(demo_id)
-        if not cat.path_of(record.file).is_file():
+        path = cat.path_of(record.file)  # never a link (UnsafePathError → 409)
+        if not path.is_file():
             raise NotFoundError(f"demo {demo_id}: its file is missing from the data folder")
         return FileResponse(
-            cat.path_of(record.file),
+            path,
             media_type="application/x-hdf5",
             filename=f"demo_{record.id:06d}.hdf5",
         )
