@@ -20,6 +20,7 @@ from server.catalog import Catalog, NotFoundError, Reconciliation, RunRecord, Un
 from server.docs import install_docs
 from server.frames import InvalidCommandError, NotDriverError
 from server.jobs import JobNotFoundError, JobRunner
+from server.limits import install_body_limit
 from server.proxy import viser_proxy_router
 from server.recording import DemoStateError
 from server.recovery import import_orphans
@@ -314,6 +315,7 @@ def create_app(
     install_storage_errors(app)
     _error_handlers(app)
     install_security(app, settings)
+    install_body_limit(app, settings.max_body_bytes)  # added last: runs first
     app.include_router(api_router())
     app.include_router(replay_router())
     app.include_router(ws_router())

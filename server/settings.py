@@ -64,10 +64,14 @@ class ServerSettings:
     """Hardware SpaceMouse speed factor; 1.0 → 0.08 m/s and 0.4 rad/s at full deflection."""
     token: str | None = field(default=None, repr=False)
     """Access token checked on every request (``server.security``); required off loopback."""
+    max_body_bytes: int = 1 << 20
+    """Largest request body accepted; bigger ones get 413 before being read (``server.limits``)."""
 
     def __post_init__(self) -> None:
         if not 0 <= self.port <= 65535:
             raise SettingsError(f"port must be in 0..65535, got {self.port}")
+        if not 1024 <= self.max_body_bytes <= 1 << 30:
+            raise SettingsError(f"max_body_bytes must be in 1024..2**30, got {self.max_body_bytes}")
         if not 0 <= self.viser_port <= 65535:
             raise SettingsError(f"viser_port must be in 0..65535, got {self.viser_port}")
         if self.tolerance_mm is not None and not (
