@@ -248,6 +248,14 @@ def _configure_study(app: FastAPI, catalog: Catalog) -> None:
     app.state.study_store = StudyStore(catalog.data_dir / "catalog.sqlite3")
     app.state.study_demo_stats = study_api.catalog_stats_loader(demo_path)
 
+    def demo_exists(demo_id: int) -> bool:
+        try:
+            return catalog.get_demo(demo_id) is not None
+        except NotFoundError:
+            return False
+
+    app.state.study_demo_exists = demo_exists
+
 
 def create_app(
     settings: ServerSettings | None = None, *, open_spacemouse: OpenDevice | None = None

@@ -87,6 +87,20 @@ def configure(app: FastAPI, db_path: Path) -> None:
     """Hook called by ``server.app``: the store on ``db_path`` and demo stats via the catalogue."""
     app.state.study_store = StudyStore(db_path)
     app.state.study_demo_stats = catalog_stats_loader(_catalog_demo_path(app))
+    app.state.study_demo_exists = _catalog_has_demo(app)
+
+
+def _catalog_has_demo(app: FastAPI) -> Callable[[int], bool]:
+    """Is a demo id in the running app's catalogue?"""
+
+    def exists(demo_id: int) -> bool:
+        catalog = getattr(getattr(app.state, "bm", None), "catalog", None)
+        try:
+            return catalog is not None and catalog.get_demo(demo_id) is not None
+        except LookupError:
+            return False
+
+    return exists
 
 
 Store = Annotated[StudyStore, Depends(get_study_store)]
@@ -326,7 +340,14 @@ def link_demo(
     body: DemoLinkIn,
     store: Store,
     loader: Annotated[DemoStatsLoader | None, Depends(get_demo_stats_loader)],
+    request: Request,
 ) -> dict:
+    exists = getattr(request.app.state, "study_demo_exists", None)  # set with a catalogue
+    if exists is not None and not exists(body.demo_id):
+        raise HTTPException(
+            404, f"no demo with id {body.demo_id} in the catalogue (GET /api/demos lists them)"
+        )
+
     def run() -> dict:
         stats, error = None, None
         if loader is not None:
