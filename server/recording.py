@@ -11,7 +11,15 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from server.storage import StorageFullError, is_disk_full, need_space
-from sim.dataset import Demo, encode_demos, load_demos, state_qpos, write_file_atomic
+from sim.dataset import (
+    Demo,
+    DemoFile,
+    DemoFileError,
+    encode_demos,
+    load_demos,
+    state_qpos,
+    write_file_atomic,
+)
 
 if TYPE_CHECKING:
     import mujoco
@@ -82,6 +90,28 @@ def store_demo(catalog: Catalog, demo: Demo, *, success: bool | None = None) -> 
             raise StorageFullError(f"disk full: could not write {path} ({exc})") from exc
         raise
     return record
+
+
+def mark_success(catalog: Catalog, demo_id: int, success: bool) -> DemoRecord:
+    """Set a demo's success mark in its file (rewritten atomically) and in its row, so a
+    catalogue rebuilt from the files keeps it. A file that cannot be read keeps its old mark
+    (the row is still updated; the warning names the file)."""
+    record = catalog.get_demo(demo_id)
+    path = catalog.path_of(record.file)
+    try:
+        demo_file = load_demos(path)
+    except DemoFileError as exc:
+        log.warning("demo %d: success mark not written to its file (%s)", demo_id, exc)
+    else:
+        if len(demo_file) == 1 and demo_file[0].attrs.get("success") != success:
+            demo_file[0].attrs["success"] = bool(success)
+            write_file_atomic(path, encode_demos([demo_file[0]], env_kwargs=_env(demo_file)))
+    return catalog.set_demo_success(demo_id, success)
+
+
+def _env(demo_file: DemoFile) -> dict[str, object]:
+    kwargs = demo_file.env_args.get("env_kwargs")
+    return dict(kwargs) if isinstance(kwargs, dict) else {}
 
 
 def load_demo(catalog: Catalog, demo_id: int) -> Demo:

@@ -15,7 +15,7 @@ from fastapi.responses import FileResponse
 from server import schemas as s
 from server.catalog import NotFoundError
 from server.jobs import ProgressFn
-from server.recording import load_demo
+from server.recording import load_demo, mark_success
 from server.storage import need_space, save_via_temp
 
 if TYPE_CHECKING:
@@ -110,7 +110,7 @@ def api_router() -> APIRouter:
 
     @r.patch("/demos/{demo_id}", response_model=s.Demo, tags=["demos"])
     def patch_demo(demo_id: Id, body: s.DemoPatch, request: Request) -> dict:
-        return _st(request).catalog.set_demo_success(demo_id, body.success).to_json()
+        return mark_success(_st(request).catalog, demo_id, body.success).to_json()
 
     # ------------------------------------------------------------ recording
     @r.post("/recording/start", response_model=s.RecordingState, tags=["recording"])

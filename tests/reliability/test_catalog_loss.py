@@ -32,7 +32,7 @@ def source(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, list[d
     data = tmp_path_factory.mktemp("catalog-src")
     no_wal = tmp_path_factory.mktemp("no-wal") / "catalog.sqlite3"
     with make_client(data) as c:
-        for i in range(N_DEMOS):
+        for i in range(N_DEMOS):  # demo 2 is marked successful: the mark must survive too
             assert c.post("/api/recording/start", json={"operator": f"P{i}"}).status_code == 200
             time.sleep(0.12)
             assert c.post("/api/recording/stop").status_code == 200
@@ -72,7 +72,7 @@ def test_lost_catalogue_keeps_every_demo(
     assert {p.name: _sha(p) for p in sorted((data / "demos").iterdir())} == sums
     assert [d["id"] for d in after] == [d["id"] for d in before]
     for old, new in zip(before, after, strict=True):
-        for key in ("operator", "scene", "mode", "n_samples"):
+        for key in ("operator", "scene", "mode", "n_samples", "success"):
             assert new[key] == old[key], key
         assert new["duration_s"] == pytest.approx(old["duration_s"])
         name = f"demo_{old['id']:06d}.hdf5"

@@ -83,8 +83,11 @@ def test_disk_full_answers_507_and_keeps_the_recording(small_fs: Path, tmp_path:
         assert srv.proc is not None and srv.proc.poll() is None
 
         fillers.append(fill(small_fs, "filler-2.bin"))  # not a byte left: SQLite fails too
-        msg = _json_507(api.patch(f"/api/demos/{first.json()['id']}", json={"success": True}))
-        assert "disk" in msg.lower() and "catalogue" in msg.lower()
+        demo_url = f"/api/demos/{first.json()['id']}"
+        msg = _json_507(api.post("/api/studies", json={"name": "pilot"}))  # SQLite only
+        assert "disk" in msg.lower()
+        assert "disk" in _json_507(api.patch(demo_url, json={"success": True})).lower()  # + file
+        assert api.get(demo_url).json()["success"] is False  # nothing half-changed
         train = {"kind": "promp", "demo_ids": [first.json()["id"]], "observe": ["ft"]}
         assert "model file" in _json_507(api.post("/api/models", json=train))
         again = api.post("/api/recording/start")  # a pending recording is never overwritten
@@ -105,3 +108,25 @@ def test_disk_full_answers_507_and_keeps_the_recording(small_fs: Path, tmp_path:
         assert ids == [first.json()["id"], demo["id"]]
         srv.kill(15)
     assert not list((data / "demos").glob(".demo_*.tmp"))  # no half-written temp file left
+
+
+def test_full_disk_in_the_catalogue_names_it(small_fs: Path) -> None:
+    from server.catalog import Catalog
+    from server.storage import StorageFullError
+
+    cat = Catalog(small_fs / "data")
+    try:
+        row = dict(operator=None, scene="single", tolerance_mm=5.0, mode="idle", n_samples=2,
+                   duration_s=0.1, success=False)  # fmt: skip
+        cat.add_demo(**row)  # type: ignore[arg-type]
+        fill(small_fs, "filler.bin")
+        with pytest.raises(StorageFullError, match="catalogue") as err:
+            for _ in range(200):  # until the WAL needs a new page
+                cat.add_demo(**row)  # type: ignore[arg-type]
+        assert str(cat.file) in str(err.value)
+        n = len(cat.list_demos())
+        (small_fs / "filler.bin").unlink()
+        cat.add_demo(**row)  # type: ignore[arg-type]
+        assert len(cat.list_demos()) == n + 1  # usable again once space is freed
+    finally:
+        cat.close()
