@@ -55,6 +55,8 @@ CREATE TABLE IF NOT EXISTS runs (
 """
 TEMP_DEMO_GLOB = ".demo_*.tmp"
 """What ``sim.dataset.save_demos`` writes before renaming: ``.demo_000007.hdf5.<hex>.tmp``."""
+TEMP_MODEL_GLOB = ".model_*.tmp.npz"
+"""What ``server.storage.save_via_temp`` writes before renaming: ``.model_000003.<hex>.tmp.npz``."""
 _RUN_OUTCOME_COLUMNS = (("success", "INTEGER"), ("duration_s", "REAL"), ("final_phase", "REAL"))
 """Run columns added after the first release; older catalogues get them on open."""
 
@@ -445,10 +447,11 @@ class Catalog:
 
     def _remove_temp_demo_files(self) -> tuple[str, ...]:
         removed: list[str] = []
-        for p in sorted((self.data_dir / "demos").glob(TEMP_DEMO_GLOB)):
-            if p.is_file() and not p.is_symlink():
-                p.unlink(missing_ok=True)
-                removed.append(f"demos/{p.name}")
+        for sub, pattern in (("demos", TEMP_DEMO_GLOB), ("models", TEMP_MODEL_GLOB)):
+            for p in sorted((self.data_dir / sub).glob(pattern)):
+                if p.is_file() and not p.is_symlink():
+                    p.unlink(missing_ok=True)
+                    removed.append(f"{sub}/{p.name}")
         return tuple(removed)
 
 

@@ -44,6 +44,9 @@ def test_startup_deletes_temp_files_of_interrupted_saves(tmp_path: Path) -> None
     leftovers = [demos / ".demo_000003.hdf5.0a1b2c3d4e5f.tmp", demos / ".demo_000009.hdf5.ff.tmp"]
     for p in leftovers:
         p.write_bytes(b"\x89HDF half-written")  # what a kill -9 during save_demos leaves
+    model_tmp = tmp_path / "models" / ".model_000002.0a1b2c.tmp.npz"  # of save_via_temp
+    model_tmp.parent.mkdir()
+    model_tmp.write_bytes(b"PK half-written")
     kept = [demos / ".tmp-partial", demos / ".model_000001.npz.aa.tmp"]
     for p in kept:
         p.write_bytes(b"not ours to delete")
@@ -51,7 +54,11 @@ def test_startup_deletes_temp_files_of_interrupted_saves(tmp_path: Path) -> None
     with make_client(tmp_path, pick_up=False) as c:
         rec = c.app.state.bm.reconciliation
         assert c.get("/api/demos").json() == []
-    assert rec.removed_temp_files == tuple(f"demos/{p.name}" for p in sorted(leftovers))
+    assert rec.removed_temp_files == (
+        *(f"demos/{p.name}" for p in sorted(leftovers)),
+        f"models/{model_tmp.name}",
+    )
+    assert not model_tmp.exists()
     assert not any(p.exists() for p in leftovers)
     assert all(p.exists() for p in kept)
     assert rec.orphan_demo_files == ("demos/demo_notes.tmp",)  # visible, still not deleted
