@@ -115,3 +115,20 @@ def test_corrupt_catalogue_is_refused_naming_the_file(
     assert "move it aside" in str(err.value)
     assert (data / "catalog.sqlite3").read_bytes() == garbage  # left for the operator
     assert {p.name: _sha(p) for p in (data / "demos").iterdir()} == sums
+
+
+def test_serve_names_a_corrupt_catalogue_and_exits(tmp_path: Path) -> None:
+    import subprocess
+
+    from tests.reliability.conftest import bimanual_command, free_port
+
+    data = tmp_path / "data"
+    data.mkdir()
+    (data / "catalog.sqlite3").write_bytes(b"garbage, not SQLite " * 100)
+    done = subprocess.run(
+        [*bimanual_command(), "serve", "--port", str(free_port()), "--data", str(data),
+         "--no-ui", "--spacemouse", "off"],
+        capture_output=True, text=True, timeout=120, check=False,
+    )  # fmt: skip
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert str(data / "catalog.sqlite3") in done.stdout and "Traceback" not in done.stderr

@@ -72,3 +72,16 @@ def test_bad_file_found_at_start_is_quarantined_not_fatal(
     assert not bad.exists() and (data / "quarantine" / bad.name).exists()
     assert any("demo_000002.hdf5" in r.getMessage() for r in caplog.records)
     assert SECRET.tobytes()[:24] not in served
+
+
+def test_file_of_several_demos_is_split_and_kept(tmp_path: Path) -> None:
+    data = tmp_path / "data"
+    (data / "demos").mkdir(parents=True)
+    many = save_demos(
+        data / "demos" / "generated.hdf5", [make_demo(20, n_arms=1, seed=i) for i in range(3)]
+    )
+    content = many.read_bytes()
+    with make_client(data) as c:
+        demos = c.get("/api/demos").json()
+    assert [d["n_samples"] for d in demos] == [20, 20, 20]
+    assert (data / "quarantine" / "generated.hdf5").read_bytes() == content  # original kept
