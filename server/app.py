@@ -16,12 +16,14 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 
-from server.catalog import Catalog, NotFoundError, Reconciliation, RunRecord
+from server.catalog import Catalog, NotFoundError, Reconciliation, RunRecord, UnsafePathError
 from server.docs import install_docs
 from server.frames import InvalidCommandError, NotDriverError
 from server.jobs import JobNotFoundError, JobRunner
+from server.limits import install_body_limit
 from server.proxy import viser_proxy_router
-from server.recording import DemoStateError, store_demo
+from server.recording import DemoStateError
+from server.recovery import import_orphans
 from server.replay_routes import replay_router
 from server.routes import api_router
 from server.runs import RunSettings
@@ -30,6 +32,8 @@ from server.session import Session, SessionConfig, SessionStateError
 from server.settings import ServerSettings
 from server.spacemouse import OpenDevice
 from server.spacemouse_bridge import SpaceMouseService, start_spacemouse
+from server.storage import install_storage_errors
+from server.viser_guard import SECRET_HEADER, guarded_viser_port, new_secret
 from server.ws import Hub, ws_router
 
 log = logging.getLogger(__name__)
@@ -49,6 +53,7 @@ class AppState:
     ui: Any = None  # web.ui.UiHandle
     ui_error: str | None = None
     spacemouse: SpaceMouseService | None = None
+    view_secret: str = field(default_factory=new_secret)  # the /viser/ relay's upstream secret
     _ui_lock: threading.Lock = field(default_factory=threading.Lock)
 
     def spacemouse_status(self) -> dict[str, object]:
@@ -71,7 +76,7 @@ class AppState:
             try:
                 from web.ui import start_ui
 
-                with packaged_viser_client():
+                with packaged_viser_client(), guarded_viser_port(self.view_secret):
                     self.ui = start_ui(
                         self.session, host="127.0.0.1", port=self.settings.viser_port
                     )
@@ -145,22 +150,6 @@ def packaged_viser_client() -> Iterator[None]:
         autobuild.ensure_client_is_built = original
 
 
-def _import_orphans(catalog: Catalog, rec: Reconciliation) -> None:
-    """Catalogue demo files that have no row (e.g. the catalogue was deleted); skip bad ones."""
-    from sim.dataset import DemoFileError, load_demos
-
-    for rel in rec.orphan_demo_files:
-        try:
-            demos = load_demos(catalog.path_of(rel))
-        except DemoFileError as exc:
-            log.warning("ignoring unreadable demo file %s: %s", rel, exc)
-            continue
-        for demo in demos:
-            record = store_demo(catalog, demo)
-            log.info("catalogued orphan %s as demo %d", rel, record.id)
-        catalog.path_of(rel).unlink()
-
-
 def _may_drag(app: FastAPI, view_key: str | None) -> bool:
     """The proxy's 3D-view gate: does ``view_key`` belong to the current driver?"""
     state: AppState | None = getattr(app.state, "bm", None)
@@ -219,6 +208,7 @@ def _error_handlers(app: FastAPI) -> None:
     app.add_exception_handler(NotDriverError, handler(403))
     app.add_exception_handler(SessionStateError, handler(409))
     app.add_exception_handler(DemoStateError, handler(409))
+    app.add_exception_handler(UnsafePathError, handler(409))
     try:
         from learning.errors import ModelFileError
 
@@ -258,6 +248,14 @@ def _configure_study(app: FastAPI, catalog: Catalog) -> None:
     app.state.study_store = StudyStore(catalog.data_dir / "catalog.sqlite3")
     app.state.study_demo_stats = study_api.catalog_stats_loader(demo_path)
 
+    def demo_exists(demo_id: int) -> bool:
+        try:
+            return catalog.get_demo(demo_id) is not None
+        except NotFoundError:
+            return False
+
+    app.state.study_demo_exists = demo_exists
+
 
 def create_app(
     settings: ServerSettings | None = None, *, open_spacemouse: OpenDevice | None = None
@@ -280,7 +278,7 @@ def create_app(
             )
         if rec.removed_temp_files:
             log.warning("temp files of interrupted saves deleted: %s", rec.removed_temp_files)
-        _import_orphans(catalog, rec)
+        import_orphans(catalog, rec)
         session = await asyncio.to_thread(Session, _session_config(settings), catalog=catalog)
         hub = Hub(session, asyncio.get_running_loop(), queue_size=settings.client_queue)
         state = AppState(
@@ -290,6 +288,7 @@ def create_app(
             jobs=JobRunner(),
             hub=hub,
             reconciliation=rec,
+            view_secret=view_secret,
         )
         app.state.bm = state
         app.state.hub = hub
@@ -321,15 +320,19 @@ def create_app(
         redoc_url=None,
     )
     install_docs(app)
+    install_storage_errors(app)
     _error_handlers(app)
     install_security(app, settings)
+    install_body_limit(app, settings.max_body_bytes)  # added last: runs first
     app.include_router(api_router())
     app.include_router(replay_router())
     app.include_router(ws_router())
+    view_secret = new_secret()  # known to this process only: viser refuses requests without it
     app.include_router(
         viser_proxy_router(
             lambda: app.state.bm.ui_port() if hasattr(app.state, "bm") else None,
             may_drag=lambda key: _may_drag(app, key),
+            upstream_headers={SECRET_HEADER: view_secret},
         )
     )
     with_study = _include_study(app)

@@ -6,14 +6,20 @@ stored relative to the data folder, so no client-sent string ever becomes a path
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
+import shutil
 import sqlite3
+import stat
 import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+
+from server.storage import StorageFullError, is_disk_full
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS demos (
@@ -49,12 +55,22 @@ CREATE TABLE IF NOT EXISTS runs (
 """
 TEMP_DEMO_GLOB = ".demo_*.tmp"
 """What ``sim.dataset.save_demos`` writes before renaming: ``.demo_000007.hdf5.<hex>.tmp``."""
+TEMP_MODEL_GLOB = ".model_*.tmp.npz"
+"""What ``server.storage.save_via_temp`` writes before renaming: ``.model_000003.<hex>.tmp.npz``."""
 _RUN_OUTCOME_COLUMNS = (("success", "INTEGER"), ("duration_s", "REAL"), ("final_phase", "REAL"))
 """Run columns added after the first release; older catalogues get them on open."""
 
 
 class NotFoundError(LookupError):
     """A catalogue id does not exist."""
+
+
+class UnsafePathError(RuntimeError):
+    """A data-folder path is a symbolic link (never followed); names the path."""
+
+
+class CatalogError(RuntimeError):
+    """The catalogue file cannot be used (e.g. it is not a SQLite database); names the file."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -145,14 +161,22 @@ class Catalog:
         (self.data_dir / "demos").mkdir(parents=True, exist_ok=True)
         (self.data_dir / "models").mkdir(parents=True, exist_ok=True)
         self._lock = threading.Lock()
-        self._db = sqlite3.connect(
-            self.data_dir / "catalog.sqlite3", check_same_thread=False, isolation_level=None
-        )
-        self._db.row_factory = sqlite3.Row
-        self._db.execute("PRAGMA journal_mode=WAL")
-        self._db.execute("PRAGMA foreign_keys=ON")
-        self._db.executescript(_SCHEMA)
-        self._migrate()
+        self.file = self.data_dir / "catalog.sqlite3"
+        self._db = sqlite3.connect(self.file, check_same_thread=False, isolation_level=None)
+        try:
+            self._db.row_factory = sqlite3.Row
+            self._db.execute("PRAGMA journal_mode=WAL")
+            self._db.execute("PRAGMA foreign_keys=ON")
+            self._db.executescript(_SCHEMA)
+            self._migrate()
+        except sqlite3.DatabaseError as exc:
+            self._db.close()
+            raise CatalogError(
+                f"catalogue {self.file} is not a usable SQLite database ({exc}); nothing was"
+                f" changed. To rebuild the demo list from the files in {self.data_dir / 'demos'},"
+                " move it aside (e.g. to catalog.sqlite3.bad; its study and model rows stay in"
+                " it) and start again"
+            ) from exc
 
     def _migrate(self) -> None:
         """Add run-outcome columns missing from catalogues written by older versions."""
@@ -168,18 +192,48 @@ class Catalog:
 
     @contextmanager
     def _tx(self) -> Iterator[sqlite3.Connection]:
+        """One write transaction; a full disk becomes ``StorageFullError`` naming the file."""
         with self._lock:
-            self._db.execute("BEGIN IMMEDIATE")
             try:
-                yield self._db
-            except BaseException:
-                self._db.execute("ROLLBACK")
+                self._db.execute("BEGIN IMMEDIATE")
+                try:
+                    yield self._db
+                except BaseException:
+                    if self._db.in_transaction:
+                        self._db.execute("ROLLBACK")
+                    raise
+                self._db.execute("COMMIT")
+            except sqlite3.OperationalError as exc:
+                if self._db.in_transaction:
+                    with contextlib.suppress(sqlite3.Error):
+                        self._db.execute("ROLLBACK")
+                if is_disk_full(exc):
+                    raise StorageFullError(
+                        f"disk full: the catalogue {self.file} could not be updated ({exc});"
+                        f" nothing was changed. Free space in {self.data_dir} and try again"
+                    ) from exc
                 raise
-            self._db.execute("COMMIT")
 
     def path_of(self, relative: str) -> Path:
-        """Absolute path of a catalogue file (built from catalogue data, never from user input)."""
-        return self.data_dir / relative
+        """Absolute path of a catalogue file (built from catalogue data, never from user input).
+
+        Symbolic links are never followed: if any component below the data folder (``demos``,
+        the file itself) is a link, `UnsafePathError` names it. A missing file is fine here.
+        """
+        path = self.data_dir / relative
+        part = self.data_dir
+        for name in Path(relative).parts:
+            part = part / name
+            try:
+                st = os.lstat(part)
+            except FileNotFoundError:
+                break
+            if stat.S_ISLNK(st.st_mode):
+                raise UnsafePathError(
+                    f"{part} is a symbolic link; files in the data folder are never followed"
+                    " through links (replace the link with the file itself, or remove it)"
+                )
+        return path
 
     # ----------------------------------------------------------------- demos
     def add_demo(
@@ -193,16 +247,23 @@ class Catalog:
         duration_s: float,
         success: bool,
         file: str | None = None,
+        demo_id: int | None = None,
+        created: float | None = None,
     ) -> DemoRecord:
-        """Insert a demo row; the file name defaults to ``demos/demo_<id>.hdf5``."""
+        """Insert a demo row; the file name defaults to ``demos/demo_<id>.hdf5``.
+
+        ``demo_id`` and ``created`` are given when a row is rebuilt for a file already on disk
+        (``server.recovery``); otherwise the next id and the current time are used.
+        """
         with self._tx() as db:
             placeholder = file or f"demos/.pending-{time.monotonic_ns()}"
             cur = db.execute(
-                "INSERT INTO demos (file, created, operator, scene, tolerance_mm, mode, n_samples,"
-                " duration_s, success) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                "INSERT INTO demos (id, file, created, operator, scene, tolerance_mm, mode,"
+                " n_samples, duration_s, success) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 (
+                    demo_id,
                     placeholder,
-                    time.time(),
+                    time.time() if created is None else float(created),
                     operator,
                     scene,
                     tolerance_mm,
@@ -242,12 +303,18 @@ class Catalog:
             raise NotFoundError(f"no demo with id {demo_id}")
         return self.get_demo(demo_id)
 
+    def forget_demo(self, demo_id: int) -> None:
+        """Remove a demo row only, leaving whatever file has its name alone."""
+        with self._tx() as db:
+            db.execute("DELETE FROM demos WHERE id = ?", (demo_id,))
+
     def delete_demo(self, demo_id: int) -> DemoRecord:
         """Remove the row and its file; returns the removed record."""
         record = self.get_demo(demo_id)
+        path = self.path_of(record.file)  # refuses a link before anything is deleted
         with self._tx() as db:
             db.execute("DELETE FROM demos WHERE id = ?", (demo_id,))
-        self.path_of(record.file).unlink(missing_ok=True)
+        path.unlink(missing_ok=True)
         return record
 
     # ---------------------------------------------------------------- models
@@ -288,12 +355,18 @@ class Catalog:
             rows = self._db.execute("SELECT * FROM models ORDER BY id").fetchall()
         return [_model(r) for r in rows]
 
+    def forget_model(self, model_id: int) -> None:
+        """Remove a model row only (its file was never written)."""
+        with self._tx() as db:
+            db.execute("DELETE FROM models WHERE id = ?", (model_id,))
+
     def delete_model(self, model_id: int) -> ModelRecord:
         """Remove the row and its file (or directory)."""
         record = self.get_model(model_id)
+        path = self.path_of(record.file)  # refuses a link before anything is deleted
         with self._tx() as db:
             db.execute("DELETE FROM models WHERE id = ?", (model_id,))
-        _remove(self.path_of(record.file))
+        _remove(path)
         return record
 
     # ------------------------------------------------------------------ runs
@@ -348,8 +421,12 @@ class Catalog:
         removed = self._remove_temp_demo_files()
         demos = self.list_demos()
         models = self.list_models()
-        dropped_demos = tuple(d.id for d in demos if not self.path_of(d.file).exists())
-        dropped_models = tuple(m.id for m in models if not self.path_of(m.file).exists())
+
+        def gone(relative: str) -> bool:  # a link (even dangling) is not "gone": it is refused
+            return not os.path.lexists(self.data_dir / relative)
+
+        dropped_demos = tuple(d.id for d in demos if gone(d.file))
+        dropped_models = tuple(m.id for m in models if gone(m.file))
         with self._tx() as db:
             db.executemany("DELETE FROM demos WHERE id = ?", [(i,) for i in dropped_demos])
             db.executemany("DELETE FROM models WHERE id = ?", [(i,) for i in dropped_models])
@@ -370,10 +447,11 @@ class Catalog:
 
     def _remove_temp_demo_files(self) -> tuple[str, ...]:
         removed: list[str] = []
-        for p in sorted((self.data_dir / "demos").glob(TEMP_DEMO_GLOB)):
-            if p.is_file() and not p.is_symlink():
-                p.unlink(missing_ok=True)
-                removed.append(f"demos/{p.name}")
+        for sub, pattern in (("demos", TEMP_DEMO_GLOB), ("models", TEMP_MODEL_GLOB)):
+            for p in sorted((self.data_dir / sub).glob(pattern)):
+                if p.is_file() and not p.is_symlink():
+                    p.unlink(missing_ok=True)
+                    removed.append(f"{sub}/{p.name}")
         return tuple(removed)
 
 
@@ -396,9 +474,8 @@ def _model(row: sqlite3.Row) -> ModelRecord:
 
 
 def _remove(path: Path) -> None:
-    if path.is_dir():
-        for child in sorted(path.rglob("*"), reverse=True):
-            child.rmdir() if child.is_dir() else child.unlink()
-        path.rmdir()
+    """Remove a file or a directory tree; links inside are removed, never followed."""
+    if stat.S_ISDIR(os.lstat(path).st_mode) if os.path.lexists(path) else False:
+        shutil.rmtree(path)
     else:
         path.unlink(missing_ok=True)

@@ -3,18 +3,32 @@ back for replay. File names come from the catalogue, never from clients."""
 
 from __future__ import annotations
 
+import logging
+import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sim.dataset import Demo, load_demos, save_demos, state_qpos
+from server.storage import StorageFullError, is_disk_full, need_space
+from sim.dataset import (
+    Demo,
+    DemoFile,
+    DemoFileError,
+    encode_demos,
+    load_demos,
+    state_qpos,
+    write_file_atomic,
+)
 
 if TYPE_CHECKING:
     import mujoco
 
     from server.catalog import Catalog, DemoRecord
     from sim.scene import SceneConfig
+
+
+log = logging.getLogger(__name__)
 
 
 class DemoStateError(ValueError):
@@ -31,28 +45,73 @@ def scene_attrs(scene: SceneConfig) -> dict[str, object]:
     }
 
 
-def store_demo(catalog: Catalog, demo: Demo, *, success: bool | None = None) -> DemoRecord:
-    """Catalogue ``demo`` and write it to ``DATA/demos/demo_<id>.hdf5`` (row removed on failure)."""
-    if success is not None:
-        demo.attrs["success"] = bool(success)
+def demo_fields(demo: Demo) -> dict[str, object]:
+    """Catalogue columns of a demo, from its own arrays and attrs (also used to rebuild rows)."""
     time_col = np.asarray(demo.obs["time"]).ravel()
     operator = demo.attrs.get("operator") or None
     tolerance = demo.attrs.get("tolerance_mm")
-    record = catalog.add_demo(
-        operator=None if operator is None else str(operator),
-        scene=str(demo.attrs.get("scene", "bimanual")),
-        tolerance_mm=None if tolerance is None else float(tolerance),  # type: ignore[arg-type]
-        mode=str(demo.attrs.get("mode", "idle")),
-        n_samples=demo.n_samples,
-        duration_s=float(time_col[-1] - time_col[0]) if time_col.size else 0.0,
-        success=bool(demo.attrs.get("success", False)),
-    )
+    return {
+        "operator": None if operator is None else str(operator),
+        "scene": str(demo.attrs.get("scene", "bimanual")),
+        "tolerance_mm": None if tolerance is None else float(tolerance),  # type: ignore[arg-type]
+        "mode": str(demo.attrs.get("mode", "idle")),
+        "n_samples": demo.n_samples,
+        "duration_s": float(time_col[-1] - time_col[0]) if time_col.size else 0.0,
+        "success": bool(demo.attrs.get("success", False)),
+    }
+
+
+def store_demo(catalog: Catalog, demo: Demo, *, success: bool | None = None) -> DemoRecord:
+    """Catalogue ``demo`` and write it to ``DATA/demos/demo_<id>.hdf5`` (row removed on failure).
+
+    The file is built in memory first and the free space checked before the row is added, so a
+    full disk raises ``StorageFullError`` with nothing written; the file is written atomically.
+    Never replaces a file already on disk (a file no row knew of is not ours to overwrite).
+    """
+    if success is not None:
+        demo.attrs["success"] = bool(success)
+    image = encode_demos([demo])
+    need_space(catalog.data_dir / "demos", len(image), f"the demo file ({demo.n_samples} samples)")
+    record = catalog.add_demo(**demo_fields(demo))  # type: ignore[arg-type]
+    path = catalog.path_of(record.file)
     try:
-        save_demos(catalog.path_of(record.file), [demo])
-    except BaseException:
-        catalog.delete_demo(record.id)
+        if os.path.lexists(path):
+            raise FileExistsError(
+                f"{path} already exists; refusing to overwrite a demo file (restart the server"
+                " to catalogue it)"
+            )
+        write_file_atomic(path, image)
+    except BaseException as exc:
+        try:
+            catalog.forget_demo(record.id)
+        except Exception as forget:  # the row points at no file; start-up drops it
+            log.warning("could not remove catalogue row %d: %s", record.id, forget)
+        if is_disk_full(exc):
+            raise StorageFullError(f"disk full: could not write {path} ({exc})") from exc
         raise
     return record
+
+
+def mark_success(catalog: Catalog, demo_id: int, success: bool) -> DemoRecord:
+    """Set a demo's success mark in its file (rewritten atomically) and in its row, so a
+    catalogue rebuilt from the files keeps it. A file that cannot be read keeps its old mark
+    (the row is still updated; the warning names the file)."""
+    record = catalog.get_demo(demo_id)
+    path = catalog.path_of(record.file)
+    try:
+        demo_file = load_demos(path)
+    except DemoFileError as exc:
+        log.warning("demo %d: success mark not written to its file (%s)", demo_id, exc)
+    else:
+        if len(demo_file) == 1 and demo_file[0].attrs.get("success") != success:
+            demo_file[0].attrs["success"] = bool(success)
+            write_file_atomic(path, encode_demos([demo_file[0]], env_kwargs=_env(demo_file)))
+    return catalog.set_demo_success(demo_id, success)
+
+
+def _env(demo_file: DemoFile) -> dict[str, object]:
+    kwargs = demo_file.env_args.get("env_kwargs")
+    return dict(kwargs) if isinstance(kwargs, dict) else {}
 
 
 def load_demo(catalog: Catalog, demo_id: int) -> Demo:

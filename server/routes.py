@@ -15,13 +15,14 @@ from fastapi.responses import FileResponse
 from server import schemas as s
 from server.catalog import NotFoundError
 from server.jobs import ProgressFn
-from server.recording import load_demo
+from server.recording import load_demo, mark_success
+from server.storage import need_space, save_via_temp
 
 if TYPE_CHECKING:
     from server.app import AppState
 
 Id = Annotated[int, Path(ge=1, le=2**62, description="catalogue id")]
-_ERRORS: dict[int | str, dict] = {404: {"model": s.ErrorBody}, 409: {"model": s.ErrorBody}}
+_ERRORS: dict[int | str, dict] = {code: {"model": s.ErrorBody} for code in (404, 409, 413, 507)}
 
 
 def _st(request: Request) -> AppState:
@@ -42,7 +43,7 @@ def api_router() -> APIRouter:
             "t": f.t,
             "rtf": f.rtf,
             "scene": st.session.config.scene.scene,
-            "ui_port": st.ui_port(),
+            "ui": st.ui_port() is not None,  # the port itself is never revealed
             "spacemouse": st.spacemouse_status(),
         }
 
@@ -94,10 +95,11 @@ def api_router() -> APIRouter:
     def demo_file(demo_id: Id, request: Request) -> FileResponse:
         cat = _st(request).catalog
         record = cat.get_demo(demo_id)
-        if not cat.path_of(record.file).is_file():
+        path = cat.path_of(record.file)  # never a link (UnsafePathError → 409)
+        if not path.is_file():
             raise NotFoundError(f"demo {demo_id}: its file is missing from the data folder")
         return FileResponse(
-            cat.path_of(record.file),
+            path,
             media_type="application/x-hdf5",
             filename=f"demo_{record.id:06d}.hdf5",
         )
@@ -108,7 +110,7 @@ def api_router() -> APIRouter:
 
     @r.patch("/demos/{demo_id}", response_model=s.Demo, tags=["demos"])
     def patch_demo(demo_id: Id, body: s.DemoPatch, request: Request) -> dict:
-        return _st(request).catalog.set_demo_success(demo_id, body.success).to_json()
+        return mark_success(_st(request).catalog, demo_id, body.success).to_json()
 
     # ------------------------------------------------------------ recording
     @r.post("/recording/start", response_model=s.RecordingState, tags=["recording"])
@@ -152,12 +154,13 @@ def api_router() -> APIRouter:
                 kind=body.kind, observe=observe, demo_ids=demo_ids, suffix=".npz"
             )
             try:
-                model.save(st.catalog.path_of(record.file))
+                save_via_temp(st.catalog.path_of(record.file), model.save, "the model file")
             except BaseException:
-                st.catalog.delete_model(record.id)
+                st.catalog.forget_model(record.id)
                 raise
             return record.id
 
+        need_space(st.catalog.data_dir / "models", 0, "a new model file")  # 507 now, not later
         return {"job_id": st.jobs.submit(job).id}
 
     @r.get("/jobs/{job_id}", response_model=s.JobState, tags=["models"])
