@@ -222,7 +222,7 @@ class PhaseEnKF:
         """One predict + correct cycle with observation y, shape (m,); dt [s] overrides the default.
 
         ``hold`` s ∈ (0, 1] (extension, :mod:`learning.tracking`): the phase advances s·Δt·φ̇
-        (φ̇ itself is kept), the phase noise is scaled by √s and R by 1/s, so a disturbed robot's
+        (φ̇ itself is kept), the phase noise is scaled by √s and R by 1/s², so a disturbed robot's
         own observations neither move the phase nor its weights. 1 is the paper's filter.
 
         Returns (phase mean, phase variance, mean state in internal order shape (S,)).
@@ -264,9 +264,9 @@ class PhaseEnKF:
             Wp = HA.T @ HA
             # Innovation against perturbed observations y + ε_j, ε_j ~ N(0, R) (std √R).
             Dy = np.subtract(y, HX, out=self._Dy)
-            if held:  # R / s: perturbations of std √(R / s)
-                Wp += self._Rc / hold
-                Dy += nz[:, 2:] / np.sqrt(hold)
+            if held:  # R / s²: perturbations of std √R / s
+                Wp += self._Rc / (hold * hold)
+                Dy += nz[:, 2:] / hold
             else:
                 Wp += self._Rc
                 Dy += nz[:, 2:]

@@ -56,12 +56,12 @@ class PolicySettings:
     see the learning report)."""
     dtw_every: int = 5
     """ProMP + DTW: re-align every this many policy steps."""
-    phase_noise_scale: float = 300.0
-    """EnBIP: multiplier of the phase process noise q fitted from the demos. The fitted q lets
-    φ̇ wander by ≈10 % of its mean over one task (scripted demos all take the same time); the
-    ensemble's phase spread then stays ≈0.03, and under the paper's push the phase
-    dead-reckoned on while the gripper was displaced. 300× lets the observations hold it back
-    (docs/results.md, "What changed and why")."""
+    phase_noise_scale: float = 1.0
+    """EnBIP: multiplier of the phase process noise q fitted from the demos (1: the fitted q,
+    no tuning). Session 2 used 300× so that the observations alone could hold the phase under
+    the paper's push; with ``tracking_hold`` the hold comes from the tracking deviation, and
+    300× let the robot's own lag pull φ̇ to zero after a push at the start (4 of 5 trials
+    stalled; 1× and 30×: none, docs/phase_robustness.md)."""
     velocity_reversion_s: float | None = 1.5
     """EnBIP: time constant [s] of the phase velocity's reversion to each member's prior rate
     (None = the paper's constant-velocity transition). With the larger phase noise a push or a
