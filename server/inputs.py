@@ -9,10 +9,7 @@ from typing import Any
 import numpy as np
 
 from server.settings import SessionConfig
-from server.simloop import drag_wrench
-
-DRAG_CHUNK_TICKS = 5
-"""While dragging, the spring wrench is recomputed at least every this many control ticks."""
+from sim.teleop import DRAG_CHUNK_TICKS, drag_wrench
 
 
 class OperatorInputs:

@@ -8,6 +8,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
 from server.runs import RunSettings
+from sim.teleop import (
+    DRAG_MAX,
+    DRAG_STIFFNESS,
+    TWIST_LIMIT_ANGULAR_RPS,
+    TWIST_LIMIT_LINEAR_MPS,
+    TWIST_TIMEOUT_S,
+)
 
 if TYPE_CHECKING:
     from sim.scene import SceneConfig
@@ -133,15 +140,15 @@ class SessionConfig:
     """Recording sample rate [Hz]."""
     pick_up: bool = True
     """Run the pick-up planner on reset."""
-    max_linear_mps: float = 0.25
+    max_linear_mps: float = TWIST_LIMIT_LINEAR_MPS
     """Largest accepted twist linear speed [m/s]."""
-    max_angular_rps: float = 1.5
+    max_angular_rps: float = TWIST_LIMIT_ANGULAR_RPS
     """Largest accepted twist angular speed [rad/s]."""
-    twist_timeout_s: float = 0.3
+    twist_timeout_s: float = TWIST_TIMEOUT_S
     """A twist not refreshed within this wall time decays to zero (dead-man) [s]."""
-    drag_stiffness: tuple[float, float] = (300.0, 15.0)
+    drag_stiffness: tuple[float, float] = DRAG_STIFFNESS
     """Kinesthetic spring (translational [N/m], rotational [N m/rad])."""
-    drag_max: tuple[float, float] = (60.0, 6.0)
+    drag_max: tuple[float, float] = DRAG_MAX
     """Saturation of the drag wrench (force [N], torque [N m])."""
     max_push_n: float = 50.0
     """Largest accepted push force [N]."""

@@ -1,15 +1,18 @@
-"""Pieces of the real-time sim loop that need no world: the wall-clock pacer and the drag spring."""
+"""Pieces of the real-time sim loop that need no world: the wall-clock pacer; the drag spring
+(``drag_wrench``) lives in ``sim.teleop``, shared with the synthetic operators."""
 
 from __future__ import annotations
 
 import time
 from collections import deque
-from typing import Protocol
 
 import numpy as np
 
 from sim.admittance import wrench_to_world as rotate_wrench
 from sim.ik import quat_to_mat
+from sim.teleop import drag_wrench
+
+__all__ = ["RealTimeClock", "drag_wrench", "wrench_to_world"]
 
 
 class RealTimeClock:
@@ -66,43 +69,6 @@ class RealTimeClock:
         (w0, s0), (w1, s1) = self._samples[0], self._samples[-1]
         wall = max(w1, time.monotonic()) - w0
         return float((s1 - s0) / wall) if wall > 1e-6 else 0.0
-
-
-class _DragConfig(Protocol):
-    drag_stiffness: tuple[float, float]
-    drag_max: tuple[float, float]
-
-
-def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product of wxyz quaternions."""
-    w1, x1, y1, z1 = a
-    w2, x2, y2, z2 = b
-    return np.array(
-        [
-            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-        ]
-    )
-
-
-def drag_wrench(bracket: np.ndarray, target: np.ndarray, cfg: _DragConfig) -> np.ndarray:
-    """(6,) world wrench [N, N m]: saturated spring pulling pose ``bracket`` toward ``target``."""
-    kp, kr = cfg.drag_stiffness
-    fmax, tmax = cfg.drag_max
-    force = kp * (target[:3] - bracket[:3])
-    q_cur = bracket[3:] * np.array([1.0, -1.0, -1.0, -1.0])  # conjugate
-    q_err = quat_mul(target[3:], q_cur)
-    if q_err[0] < 0:
-        q_err = -q_err
-    torque = kr * 2.0 * q_err[1:]  # small-angle axis * angle
-    fn, tn = float(np.linalg.norm(force)), float(np.linalg.norm(torque))
-    if fn > fmax:
-        force *= fmax / fn
-    if tn > tmax:
-        torque *= tmax / tn
-    return np.concatenate([force, torque])
 
 
 def wrench_to_world(wrench_s: np.ndarray, frames: np.ndarray) -> np.ndarray:

@@ -36,6 +36,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from sim.teleop import PAGE_MAX_ANGULAR_RPS, PAGE_MAX_LINEAR_MPS
+
 log = logging.getLogger(__name__)
 
 VENDOR_3DCONNEXION = 0x256F
@@ -71,9 +73,9 @@ class SpaceMouseConfig:
     """Normalised magnitude below which an axis reads 0; above it the axis is rescaled to [0, 1]."""
     read_timeout_ms: int = 20
     """Timeout of one blocking read, so the thread notices ``stop()`` quickly [ms]."""
-    max_linear_mps: float = 0.08
+    max_linear_mps: float = PAGE_MAX_LINEAR_MPS
     """Bracket speed at full deflection (linear norm capped at this) [m/s]."""
-    max_angular_rps: float = 0.4
+    max_angular_rps: float = PAGE_MAX_ANGULAR_RPS
     """Bracket angular speed at full deflection (angular norm capped at this) [rad/s]."""
     release_after_s: float = 0.5
     """The server gives the driver seat back after the device has been idle this long [s]."""

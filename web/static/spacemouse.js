@@ -2,6 +2,7 @@
 // Produces a bracket-frame twist [vx, vy, vz, wx, wy, wz] (m/s, rad/s), scaled by the speed slider,
 // sent at a steady rate while any input is held and once as zero on release.
 
+// The one definition is sim/teleop.py (PAGE_*); tests/sim/test_teleop.py checks these copies.
 export const MAX_LINEAR = 0.08;  // m/s at 100 % speed
 export const MAX_ANGULAR = 0.4;  // rad/s at 100 % speed
 export const SEND_HZ = 20;
