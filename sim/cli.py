@@ -1,4 +1,5 @@
-"""``bimanual demos generate`` (scripted Bézier demos) and ``bimanual sim bench`` (speed).
+"""``bimanual demos generate`` (scripted Bézier demos or synthetic operators) and
+``bimanual sim bench`` (speed).
 
 The work lives in `sim.generate` and `sim.bench`; this module parses arguments and prints.
 """
@@ -11,8 +12,11 @@ import sys
 from dataclasses import asdict
 from pathlib import Path
 
+import numpy as np
+
 from sim.bench import BenchResult, bench_insertion, format_bench
 from sim.generate import GenerateConfig, SceneKind, generate_demos, record_scripted_demo
+from sim.operator_params import APP_RECORD_HZ
 
 __all__ = [
     "BenchResult",
@@ -56,6 +60,11 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     if args.duration * (1.0 - args.duration_jitter) < 3.0:
         print("error: the shortest --duration (with jitter) must be >= 3 s", file=sys.stderr)
         return 2
+    human = args.operator == "human"
+    if human and args.operators < 1:
+        print(f"error: --operators must be >= 1, got {args.operators}", file=sys.stderr)
+        return 2
+    rate_hz = args.rate_hz if args.rate_hz is not None else (APP_RECORD_HZ if human else 100.0)
     config = GenerateConfig(
         scene=args.scene,
         tolerance_mm=args.tolerance,
@@ -66,8 +75,12 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         start_margin_m=args.start_margin,
         approach_end=args.approach_end,
         descent_start=args.descent_start,
-        rate_hz=args.rate_hz,
+        rate_hz=rate_hz,
         max_attempts=args.max_attempts,
+        operator=args.operator,
+        operators=args.operators,
+        modality=args.modality,
+        assign=args.assign,
     )
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -85,8 +98,15 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         "start_margin_m": float(demos[0].attrs["start_margin_m"]),
         "rate_hz": config.rate_hz,
     }
+    if human:
+        env_kwargs |= {"operator": "human", "modality": config.modality}
+        env_kwargs |= {"operators": config.operators, "assign": config.assign}
     path = save_demos(out / "demos.hdf5", demos, env_kwargs=env_kwargs)
     print(f"successful: {n_ok}/{config.n} demos ({attempts} attempts), written to {path}")
+    if human:
+        lengths = np.array([float(d.obs["time"][-1, 0]) for d in demos])
+        print(f"demo length: mean {lengths.mean():.1f} s, std {lengths.std():.1f} s, "
+              f"min {lengths.min():.1f} s, max {lengths.max():.1f} s")  # fmt: skip
     return 0 if n_ok == config.n else 1
 
 
@@ -128,8 +148,24 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--start-margin", type=float, default=0.01, metavar="M",
         help="bracket start randomised within ± this [m] (0.03: Table I's extended dataset)",
     )  # fmt: skip
-    gen.add_argument("--rate-hz", type=float, default=100.0, help="recording rate [Hz]")
+    gen.add_argument(
+        "--rate-hz", type=float, default=None,
+        help=f"recording rate [Hz] (default 100; the app's {APP_RECORD_HZ:g} for --operator human)",
+    )  # fmt: skip
     gen.add_argument("--max-attempts", type=int, default=3, help="tries per demo")
+    gen.add_argument(
+        "--operator", choices=("scripted", "human"), default="scripted",
+        help="scripted Bézier demos, or synthetic people through the page's inputs (sim.operator)",
+    )  # fmt: skip
+    gen.add_argument("--operators", type=int, default=8, help="people (--operator human)")
+    gen.add_argument(
+        "--modality", choices=("space_mouse", "kinesthetic"), default="space_mouse",
+        help="their input device (--operator human)",
+    )  # fmt: skip
+    gen.add_argument(
+        "--assign", choices=("round_robin", "blocks"), default="round_robin",
+        help="how demos are shared among the people (--operator human)",
+    )  # fmt: skip
     gen.set_defaults(func=_cmd_generate)
     sim = sub.add_parser("sim", help="simulator tools")
     sim_sub = sim.add_subparsers(dest="sim_command", required=True, metavar="ACTION")

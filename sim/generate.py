@@ -16,11 +16,14 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
+from sim.operator_params import Assignment, Modality
+
 if TYPE_CHECKING:
     from sim.dataset import Demo
     from sim.world import World
 
 SceneKind = Literal["bimanual", "single"]
+OperatorKind = Literal["scripted", "human"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -52,6 +55,15 @@ class GenerateConfig:
     """Recording rate [Hz] (sim time)."""
     max_attempts: int = 3
     """Attempts per demo before keeping a failed one (marked ``success=False``)."""
+    operator: OperatorKind = "scripted"
+    """``scripted`` (planner Bézier) or ``human`` (synthetic people through the page's inputs,
+    ``sim.operator``; the duration/approach fields then do not apply)."""
+    operators: int = 8
+    """Number of synthetic people (``human``; paper: eight)."""
+    modality: Modality = "space_mouse"
+    """Their input device (``human``)."""
+    assign: Assignment = "round_robin"
+    """How demos are shared among the people (``human``)."""
 
 
 def _world(scene: SceneKind, tolerance_mm: float, start_margin_m: float = 0.01) -> World:
@@ -116,8 +128,12 @@ def _generate_one(config: GenerateConfig, index: int) -> tuple[int, Demo | None,
     Keeps the first successful attempt, else the last failed one that finished.
     """
     kept: Demo | None = None
+    if config.operator == "human":
+        from sim.operator import record_operator_demo as record
+    else:
+        record = record_scripted_demo
     for attempt in range(config.max_attempts):
-        demo = record_scripted_demo(config, index, attempt)
+        demo = record(config, index, attempt)
         kept = demo if demo is not None else kept
         if demo is not None and demo.attrs["success"]:
             break

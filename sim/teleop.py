@@ -12,6 +12,7 @@ twists above ``TWIST_LIMIT_*`` and zeroes a twist not refreshed within ``TWIST_T
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
@@ -113,3 +114,13 @@ def drag_wrench(bracket: np.ndarray, target: np.ndarray, cfg: DragConfig) -> np.
     if tn > tmax:
         torque *= tmax / tn
     return np.concatenate([force, torque])
+
+
+@dataclass(frozen=True)
+class DragSpring:
+    """The page's drag spring (``DragConfig`` with the session's defaults)."""
+
+    drag_stiffness: tuple[float, float] = DRAG_STIFFNESS
+    """Translational [N/m], rotational [N m/rad] stiffness."""
+    drag_max: tuple[float, float] = DRAG_MAX
+    """Force [N], torque [N m] saturation."""
