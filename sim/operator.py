@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sim.bracket import PLATE_THICKNESS_M, all_seated
+from sim.bracket import PLATE_THICKNESS_M, all_seated, grommet_offsets
 from sim.ik import quat_to_mat
 from sim.operator_motion import DelayedView, SubMovement, Tremor, fitts_time
 from sim.operator_params import (
@@ -52,9 +52,8 @@ ALIGN_TOL_Z_M = 0.004
 """... and seen height error below this [m]."""
 SETTLE_SPEED_MPS = 0.003
 """The operator judges a position once the bracket seems to move slower than this [m/s]."""
-ON_TOP_M = 0.0005
-"""Resting on a peg top: plate bottom no lower than this below the peg tips [m] (the hole's
-edge rests on the dome only for offsets above ≈ 5.7 mm; the retry offsets are 10–14 mm)."""
+OFF_PEG_M = 0.004
+"""After a stall, grommets this far (x or y) off their pegs look misaligned: lift, retry [m]."""
 PRESS_M = {"space_mouse": 0.004, "kinesthetic": 0.015}
 """How far below seat depth the operator aims the descent (the hand presses) [m]."""
 MAX_CORRECTIONS = 12
@@ -218,14 +217,11 @@ class HumanOperator:
         return False
 
     def descend(self) -> bool:
-        """Straight down to seat depth; True once seen seated, False on a stalled contact: the
-        plate rests on a peg top, ≥ 8 mm above where the hand means it, still for 0.4 s.
-        Jammed lower down (grommets already on the pegs), the hand pushes deeper instead."""
+        """Straight down to seat depth; True once seen seated. Stalled (the bracket stays 8 mm
+        above where the hand means it, still for 0.4 s) or stopped unseated, the operator looks:
+        grommets visibly off their pegs → False (lift and retry), else it pushes deeper."""
         L = self.world.scene.layout
         z_log: list[tuple[float, float]] = []
-
-        def on_top(pose: np.ndarray) -> bool:
-            return pose[2] - PLATE_THICKNESS_M / 2 > L.peg_tip_z_m - ON_TOP_M
 
         def stop(t: float) -> bool:
             pose = self.view.pose(t)
@@ -233,10 +229,9 @@ class HumanOperator:
             if all_seated(L, pose):
                 return True
             sm = self.sm
-            meant = z_log[0][1] + (sm.at(t - self.op.delay_s)[2] if sm is not None else 0.0)
+            meant = self.hand[2] + (sm.at(t - self.op.delay_s)[2] if sm is not None else 0.0)
             old = [z for tk, z in z_log if tk <= t - 0.4]
-            lagging = pose[2] - meant > 0.008 and on_top(pose)
-            return bool(lagging and old and old[-1] - pose[2] < 0.001)
+            return bool(pose[2] - meant > 0.008 and old and old[-1] - pose[2] < 0.001)
 
         def seated_or_still(t1: float) -> Callable[[float], bool]:
             return lambda t: (
@@ -246,21 +241,23 @@ class HumanOperator:
 
         self._what = "descent"
         for push in range(3):  # descent, then up to two deeper pushes
-            e = self.seat - self._seen()[:3] - [0.0, 0.0, 0.01 * push]
-            d = np.array([0.0, 0.0, e[2]])
+            z_goal = self.seat[2] - 0.005 * push
+            d = np.array([0.0, 0.0, z_goal - min(self.hand[2], self._seen()[2])])
             z_log.clear()
             self._move(d, self._duration(d, self.v_descent), stop)
             self._advance(3.0, seated_or_still(self.world.time))
-            if all_seated(L, self._seen()):
+            seen = self._seen()
+            if all_seated(L, seen):
                 return True
-            if on_top(self._seen()):
+            if np.abs(grommet_offsets(L, seen)[:, :2]).max() > OFF_PEG_M:
                 return False
         return False
 
     def lift(self) -> None:
-        """Lift off a misaligned contact by 2–4 cm."""
+        """Lift off a misaligned contact to 2–4 cm above where the bracket is seen."""
         self._what = "lift"
-        d = np.array([0.0, 0.0, self.rng.uniform(0.02, 0.04)])
+        z_goal = self._seen()[2] + self.rng.uniform(0.02, 0.04)
+        d = np.array([0.0, 0.0, z_goal - self.hand[2]])
         self._move(d, self._duration(d, self.v_descent))
 
     def pause(self, seconds: float) -> None:

@@ -54,7 +54,7 @@ PROFILES: dict[Modality, ModalityProfile] = {
     ),
     "kinesthetic": ModalityProfile(
         send_hz=60.0,
-        move_time_factor=0.7,
+        move_time_factor=0.5,
         correction_gain=0.9,
         correction_time_s=(0.25, 0.12),
         tremor=0.0003,

@@ -21,7 +21,9 @@ ABOVE_M = (0.0, 0.05)
 MIN_PAUSE_S = 0.3
 """Shortest run that counts as a pause [s]."""
 LIFT_M = 0.015
-"""A retry: z rises by this after the plate has been within 1 cm of the peg tips [m]."""
+"""A retry: z rises by this after the plate has been within ``CONTACT_M`` of the peg tips [m]."""
+CONTACT_M = 0.003
+"""Plate bottom this close to (or below) the peg tips counts as contact height [m]."""
 NEAR_M = 0.01
 """Approach time: until the bracket xy is this close to the peg row centre [m]."""
 SPREAD_WINDOW_S = 5.0
@@ -67,7 +69,7 @@ def demo_figures(demo: Demo, layout: BracketLayout) -> DemoFigures:
     pauses = tuple(float(t[b - 1] - t[a]) for a, b in _runs(mask) if t[b - 1] - t[a] >= MIN_PAUSE_S)
     lifts, low = 0, np.inf
     for k in range(len(t)):
-        if clearance[k] < 0.01:
+        if clearance[k] < CONTACT_M:
             low = min(low, p[k, 2])
         if p[k, 2] > low + LIFT_M:
             lifts, low = lifts + 1, np.inf
