@@ -47,8 +47,8 @@ PROFILES: dict[Modality, ModalityProfile] = {
     "space_mouse": ModalityProfile(
         send_hz=20.0,  # sim.teleop.PAGE_SEND_HZ
         move_time_factor=1.6,
-        correction_gain=0.6,
-        correction_time_s=(0.6, 0.4),
+        correction_gain=0.5,
+        correction_time_s=(0.8, 0.4),
         tremor=0.02,
         sequential_axes=True,
     ),
