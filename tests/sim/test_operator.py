@@ -140,3 +140,20 @@ def test_file_layout_equals_an_app_recording(tmp_path) -> None:
     save_demos(tmp_path / "app.hdf5", [app])
     save_demos(tmp_path / "ours.hdf5", [ours])
     assert layout(tmp_path / "ours.hdf5") == layout(tmp_path / "app.hdf5")
+
+
+def test_cli_records_human_demos_at_the_app_rate(tmp_path, capsys) -> None:
+    from server.cli import main
+    from sim.dataset import load_demos
+
+    argv = ["demos", "generate", "--operator", "human", "--modality", "kinesthetic",
+            "--scene", "single", "--n", "1", "--seed", "0", "--out", str(tmp_path)]  # fmt: skip
+    assert main(argv) == 0
+    assert "demo length: mean" in capsys.readouterr().out
+    f = load_demos(tmp_path / "demos.hdf5")
+    kw = f.env_args["env_kwargs"]
+    assert kw["operator"] == "human" and kw["modality"] == "kinesthetic" and kw["rate_hz"] == 50.0
+    assert f[0].attrs["operator"] == "op0" and f[0].attrs["rate_hz"] == APP_RECORD_HZ
+    np.testing.assert_array_equal(
+        f[0].obs["bracket_pose"], demo("kinesthetic", 0).obs["bracket_pose"]
+    )
