@@ -1,4 +1,5 @@
-"""Scripted demonstrations: ``GenerateConfig``, ``record_scripted_demo``, ``generate_demos``.
+"""Demonstrations: ``GenerateConfig``, ``record_scripted_demo``, ``record_operator_demo``
+(synthetic people, ``sim.operator``), ``generate_demos``.
 
 Generation follows the paper's "Data Collection": each demo is a waypoint pick-up (not recorded)
 followed by the planner's randomised Bézier approach + insertion + release, driven through both
@@ -122,16 +123,52 @@ def record_scripted_demo(config: GenerateConfig, index: int, attempt: int = 0) -
     return demo
 
 
+def record_operator_demo(config: GenerateConfig, index: int, attempt: int = 0) -> Demo | None:
+    """Pick up (planner, not recorded), then one operator demo recorded as the app records it.
+
+    Operator ``operator_of(index)`` of ``config.operators``; ``attrs`` are the app's (operator
+    ``"op<o>"``, scene, tolerance, start margin, seed; ``success`` = seated and released). Returns
+    None when the world reset itself (divergence) during the demo.
+    """
+    from sim.operator import HumanOperator
+    from sim.operator_params import PROFILES, draw_demo, draw_operator, operator_of
+    from sim.recorder import Recorder
+
+    o = operator_of(index, n=config.n, operators=config.operators, assign=config.assign)
+    op = draw_operator(config.seed, o)
+    world = _world(config.scene, config.tolerance_mm, config.start_margin_m)
+    seq = np.random.SeedSequence([config.seed, index, attempt])
+    reset_seed = int(seq.generate_state(1)[0] & 0x7FFFFFFF)
+    world.reset(reset_seed, pick_up=True)
+    rng = np.random.default_rng(seq)
+    draw = draw_demo(op, rng)
+    world.set_mode(config.modality)
+    recorder = Recorder(world, rate_hz=config.rate_hz)
+    try:
+        recorder.start(
+            operator=op.name,
+            scene=config.scene,
+            tolerance_mm=float(world.config.resolved_tolerance_mm()),
+            start_margin_m=float(world.config.start_margin_m),
+            seed=reset_seed,
+        )
+        person = HumanOperator(world, recorder, op=op, draw=draw, modality=config.modality,
+                               profile=PROFILES[config.modality], rng=rng)  # fmt: skip
+        person.run()
+        if not recorder.recording:  # the world reset itself (divergence) mid-demo
+            return None
+        return recorder.stop()
+    finally:
+        recorder.close()
+
+
 def _generate_one(config: GenerateConfig, index: int) -> tuple[int, Demo | None, int]:
     """Demo ``index`` after up to ``max_attempts`` tries: (index, demo or None, attempts used).
 
     Keeps the first successful attempt, else the last failed one that finished.
     """
     kept: Demo | None = None
-    if config.operator == "human":
-        from sim.operator import record_operator_demo as record
-    else:
-        record = record_scripted_demo
+    record = record_operator_demo if config.operator == "human" else record_scripted_demo
     for attempt in range(config.max_attempts):
         demo = record(config, index, attempt)
         kept = demo if demo is not None else kept

@@ -20,16 +20,7 @@ import numpy as np
 from sim.bracket import PLATE_THICKNESS_M, all_seated, grommet_offsets
 from sim.ik import quat_to_mat
 from sim.operator_motion import DelayedView, SubMovement, Tremor, fitts_time
-from sim.operator_params import (
-    PROFILES,
-    DemoDraw,
-    Modality,
-    ModalityProfile,
-    OperatorParams,
-    draw_demo,
-    draw_operator,
-    operator_of,
-)
+from sim.operator_params import DemoDraw, Modality, ModalityProfile, OperatorParams
 from sim.planner import APPROACH_LIFT_M, InsertionTiming
 from sim.teleop import (
     DRAG_CHUNK_TICKS,
@@ -41,8 +32,6 @@ from sim.teleop import (
 )
 
 if TYPE_CHECKING:
-    from sim.dataset import Demo
-    from sim.generate import GenerateConfig
     from sim.recorder import Recorder
     from sim.world import World
 
@@ -294,41 +283,3 @@ class HumanOperator:
                 break
             self.lift()
         self.finish()
-
-
-def record_operator_demo(config: GenerateConfig, index: int, attempt: int = 0) -> Demo | None:
-    """Pick up (planner, not recorded), then one operator demo recorded as the app records it.
-
-    Operator ``operator_of(index)`` of ``config.operators``; ``attrs`` are the app's (operator
-    ``"op<o>"``, scene, tolerance, start margin, seed; ``success`` = seated and released). Returns
-    None when the world reset itself (divergence) during the demo.
-    """
-    from sim.generate import _world
-    from sim.recorder import Recorder
-
-    o = operator_of(index, n=config.n, operators=config.operators, assign=config.assign)
-    op = draw_operator(config.seed, o)
-    world = _world(config.scene, config.tolerance_mm, config.start_margin_m)
-    seq = np.random.SeedSequence([config.seed, index, attempt])
-    reset_seed = int(seq.generate_state(1)[0] & 0x7FFFFFFF)
-    world.reset(reset_seed, pick_up=True)
-    rng = np.random.default_rng(seq)
-    draw = draw_demo(op, rng)
-    world.set_mode(config.modality)
-    recorder = Recorder(world, rate_hz=config.rate_hz)
-    try:
-        recorder.start(
-            operator=op.name,
-            scene=config.scene,
-            tolerance_mm=float(world.config.resolved_tolerance_mm()),
-            start_margin_m=float(world.config.start_margin_m),
-            seed=reset_seed,
-        )
-        person = HumanOperator(world, recorder, op=op, draw=draw, modality=config.modality,
-                               profile=PROFILES[config.modality], rng=rng)  # fmt: skip
-        person.run()
-        if not recorder.recording:  # the world reset itself (divergence) mid-demo
-            return None
-        return recorder.stop()
-    finally:
-        recorder.close()

@@ -12,8 +12,7 @@ import pytest
 
 from sim.bracket import bracket_layout
 from sim.dataset import Demo, save_demos
-from sim.generate import GenerateConfig
-from sim.operator import record_operator_demo
+from sim.generate import GenerateConfig, record_operator_demo
 from sim.operator_params import (
     APP_RECORD_HZ,
     OperatorParamsError,
