@@ -27,7 +27,7 @@ import numpy as np
 
 from learning.errors import ConfigError
 from learning.registry import MODEL_KINDS, ModelKind, load_model, train
-from learning.rollout import PushSpec, RolloutConfig, run_policy
+from learning.rollout import PushSpec, RolloutConfig, run_policy, run_timeout
 
 Disturbance = Literal["none", "push"]
 SceneKind = Literal["single", "bimanual"]
@@ -78,7 +78,7 @@ class EvalConfig:
     policy_hz: float = 100.0
     """Policy rate [Hz]."""
     timeout_s: float = 25.0
-    """Per-trial timeout [s]."""
+    """Per-trial timeout [s], raised to 2.5 × the longest training demo (as in the app)."""
     reference_feedforward: bool = False
     """Feed the policy references' velocity forward to the admittance controllers, as the app's
     sessions do (``sim.reference_ff``); False: the paper's static targets."""
@@ -153,7 +153,8 @@ def run_trial(task: dict[str, Any]) -> dict[str, Any]:
             target=task["push_target"], magnitude_n=task["push_n"], t_start=task["push_start_s"],
             t_end=task["push_end_s"], direction=task["push_direction"],
         )  # fmt: skip
-    cfg = RolloutConfig(policy_hz=task["policy_hz"], timeout_s=task["timeout_s"], push=push)
+    timeout_s = run_timeout(task["timeout_s"], tm.demo_durations)
+    cfg = RolloutConfig(policy_hz=task["policy_hz"], timeout_s=timeout_s, push=push)
     policy = tm.make_policy(seed=task["seed"], **task["overrides"])
     t0 = time.perf_counter()
     r = run_policy(world, policy, seed=task["seed"], config=cfg)

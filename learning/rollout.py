@@ -24,6 +24,19 @@ if TYPE_CHECKING:
     from sim.world import Observation, World
 
 PushTarget = Literal["ur5_gripper", "ur10_gripper", "bracket"]
+
+RUN_TIMEOUT_PER_DEMO = 2.5
+"""A run of a model of slow demos times out after this many × its longest demo at the earliest
+(the app and ``bimanual eval`` alike)."""
+
+
+def run_timeout(timeout_s: float, durations: np.ndarray | None) -> float:
+    """``timeout_s`` [s], raised to RUN_TIMEOUT_PER_DEMO × the longest training demo [s]."""
+    if durations is None or len(durations) == 0:
+        return float(timeout_s)
+    return max(float(timeout_s), RUN_TIMEOUT_PER_DEMO * float(np.max(durations)))
+
+
 Outcome = Literal["success", "released_not_seated", "timeout", "diverged", "policy_error"]
 
 

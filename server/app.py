@@ -103,13 +103,12 @@ class AppState:
         if self.session.run_id is not None:
             raise SessionStateError(f"run {self.session.run_id} is active; stop it first")
         from learning.registry import load_model
+        from learning.rollout import run_timeout
 
         trained = load_model(self.catalog.path_of(record.file))
         policy = trained.make_policy()
-        timeout_s = self.session.config.run.timeout_s
-        durations = trained.demo_durations
-        if durations is not None:  # a model of slow demos gets time to finish
-            timeout_s = max(timeout_s, RUN_TIMEOUT_PER_DEMO * float(max(durations)))
+        # a model of slow demos gets time to finish
+        timeout_s = run_timeout(self.session.config.run.timeout_s, trained.demo_durations)
         run = self.catalog.add_run(model_id)
         try:
             self.session.start_run(
@@ -123,10 +122,6 @@ class AppState:
 
     def stop_run(self) -> RunRecord | None:
         return self.session.stop_run()
-
-
-RUN_TIMEOUT_PER_DEMO = 2.5
-"""A run's timeout is at least this many times the model's longest training demo [-]."""
 
 
 @contextmanager

@@ -63,7 +63,7 @@ class ServerSettings:
     """Frames buffered per telemetry client before the oldest is dropped."""
     run_timeout_s: float = 25.0
     """A policy run that has not ended by itself after this much sim time stops [s]; at least
-    2.5 × the model's longest training demo (``server.app.RUN_TIMEOUT_PER_DEMO``)."""
+    2.5 × the model's longest training demo (``learning.rollout.RUN_TIMEOUT_PER_DEMO``)."""
     spacemouse: SpaceMouseSetting = "auto"
     """``auto``: drive with a real 3Dconnexion SpaceMouse when one is found (``server.spacemouse``);
     ``off``: never look for one."""
