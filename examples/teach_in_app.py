@@ -83,10 +83,13 @@ def record(
         time.sleep(0.2)
         targets = _waypoints(session.world)
         assert client.post("/api/recording/start", json={"operator": "P01"}).status_code == 200
-        k, t_end = 0, time.monotonic() + seconds + pause_s
+        k, t_end = 0, session.latest().t + seconds + pause_s  # sim time: holds on a busy machine
+        wall_end = time.monotonic() + 4.0 * (seconds + pause_s)
         pause_until = None
-        while time.monotonic() < t_end:
+        while time.monotonic() < wall_end:
             frame = session.latest()
+            if frame.t >= t_end:
+                break
             p, q = np.asarray(frame.bracket[:3]), np.asarray(frame.bracket[3:])
             err = targets[k] - p
             lateral = float(np.linalg.norm(err[:2]))
@@ -164,7 +167,7 @@ def run(client: TestClient, model_id: int, args: argparse.Namespace) -> tuple[li
     pushed = obstructed = obstruction_done = False
     t_on = None if args.obstruct_phase <= 1.0 else args.obstruct_at  # obstruction start [s]
     seq = -1
-    deadline = time.monotonic() + 40.0
+    deadline = time.monotonic() + 160.0  # the run times out by itself (sim time)
     while time.monotonic() < deadline:
         f = session.latest()
         t = f.t - t0

@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from sim.dataset import load_demos
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -45,3 +47,24 @@ def test_scripted_insertion_rejects_a_bad_tolerance() -> None:
     assert proc.returncode == 2
     assert "expected tolerance_mm in [0.2, 10], got 50.0" in proc.stderr
     assert proc.stdout == ""
+
+
+def test_demos_taught_through_the_app_with_a_pause_above_the_pegs_train_a_policy_that_inserts(
+    tmp_path: Path,
+) -> None:
+    """Two space-mouse demos over /ws/control that stop aligned above the pegs for 1.5 s before
+    descending (the dwell that stalled session-2 policies), EnBIP on joints, one run."""
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / "teach_in_app.py"), "--data", str(tmp_path),
+         "--space-mouse", "2", "--kinesthetic", "0", "--pause", "1.5", "--push-n", "0"],
+        capture_output=True, text=True, timeout=300, cwd=ROOT,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert proc.stdout.count("inserted=True") == 2, proc.stdout
+    assert "outcome: success success=True" in proc.stdout, proc.stdout
+    demos = [d for f in sorted((tmp_path / "demos").glob("*.hdf5")) for d in load_demos(f)]
+    assert len(demos) == 2
+    for d in demos:  # the pause is in the file: the bracket still for >= 1 s while aligned
+        v = np.linalg.norm(np.diff(d.obs["bracket_pose"][:, :3], axis=0), axis=1) * 50.0
+        still = np.convolve(v < 2e-3, np.ones(50), "valid") == 50  # 1 s at 50 Hz
+        assert still.any()
