@@ -1,115 +1,209 @@
-"""Benchmark of the EnBIP phase filter: per-step latency, phase MAE, training time.
+"""Benchmark of the EnBIP phase filter against a textbook EnKF: ms/step and open-loop phase MAE.
 
-Two sizes: the synthetic task (4 dims, 2 observed, 10 Gaussian bases, 20 demos, E = 50) and the
-bimanual size (38 dims: 12 joints + 12 F/T observed, 14 reference-pose dims latent, 10 bases,
-30 demos, E = 60). Prints figures and the targets (≤ 0.05 ms/step small, ≤ 0.3 ms bimanual,
-training ≤ 1 s on 30 demos).
+Ours is :meth:`learning.enbip.EnBIP.filter` (:class:`learning.enkf.PhaseEnKF`); the reference is
+:class:`learning.reference_enkf.TextbookEnKF` (explicit covariances, exact basis, no clipping),
+run with the same ensemble size E, basis, R and q. Phase MAE is the mean |φ̂ − φ| over every step
+of held-out demonstrations (never used for training), filtered open loop from φ = 0.
 
-    python bench/phase_filter.py [--repeats 5] [--held-out 5]
+Cases (all seeded):
+
+* (a) the standard synthetic task: 4 dims, 2 observed + 2 latent, 20 training demos of 1–2 s
+  (100–200 samples at dt = 0.01), noise std 0.02, 10 Gaussian bases, E = N = 20; held-out demos
+  from the same duration range;
+* (b) held-out demos 1.5× faster (durations / 1.5), (c) 0.6× (durations / 0.6, i.e. slower);
+* (d) the small case (4-dim task of 4–8 s demos, E = 50) and the bimanual size (38 dims: 12
+  joints + 12 F/T observed, 14 reference-pose dims latent, 30 demos, E = 60), whose ms/step
+  targets are ≤ 0.05 ms and ≤ 0.3 ms; training ≤ 1 s on 30 demos.
+
+The MAE ratio carries ± one standard error (paired by demo and seed): at the default size the
+two filters' Monte-Carlo noise alone moves it by a few per cent.
+
+(a)–(c) are run twice: with the filter's defaults ("default") and with the closed-loop run-time
+settings of :class:`learning.registry.PolicySettings` ("run-time": R × noise_scale, q ×
+phase_noise_scale, velocity reversion, velocity bounds, its E; the textbook filter gets the same
+E, R and q but keeps the constant-velocity model).
+
+    python bench/phase_filter.py [--repeats 3] [--held-out 10]
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
 from learning.enbip import EnBIP
 from learning.fake_demos import fake_demos
 from learning.features import demo_matrix
+from learning.reference_enkf import TextbookEnKF, textbook_initial_ensemble
+from learning.registry import PolicySettings
 from learning.synthetic import SyntheticTask
 
+StepFn = Callable[[np.ndarray], float]
 
-def run_filter(
-    model: EnBIP, observed: list[str], Y: np.ndarray, obs_idx: np.ndarray, E: int, seed: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """Filter one demo; returns (per-step wall times [s] shape (T,), phase means shape (T,))."""
-    f = model.filter(observed=observed, ensemble_size=E, seed=seed)
-    Yo = np.ascontiguousarray(Y[:, obs_idx])
-    times = np.empty(len(Y))
-    phases = np.empty(len(Y))
+
+@dataclass(frozen=True)
+class Settings:
+    """Filter settings applied identically (where the textbook filter has them) to both."""
+
+    E: int | None
+    noise_scale: float = 1.0
+    phase_noise_scale: float = 1.0
+    velocity_reversion_s: float | None = None
+    velocity_range: tuple[float, float] | None = None
+
+
+def runtime_settings() -> Settings:
+    """The closed-loop run-time defaults of :class:`PolicySettings` (read, not changed)."""
+    s = PolicySettings()
+    return Settings(
+        E=s.ensemble_size, noise_scale=s.noise_scale, phase_noise_scale=s.phase_noise_scale,
+        velocity_reversion_s=s.velocity_reversion_s, velocity_range=s.velocity_range,
+    )  # fmt: skip
+
+
+def ours_filter(model: EnBIP, observed: list[str], s: Settings, seed: int) -> StepFn:
+    """Step function of our EnBIP filter (observations in data units); returns φ̂."""
+    v_bar = float(np.mean(1.0 / model.durations))
+    vb = None if s.velocity_range is None else tuple(r * v_bar for r in s.velocity_range)
+    f = model.filter(
+        observed=observed, ensemble_size=s.E, seed=seed, noise_scale=s.noise_scale,
+        phase_noise=model.phase_noise * s.phase_noise_scale, velocity_bounds=vb,
+        velocity_reversion_s=s.velocity_reversion_s,
+    )  # fmt: skip
+    return lambda y: f.step(y).phase_mean
+
+
+def textbook_filter(model: EnBIP, observed: list[str], s: Settings, seed: int) -> StepFn:
+    """Step function of the textbook EnKF with the same E, basis, R, q (and the model's offset)."""
+    idx = model.index(observed)
+    rng = np.random.default_rng(seed)
+    E = model.n_demos if s.E is None else s.E
+    X0 = textbook_initial_ensemble(model.weights, model.durations, E, rng)
+    f = TextbookEnKF(
+        X0, spec=model.spec, observed=idx, R=model.R[idx] * s.noise_scale,
+        q=model.phase_noise * s.phase_noise_scale, dt=model.dt, rng=rng,
+    )  # fmt: skip
+    off = model.offset[idx]
+    return lambda y: f.step(y - off)
+
+
+def run(step: StepFn, Yo: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Filter one demo's observed columns (T, m): (per-step wall times [s], phase estimates)."""
+    times, phases = np.empty(len(Yo)), np.empty(len(Yo))
     clock = time.perf_counter
-    for k in range(len(Y)):
+    for k in range(len(Yo)):
         t0 = clock()
-        est = f.step(Yo[k])
+        phases[k] = step(Yo[k])
         times[k] = clock() - t0
-        phases[k] = est.phase_mean
     return times, phases
 
 
-def bench_case(
-    name: str,
-    demos: list[np.ndarray],
-    phases: list[np.ndarray],
-    names: list[str],
+def measure(
+    make: Callable[[EnBIP, list[str], Settings, int], StepFn],
+    model: EnBIP,
     observed: list[str],
-    *,
-    n_train: int,
-    E: int,
-    dt: float,
+    tests: list[np.ndarray],
+    truths: list[np.ndarray],
+    s: Settings,
     repeats: int,
-    held_out: int,
-    target_ms: float,
-) -> dict[str, float]:
-    t0 = time.perf_counter()
-    model = EnBIP.fit(demos[:n_train], dim_names=names, n_basis=10, dt=dt)
-    t_fit = time.perf_counter() - t0
+) -> tuple[float, np.ndarray]:
+    """(median ms/step, phase MAE of every run) over held-out demo × repeat (seed r·100 + j)."""
     idx = model.index(observed)
-    all_t, maes = [], []
+    times, maes = [], []
     for r in range(repeats):
-        for j in range(held_out):
-            Y, truth = demos[n_train + j], phases[n_train + j]
-            ts, ph = run_filter(model, observed, Y, idx, E, seed=r * 100 + j)
-            all_t.append(ts)
+        for j, (Y, truth) in enumerate(zip(tests, truths, strict=True)):
+            t, ph = run(make(model, observed, s, r * 100 + j), np.ascontiguousarray(Y[:, idx]))
+            times.append(t)
             maes.append(float(np.mean(np.abs(ph - truth))))
-    t = np.concatenate(all_t) * 1e3
-    per_run_mean = [float(np.mean(x)) * 1e3 for x in all_t]
-    res = {
-        "median_ms": float(np.median(t)),
-        "mean_ms": float(np.mean(t)),
-        "p99_ms": float(np.percentile(t, 99)),
-        "best_run_mean_ms": min(per_run_mean),
-        "phase_mae": float(np.mean(maes)),
-        "fit_s": t_fit,
-    }
-    ok = "OK" if res["median_ms"] <= target_ms else "MISSED"
+    return float(np.median(np.concatenate(times))) * 1e3, np.array(maes)
+
+
+def compare(
+    name: str,
+    model: EnBIP,
+    observed: list[str],
+    tests: list[np.ndarray],
+    truths: list[np.ndarray],
+    s: Settings,
+    repeats: int,
+    target_ms: float | None = None,
+) -> dict[str, float]:
+    """Measure both filters on one case and print one line."""
+    o_ms, o_runs = measure(ours_filter, model, observed, tests, truths, s, repeats)
+    t_ms, t_runs = measure(textbook_filter, model, observed, tests, truths, s, repeats)
+    o_mae, t_mae = float(o_runs.mean()), float(t_runs.mean())
+    ratio = o_mae / t_mae
+    # Standard error of the MAE ratio, paired by run (same demo, same seed): delta method.
+    se = float(np.std(o_runs - ratio * t_runs, ddof=1) / np.sqrt(len(o_runs)) / t_mae)
+    E = model.n_demos if s.E is None else s.E
+    tgt = ""
+    if target_ms is not None:
+        tgt = f" (target <= {target_ms}: {'OK' if o_ms <= target_ms else 'MISSED'})"
     print(
-        f"{name:>10}: D={len(names)} m={len(observed)} E={E} N={n_train} | step median "
-        f"{res['median_ms']:.4f} ms, mean {res['mean_ms']:.4f}, p99 {res['p99_ms']:.4f}, best-run "
-        f"mean {res['best_run_mean_ms']:.4f} (target <= {target_ms} ms: {ok}) | phase MAE "
-        f"{res['phase_mae']:.4f} | fit {res['fit_s'] * 1e3:.1f} ms"
+        f"{name:<22} E={E:<3}| ours {o_ms:7.4f} ms/step{tgt}, MAE {o_mae:.4f} | textbook "
+        f"{t_ms:7.4f} ms/step, MAE {t_mae:.4f} | ours/textbook: time {o_ms / t_ms:5.2f}, "
+        f"MAE {ratio:4.2f} ± {se:4.2f}"
     )
-    return res
+    return {"ours_ms": o_ms, "ours_mae": o_mae, "text_ms": t_ms, "text_mae": t_mae}
+
+
+def standard_task(
+    speed: float, n_test: int, seed: int = 0
+) -> tuple[SyntheticTask, list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
+    """Case (a)–(c): (task, 20 training demos, held-out demos at ``speed`` × the training pace,
+    their true phases). Training durations 1–2 s; test durations (1–2 s) / speed."""
+    task = SyntheticTask(n_dims=4, dt=0.01, duration_range=(1.0, 2.0), noise_std=0.02, seed=seed)
+    train, _ = task.sample(20, np.random.default_rng(seed + 1))
+    lo, hi = task.duration_range
+    test_task = SyntheticTask(
+        n_dims=4, dt=0.01, duration_range=(lo / speed, hi / speed), noise_std=0.02, seed=seed
+    )
+    tests, truths = test_task.sample(n_test, np.random.default_rng(seed + 1000))
+    return task, train, tests, truths
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=3, help="filter passes per held-out demo")
-    ap.add_argument("--held-out", type=int, default=5, help="held-out demos per case")
+    ap.add_argument("--repeats", type=int, default=3, help="filter seeds per held-out demo")
+    ap.add_argument("--held-out", type=int, default=10, help="held-out demos per case")
     args = ap.parse_args(argv)
+    R, H = args.repeats, args.held_out
+    obs = ["y[0]", "y[1]"]
+    default, rt = Settings(E=20), runtime_settings()
+
+    for label, speed in (("(a) same pace", 1.0), ("(b) 1.5x faster", 1.5), ("(c) 0.6x", 0.6)):
+        task, train, tests, truths = standard_task(speed, H)
+        model = EnBIP.fit(train, dim_names=task.dim_names(), n_basis=10, dt=task.dt)
+        compare(f"{label}, default", model, obs, tests, truths, default, R)
+        compare(f"{label}, run-time", model, obs, tests, truths, rt, R)
 
     task = SyntheticTask(n_dims=4, seed=0)
-    demos, phases = task.sample(20 + args.held_out, np.random.default_rng(1))
-    small_obs = ["y[0]", "y[1]"]
-    bench_case("small", demos, phases, task.dim_names(), small_obs, n_train=20, E=50, dt=task.dt,
-               repeats=args.repeats, held_out=args.held_out, target_ms=0.05)  # fmt: skip
+    demos, phases = task.sample(20 + H, np.random.default_rng(1))
+    model = EnBIP.fit(demos[:20], dim_names=task.dim_names(), n_basis=10, dt=task.dt)
+    compare("(d) small", model, obs, demos[20:], phases[20:], Settings(E=50), R, target_ms=0.05)
 
-    fdemos, fphases = fake_demos(30 + args.held_out, n_arms=2, seed=0)
+    fdemos, fphases = fake_demos(30 + H, n_arms=2, seed=0)
     keys = ["joint_pos", "ft", "ref_pose"]
     mats = [demo_matrix(d, keys)[0] for d in fdemos]
     names = demo_matrix(fdemos[0], keys)[1]
     observed = [n for n in names if not n.startswith("ref_pose")]
-    res = bench_case("bimanual", mats, fphases, names, observed, n_train=30, E=60, dt=0.01,
-                     repeats=args.repeats, held_out=args.held_out, target_ms=0.3)  # fmt: skip
+    t0 = time.perf_counter()
+    model = EnBIP.fit(mats[:30], dim_names=names, n_basis=10, dt=0.01)
+    first_fit = time.perf_counter() - t0
+    compare("(d) bimanual", model, observed, mats[30:], fphases[30:], Settings(E=60), R,
+            target_ms=0.3)  # fmt: skip
     t0 = time.perf_counter()
     for _ in range(3):
         EnBIP.fit(mats[:30], dim_names=names, n_basis=10, dt=0.01)
     t_fit = (time.perf_counter() - t0) / 3
     T = int(np.mean([len(m) for m in mats[:30]]))
     ok = "OK" if t_fit <= 1.0 else "MISSED"
-    print(f"  training: 30 demos x {T} samples x 38 dims: {t_fit:.3f} s (target <= 1 s: {ok}); "
-          f"first fit {res['fit_s']:.3f} s")  # fmt: skip
+    print(f"training: 30 demos x {T} samples x 38 dims: {t_fit:.3f} s (target <= 1 s: {ok}); "
+          f"first fit {first_fit:.3f} s")  # fmt: skip
     return 0
 
 

@@ -158,6 +158,7 @@ class PhaseEnKF:
         self._block = max(8, 20_000 // (E * (2 + self.m)))  # steps per refill
         limit_blas_threads()
         self._k = 0
+        self._first = True  # the first step corrects X0 without predicting (see step)
         # Cached basis table at phases k / resolution − PAD (nearest-cell lookup).
         self._res = float(resolution)
         grid = (np.arange(int((1 + 2 * self._PAD) * resolution) + 1) + 0.5) / resolution
@@ -219,26 +220,26 @@ class PhaseEnKF:
     def step(self, y: np.ndarray, dt: float | None = None) -> tuple[float, float, np.ndarray]:
         """One predict + correct cycle with observation y, shape (m,); dt [s] overrides the default.
 
+        X0 is the state at the *first* observation (φ = 0 is where a demonstration's first sample
+        lies), so the first call only corrects; every later call first predicts over dt (the time
+        since the previous observation). Predicting before the first correction compared the
+        sample at φ = 0 with members one step ahead (Δt φ̇ ≈ 1 % of the task for 1–2 s demos)
+        and raised the open-loop phase MAE of 1.5× faster test demos by ≈ 20 % (measured,
+        bench/phase_filter_diagnose.py).
+
         Returns (phase mean, phase variance, mean state in internal order shape (S,)).
         """
         X, m = self._bufs[self._cur], self.m
         nz = self._draw()
-        eps_x = nz[:, :2]
         h = self._dt
         if dt is not None and dt != h:
             h = float(dt)
             if not h > 0:
                 raise ConfigError(f"dt: expected a positive step in seconds, got {dt!r}")
-            eps_x = eps_x @ self._phase_noise_map(h).T
-        # Paper eq. 2: x_j ← g(x_j) + ε_x, constant velocity φ ← φ + Δt φ̇, noise on [φ, φ̇] only.
-        self._F[0, 1] = h
-        if self.velocity_reversion_s is None:
-            np.matmul(X[:, :2], self._F.T, out=self._P2)
-        else:  # φ̇ ← v + (φ̇ − v)·e^(−Δt/τ) (extension): F[1, 1] = e^(−Δt/τ), plus (1 − F[1, 1]) v
-            F, bias = self._reversion(h)
-            np.matmul(X[:, :2], F.T, out=self._P2)
-            self._P2[:, 1] += bias
-        np.add(self._P2, eps_x, out=X[:, :2])
+        if self._first:
+            self._first = False
+        else:
+            self._predict(X, nz[:, :2], h)
         if m:
             # Paper eq. 3: H X = [h(x_1) … h(x_E)], h(x_j) = Φ(φ_j)ᵀ w_j with each member's own φ_j
             # (Φ read from the cached table, cell k holds Φ((k + ½) / resolution − PAD)).
@@ -276,6 +277,20 @@ class PhaseEnKF:
         mu = float(mean[0])
         var = max(float(p @ p) - self.E * mu * mu, 0.0) * self._c
         return mu, var, mean
+
+    def _predict(self, X: np.ndarray, eps_x: np.ndarray, h: float) -> None:
+        """Paper eq. 2 in place on X[:, :2]: x_j ← g(x_j) + ε_x over h [s] (noise on [φ, φ̇])."""
+        if h != self._dt:
+            eps_x = eps_x @ self._phase_noise_map(h).T
+        # Constant velocity φ ← φ + Δt φ̇.
+        self._F[0, 1] = h
+        if self.velocity_reversion_s is None:
+            np.matmul(X[:, :2], self._F.T, out=self._P2)
+        else:  # φ̇ ← v + (φ̇ − v)·e^(−Δt/τ) (extension): F[1, 1] = e^(−Δt/τ), plus (1 − F[1, 1]) v
+            F, bias = self._reversion(h)
+            np.matmul(X[:, :2], F.T, out=self._P2)
+            self._P2[:, 1] += bias
+        np.add(self._P2, eps_x, out=X[:, :2])
 
     def model_order_weights(self, mean_state: np.ndarray) -> np.ndarray:
         """Mean weights back in model dimension order, shape (D, B)."""

@@ -125,7 +125,7 @@ def test_velocity_reversion_relaxes_phase_velocity_to_each_members_prior(model: 
     cv = PhaseEnKF(X0, rng=np.random.default_rng(0), **kw)
     for f in (rev, cv):
         f.X[:, 1] = 0.0  # e.g. a push left every member stalled
-        for _ in range(50):  # 0.5 s = one time constant
+        for _ in range(51):  # 0.5 s = one time constant (the first step observes t = 0)
             f.step(np.array([]))
     np.testing.assert_allclose(rev.X[:, 1], v0 * (1 - np.exp(-1.0)), rtol=1e-12)
     np.testing.assert_array_equal(cv.X[:, 1], 0.0)
