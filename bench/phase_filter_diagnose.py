@@ -82,7 +82,7 @@ def run_variant(model: EnBIP, Y: np.ndarray, seed: int, s: Settings, v: dict) ->
     """Phase estimates of our filter on one demo under variant options ``v``."""
     idx = model.index(OBS)
     rng = np.random.default_rng(seed)
-    E = s.E if s.E is not None else model.n_demos
+    E = v.get("E", s.E if s.E is not None else model.n_demos)
     X0 = model.initial_ensemble(E, rng)
     v_bar = float(np.mean(1.0 / model.durations))
     if v.get("phi0") == "plus_dt":  # the old convention: predict before the first update
@@ -131,6 +131,8 @@ VARIANTS: dict[str, dict] = {
     "phi0 ~ N(0,1e-4) (intprim)": {"phi0": "intprim"},
     "phidot ~ N(mean,var) (intprim)": {"vel": "intprim"},
     "float64 noise": {"cls": "f64"},
+    "E 60 (40 Gaussian extras)": {"E": 60},
+    "E 60, textbook extras": {"E": 60, "extra": "textbook"},
     "perturbation std R (intprim)": {"cls": "std_R"},
     "intprim init + std R": {"phi0": "intprim", "vel": "intprim", "cls": "std_R"},
     "explicit-gain update": {"cls": "explicit"},
