@@ -29,6 +29,7 @@ E, R and q but keeps the constant-velocity model).
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -174,6 +175,7 @@ def main(argv: list[str] | None = None) -> int:
     R, H = args.repeats, args.held_out
     obs = ["y[0]", "y[1]"]
     default, rt = Settings(E=20), runtime_settings()
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (wall-clock ms/step)")
 
     for label, speed in (("(a) same pace", 1.0), ("(b) 1.5x faster", 1.5), ("(c) 0.6x", 0.6)):
         task, train, tests, truths = standard_task(speed, H)
