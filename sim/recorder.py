@@ -62,6 +62,18 @@ def observation_row(obs: Observation, t_start: float) -> dict[str, np.ndarray]:
     }
 
 
+def dominant_mode(changes: list[tuple[float, str]], duration: float) -> str:
+    """The input mode held longest over a recording, ignoring ``idle`` when any other mode was
+    used (a teleop demo begins and ends idle); ``changes`` are (t [s], mode) in time order."""
+    held: dict[str, float] = {}
+    ends = [t for t, _ in changes[1:]] + [max(duration, changes[-1][0])]
+    for (t, mode), t_end in zip(changes, ends, strict=True):
+        held[mode] = held.get(mode, 0.0) + (t_end - t)
+    active = {m: d for m, d in held.items() if m != "idle"}
+    pool = active or held
+    return max(pool, key=lambda m: pool[m])  # ties: the earliest mode (dicts keep order)
+
+
 class Recorder:
     """Fixed-rate sampler of a world into a `Demo`.
 
@@ -164,7 +176,7 @@ class Recorder:
         }
         actions, scale, offset = reference_actions(obs["ref_pose"], bounds=self.action_bounds)
         attrs: dict[str, object] = {
-            "mode": self._modes[0][1],
+            "mode": dominant_mode(self._modes, self.duration),
             "operator": "",
             "success": bool(self.world.success()),
             "inserted": bool(self.world.inserted()),

@@ -210,3 +210,33 @@ def test_real_world_space_mouse_recording_and_reset() -> None:
     world.reset(1, pick_up=False)
     assert not rec.recording
     assert rec.last_discard_reason == "world reset: reset (seed=1, pick_up=False)"
+
+
+def test_demo_mode_is_the_dominant_teleop_mode_not_the_mode_at_start() -> None:
+    """Issue 11 bug 1: a space-mouse demo started in idle was catalogued as "idle"."""
+    world = FakeWorld()
+    world.mode = "idle"
+    rec = Recorder(world, rate_hz=50.0)
+    rec.start()
+    run(world, rec, 0.44)
+    world.mode = "space_mouse"
+    run(world, rec, 1.5)
+    world.mode = "kinesthetic"  # a short kinesthetic touch does not win
+    run(world, rec, 1.7)
+    world.mode = "idle"  # idle, even the longest, is ignored while a teleop mode exists
+    run(world, rec, 3.5)
+    demo = rec.stop()
+    assert demo.attrs["mode_changes"][:2] == [
+        [0.0, "idle"],
+        [pytest.approx(0.44, abs=0.03), "space_mouse"],
+    ]
+    assert demo.attrs["mode"] == "space_mouse"
+
+
+def test_demo_mode_stays_idle_when_nothing_else_happened() -> None:
+    world = FakeWorld()
+    world.mode = "idle"
+    rec = Recorder(world, rate_hz=50.0)
+    rec.start()
+    run(world, rec, 0.3)
+    assert rec.stop().attrs["mode"] == "idle"
