@@ -3,6 +3,7 @@ back for replay. File names come from the catalogue, never from clients."""
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -53,6 +54,28 @@ def store_demo(catalog: Catalog, demo: Demo, *, success: bool | None = None) -> 
         catalog.delete_demo(record.id)
         raise
     return record
+
+
+_mark_lock = threading.Lock()
+
+
+def mark_demo_success(catalog: Catalog, demo_id: int, success: bool) -> DemoRecord:
+    """Set a demo's ok mark in its file (attrs, last reward, ``mask/successful``), then in the
+    catalogue. The file is rewritten whole and atomically (``save_demos``); if that fails the
+    catalogue keeps the old mark."""
+    with _mark_lock:
+        path = catalog.path_of(catalog.get_demo(demo_id).file)
+        file = load_demos(path)
+        for demo in file.demos:
+            demo.attrs["success"] = bool(success)
+        index = {name: i for i, name in enumerate(file.names)}
+        masks = {
+            key: [index[n] for n in names]
+            for key, names in file.masks.items()
+            if key != "successful"
+        }
+        save_demos(path, file.demos, env_kwargs=file.env_args["env_kwargs"], masks=masks)
+        return catalog.set_demo_success(demo_id, success)
 
 
 def load_demo(catalog: Catalog, demo_id: int) -> Demo:

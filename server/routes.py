@@ -14,13 +14,16 @@ from fastapi.responses import FileResponse
 
 from server import schemas as s
 from server.catalog import NotFoundError
+from server.frames import InvalidCommandError
 from server.jobs import ProgressFn
-from server.recording import load_demo
+from server.recording import load_demo, mark_demo_success
 
 if TYPE_CHECKING:
     from server.app import AppState
 
 Id = Annotated[int, Path(ge=1, le=2**62, description="catalogue id")]
+MIN_TRAIN_DEMOS = 2
+"""Fewest distinct demos a model is trained on (``learning.registry.train`` needs two)."""
 _ERRORS: dict[int | str, dict] = {404: {"model": s.ErrorBody}, 409: {"model": s.ErrorBody}}
 
 
@@ -108,7 +111,7 @@ def api_router() -> APIRouter:
 
     @r.patch("/demos/{demo_id}", response_model=s.Demo, tags=["demos"])
     def patch_demo(demo_id: Id, body: s.DemoPatch, request: Request) -> dict:
-        return _st(request).catalog.set_demo_success(demo_id, body.success).to_json()
+        return mark_demo_success(_st(request).catalog, demo_id, body.success).to_json()
 
     # ------------------------------------------------------------ recording
     @r.post("/recording/start", response_model=s.RecordingState, tags=["recording"])
@@ -138,6 +141,11 @@ def api_router() -> APIRouter:
         demo_ids = tuple(dict.fromkeys(body.demo_ids))
         for i in demo_ids:
             st.catalog.get_demo(i)  # 404 now rather than a failed job later
+        if len(demo_ids) < MIN_TRAIN_DEMOS:  # every model kind fits across demos
+            raise InvalidCommandError(
+                f"demo_ids: training needs at least {MIN_TRAIN_DEMOS} demos,"
+                f" got {len(demo_ids)} (ids {list(demo_ids)}); record or pick another demo"
+            )
         observe = tuple(dict.fromkeys(body.observe))
 
         def job(progress: ProgressFn) -> int:
