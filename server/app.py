@@ -191,11 +191,21 @@ def _session_config(settings: ServerSettings) -> SessionConfig:
 async def _validation_error(request: Request, exc: Exception) -> Response:
     """422 listing where and what, without echoing the input (it may hold NaN, not JSON)."""
     errors = exc.errors() if isinstance(exc, RequestValidationError) else []
-    detail = [
-        {"loc": list(e.get("loc", ())), "msg": str(e.get("msg", "")), "type": e.get("type", "")}
-        for e in errors
-    ]
+    detail = []
+    for e in errors:
+        loc = list(e.get("loc", ()))
+        detail.append(
+            {"loc": loc, "msg": _named(loc, str(e.get("msg", ""))), "type": e.get("type", "")}
+        )
     return JSONResponse({"detail": detail}, status_code=422)
+
+
+def _named(loc: list, msg: str) -> str:
+    """``msg`` prefixed by the field it is about ("force_n: Input should be ..."); the
+    ``body``/``query``/``path`` part of the location is left out."""
+    parts = [str(p) for p in loc[1:]] if loc and loc[0] in ("body", "query", "path") else []
+    field = ".".join(parts) if parts else ".".join(str(p) for p in loc)
+    return f"{field}: {msg}" if field and field != "body" else msg
 
 
 async def _value_error(request: Request, exc: Exception) -> Response:
@@ -340,6 +350,10 @@ def create_app(
         if not page.is_file():
             return Response("web/static/index.html is missing", status_code=404)
         return FileResponse(page)
+
+    @app.get("/favicon.ico", include_in_schema=False)
+    def favicon() -> Response:  # browsers ask for it on pages without an icon link
+        return FileResponse(STATIC_DIR / "favicon.svg", media_type="image/svg+xml")
 
     if STATIC_DIR.is_dir():
         app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")

@@ -218,9 +218,13 @@ class Session(SimLoop):
         self._pending.append(lambda w: w.set_obstruction(flag))
 
     def reset(self, seed: int | None = None) -> None:
-        """Reset the world (stops a run and discards a recording)."""
+        """Reset the world (stops a run and discards a recording); without ``seed`` a fresh
+        random start pose, whose seed becomes the scene's (``GET /api/scene``) to reproduce it."""
+        if seed is None:
+            seed = int(np.random.default_rng().integers(0, 2**31 - 1))
         self._end_run("stopped: reset")
         with self.lock:
+            self.config = replace(self.config, scene=replace(self.config.scene, seed=int(seed)))
             self._recorder.discard()
             self._pending.clear()
             self._inputs.clear()

@@ -21,7 +21,7 @@ async function api(method, url, body) {
   const data = await r.json().catch(() => ({}));
   if (!r.ok) {
     const d = data.detail;
-    const msg = typeof d === "string" ? d : JSON.stringify(d);
+    const msg = typeof d === "string" ? d : Array.isArray(d) ? d.map((x) => x.msg ?? JSON.stringify(x)).join("; ") : JSON.stringify(d);
     $("error").textContent = msg;
     throw new Error(msg);
   }

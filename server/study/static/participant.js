@@ -129,7 +129,7 @@ $("tlx-form").addEventListener("submit", async (ev) => {
     const res = await r.json();
     if (!r.ok) {
       const d = res.detail;
-      $("form-error").textContent = typeof d === "string" ? d : JSON.stringify(d);
+      $("form-error").textContent = typeof d === "string" ? d : Array.isArray(d) ? d.map((x) => x.msg ?? JSON.stringify(x)).join("; ") : JSON.stringify(d);
     } else {
       $("done").hidden = false;
       $("done").textContent = "Thank you, your answers were saved.";

@@ -1,0 +1,89 @@
+"""Regression tests (API) for issue 11's bugs that do not need the page to show."""
+
+from __future__ import annotations
+
+import io
+import time
+
+import h5py
+import numpy as np
+from fastapi.testclient import TestClient
+
+
+def _record(client: TestClient, seconds: float = 0.4) -> dict:
+    assert client.post("/api/recording/start").status_code == 200
+    time.sleep(seconds)
+    r = client.post("/api/recording/stop")
+    assert r.status_code == 200, r.text
+    return r.json()
+
+
+def _file_success(client: TestClient, demo_id: int) -> tuple[bool, list[bytes], float]:
+    f = client.get(f"/api/demos/{demo_id}/file")
+    assert f.status_code == 200
+    with h5py.File(io.BytesIO(f.content), "r") as h:
+        g = h["data/demo_0"]
+        return bool(g.attrs["success"]), list(h["mask/successful"][()]), float(g["rewards"][-1])
+
+
+def test_ok_mark_is_written_into_the_demo_file(client: TestClient) -> None:
+    """Bug 2: PATCH success=True changed the catalogue only; the file said success=False."""
+    demo = _record(client)
+    assert _file_success(client, demo["id"]) == (False, [], 0.0)
+    r = client.patch(f"/api/demos/{demo['id']}", json={"success": True})
+    assert r.status_code == 200 and r.json()["success"] is True
+    assert _file_success(client, demo["id"]) == (True, [b"demo_0"], 1.0)
+    client.patch(f"/api/demos/{demo['id']}", json={"success": False})
+    assert _file_success(client, demo["id"]) == (False, [], 0.0)
+    client.delete(f"/api/demos/{demo['id']}")
+
+
+def test_training_on_one_demo_is_refused_up_front(client: TestClient) -> None:
+    """Bug 10: one demo started a job that failed later with "ShapeError: ... at least 2"."""
+    demo = _record(client, 0.2)
+    r = client.post(
+        "/api/models", json={"kind": "enbip", "demo_ids": [demo["id"]], "observe": ["joints"]}
+    )
+    assert r.status_code == 422, r.text
+    msg = r.json()["detail"][0]["msg"]
+    assert "demo_ids" in msg and "at least 2 demos" in msg and "got 1" in msg
+    r = client.post(  # the same id twice is still one demo
+        "/api/models",
+        json={"kind": "promp", "demo_ids": [demo["id"], demo["id"]], "observe": ["joints"]},
+    )
+    assert r.status_code == 422, r.text
+    client.delete(f"/api/demos/{demo['id']}")
+
+
+def test_reset_without_seed_gives_a_new_start_pose(client: TestClient) -> None:
+    """Bug 13: "Reset (new start pose)" always gave the same pose (the scene's fixed seed)."""
+    session = client.app.state.bm.session  # type: ignore[attr-defined]
+    poses, seeds = [], []
+    for _ in range(3):
+        assert client.post("/api/reset").status_code == 200
+        poses.append(session.world.bracket_pose()[:2].copy())
+        seeds.append(session.world.seed)
+    assert len(set(seeds)) == 3
+    assert min(np.linalg.norm(poses[i] - poses[i - 1]) for i in (1, 2)) > 1e-3
+    assert client.post("/api/reset", json={"seed": seeds[0]}).status_code == 200  # a given seed
+    np.testing.assert_allclose(session.world.bracket_pose()[:2], poses[0], atol=2e-4)  # sim runs on
+    assert client.get("/api/scene").json()["seed"] == seeds[0]  # the pose can be reproduced
+
+
+def test_validation_errors_name_the_field(client: TestClient) -> None:
+    """Bug 14: "Input should be less than or equal to 50" did not say which input."""
+    r = client.post("/api/disturbance/push", json={"target": "bracket", "force_n": 60})
+    assert r.status_code == 422
+    (err,) = r.json()["detail"]
+    assert err["msg"].startswith("force_n: ") and "50" in err["msg"]
+    assert err["loc"] == ["body", "force_n"]
+
+
+def test_pages_have_a_favicon(client: TestClient) -> None:
+    """Bug 14: study pages had no favicon; the browser's /favicon.ico was a 404."""
+    r = client.get("/favicon.ico")
+    assert r.status_code == 200 and r.headers["content-type"].startswith("image/svg+xml")
+    for page in ("/", "/study/", "/study/1/participant/P01"):
+        html = client.get(page).text
+        assert '<link rel="icon" href="/static/favicon.svg"' in html, page
+    assert client.get("/static/favicon.svg").status_code == 200
