@@ -13,6 +13,13 @@ _KINDS = ("enbip", "promp", "promp_dtw", "bc")
 _GROUPS = ("joints", "ft", "bracket")
 
 
+_OBSERVE_HELP = (
+    "observed modalities, a comma-separated subset of joints,ft,bracket"
+    " (e.g. joints or joints,ft; default joints,ft)"
+)
+_BASIS_HELP = "basis functions per dimension (default 10)"
+
+
 def _csv(choices: tuple[str, ...]):
     def parse(text: str) -> tuple[str, ...]:
         items = tuple(s.strip() for s in text.split(",") if s.strip())
@@ -80,25 +87,27 @@ def _cmd_train(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     """Add this package's sub-commands to the ``bimanual`` parser."""
     p = sub.add_parser("eval", help="evaluate learned policies in closed loop (paper Table II)")
-    p.add_argument("--scene", choices=("single", "bimanual"), default="single")
+    p.add_argument("--scene", choices=("single", "bimanual"), default="single",
+                   help="bimanual (UR5 + UR10) or single (UR5 alone); default single")  # fmt: skip
     p.add_argument("--models", type=_csv(_KINDS), default=("enbip", "promp"),
                    help="comma-separated model kinds")  # fmt: skip
-    p.add_argument("--trials", type=int, default=30)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--trials", type=int, default=30, help="closed-loop trials per model")
+    p.add_argument("--seed", type=int, default=0, help="seed of start poses and pushes")
     p.add_argument("--tolerance", type=float, default=None, metavar="MM",
                    help="test bracket clearance [mm] (default: 5 single, 6 bimanual)")  # fmt: skip
-    p.add_argument("--disturbance", choices=("none", "push"), default="none")
-    p.add_argument("--push-mean", type=float, default=1.75, metavar="N", help="[N]")
+    p.add_argument("--disturbance", choices=("none", "push"), default="none",
+                   help="push: the paper's push on the gripper (default none)")  # fmt: skip
+    p.add_argument("--push-mean", type=float, default=1.75, metavar="N", help="mean push [N]")
     p.add_argument("--push-var", type=float, default=0.5, metavar="N2",
                    help="variance of the push magnitude [N²] (paper: 0.5)")  # fmt: skip
     p.add_argument("--varied-start", action="store_true", help="bracket start within ±3 cm")
-    p.add_argument("--observe", type=_csv(_GROUPS), default=("joints", "ft"))
+    p.add_argument("--observe", type=_csv(_GROUPS), default=("joints", "ft"), help=_OBSERVE_HELP)
     train_help = "demos to train on (default: 30 generated scripted 1 mm demos)"
     p.add_argument("--train", default=None, metavar="DEMOS.hdf5", help=train_help)
-    p.add_argument("--n-demos", type=int, default=30)
-    p.add_argument("--n-basis", type=int, default=10)
+    p.add_argument("--n-demos", type=int, default=30, help="scripted demos without --train")
+    p.add_argument("--n-basis", type=int, default=10, help=_BASIS_HELP)
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
-    p.add_argument("--policy-hz", type=float, default=100.0)
+    p.add_argument("--policy-hz", type=float, default=100.0, help="policy query rate [Hz]")
     p.add_argument("--timeout", type=float, default=25.0, help="per-trial timeout [s]")
     p.add_argument("--lookahead", type=float, default=None, help="control lookahead [s]")
     p.add_argument("--noise-scale", type=float, default=None, help="multiplier of R")
@@ -109,17 +118,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--ensemble-size", type=int, default=None, help="EnBIP ensemble size E")
     vr_help = "EnBIP phase-velocity bounds, multiples of the mean demo velocity"
     p.add_argument("--velocity-range", default=None, metavar="LO,HI", help=vr_help)
-    p.add_argument("--no-progress", action="store_true")
-    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--out", required=True, metavar="DIR", help="results.json, results.csv, plots")
     p.set_defaults(func=_cmd_eval)
 
     m = sub.add_parser("model", help="learned models")
     msub = m.add_subparsers(dest="model_command", required=True, metavar="ACTION")
     t = msub.add_parser("train", help="fit a model on a demo file and save it (npz + JSON)")
-    t.add_argument("--kind", choices=_KINDS, default="enbip")
-    t.add_argument("--demos", required=True, metavar="DEMOS.hdf5")
-    t.add_argument("--observe", type=_csv(_GROUPS), default=("joints", "ft"))
-    t.add_argument("--n-basis", type=int, default=10)
-    t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--out", required=True, metavar="MODEL.npz")
+    t.add_argument("--kind", choices=_KINDS, default="enbip",
+                   help="enbip, promp (fixed phase), promp_dtw or bc (default enbip)")  # fmt: skip
+    t.add_argument("--demos", required=True, metavar="DEMOS.hdf5",
+                   help="robomimic demo file; its successful demos (≥ 2) are used")  # fmt: skip
+    t.add_argument("--observe", type=_csv(_GROUPS), default=("joints", "ft"), help=_OBSERVE_HELP)
+    t.add_argument("--n-basis", type=int, default=10, help=_BASIS_HELP)
+    t.add_argument("--seed", type=int, default=0, help="seed of the model's ensemble")
+    t.add_argument("--out", required=True, metavar="MODEL.npz", help="model file (npz + JSON)")
     t.set_defaults(func=_cmd_train)

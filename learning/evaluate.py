@@ -84,6 +84,8 @@ class EvalConfig:
             raise ConfigError(f"trials: expected >= 1, got {self.trials}")
         if self.disturbance not in ("none", "push"):
             raise ConfigError(f"disturbance: expected 'none' or 'push', got {self.disturbance!r}")
+        if self.tolerance_mm is not None and not 0.2 <= self.tolerance_mm <= 10.0:
+            raise ConfigError(f"tolerance: expected in [0.2, 10] mm, got {self.tolerance_mm}")
         if self.push_var_n2 < 0:
             raise ConfigError(f"push variance: expected >= 0 N², got {self.push_var_n2}")
 

@@ -21,7 +21,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=Path("./bimanual-data"),
         help="data folder: catalog.sqlite3, demos/, models/ (default ./bimanual-data)",
     )
-    p.add_argument("--scene", choices=("bimanual", "single"), default="bimanual")
+    p.add_argument(
+        "--scene",
+        choices=("bimanual", "single"),
+        default="bimanual",
+        help="scene to start with: bimanual (UR5 + UR10) or single (UR5 alone); default bimanual",
+    )
     p.add_argument(
         "--tolerance",
         type=float,

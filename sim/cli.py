@@ -56,6 +56,10 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     if args.duration * (1.0 - args.duration_jitter) < 3.0:
         print("error: the shortest --duration (with jitter) must be >= 3 s", file=sys.stderr)
         return 2
+    problem = _scene_problem(args.scene, args.tolerance, args.start_margin)
+    if problem is not None:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
     config = GenerateConfig(
         scene=args.scene,
         tolerance_mm=args.tolerance,
@@ -90,6 +94,19 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     return 0 if n_ok == config.n else 1
 
 
+def _scene_problem(scene: str, tolerance_mm: float, start_margin_m: float) -> str | None:
+    """What is wrong with the scene options, named as flags (before any work starts)."""
+    from sim.scene import SceneConfig, SceneConfigError
+
+    config = SceneConfig(scene=scene, tolerance_mm=tolerance_mm, start_margin_m=start_margin_m)  # type: ignore[arg-type]
+    try:
+        config.validate()
+    except SceneConfigError as exc:
+        text = str(exc).replace("tolerance_mm", "--tolerance [mm]")
+        return text.replace("start_margin_m", "--start-margin")
+    return None
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     if args.repeat < 1:
         print(f"error: --repeat must be >= 1, got {args.repeat}", file=sys.stderr)
@@ -101,15 +118,23 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+_SCENE_HELP = "bimanual (UR5 + UR10 carry the bracket) or single (UR5 alone); default bimanual"
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``demos generate`` and ``sim bench`` to the ``bimanual`` parser."""
     demos = sub.add_parser("demos", help="scripted demonstrations (robomimic HDF5)")
     demos_sub = demos.add_subparsers(dest="demos_command", required=True, metavar="ACTION")
     gen = demos_sub.add_parser("generate", help="record scripted Bézier insertions")
-    gen.add_argument("--scene", choices=("single", "bimanual"), default="bimanual")
-    gen.add_argument("--tolerance", type=float, default=1.0, metavar="MM", help="clearance [mm]")
+    gen.add_argument(
+        "--scene", choices=("single", "bimanual"), default="bimanual", help=_SCENE_HELP
+    )
+    gen.add_argument(
+        "--tolerance", type=float, default=1.0, metavar="MM",
+        help="diametral grommet/peg clearance [mm], in [0.2, 10] (default 1)",
+    )  # fmt: skip
     gen.add_argument("--n", type=int, default=30, help="number of demos")
-    gen.add_argument("--seed", type=int, default=0)
+    gen.add_argument("--seed", type=int, default=0, help="master seed of start poses (default 0)")
     gen.add_argument("--out", required=True, metavar="DIR", help="writes DIR/demos.hdf5")
     gen.add_argument("--workers", type=int, default=1, help="worker processes")
     gen.add_argument("--duration", type=float, default=9.0, help="insertion duration [s]")
@@ -135,8 +160,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     sim_sub = sim.add_subparsers(dest="sim_command", required=True, metavar="ACTION")
     bench = sim_sub.add_parser("bench", help="real-time factor of the insertion loop")
     bench.add_argument("--json", action="store_true", help="print JSON")
-    bench.add_argument("--scene", choices=("single", "bimanual"), default="bimanual")
-    bench.add_argument("--seed", type=int, default=0)
+    bench.add_argument(
+        "--scene", choices=("single", "bimanual"), default="bimanual", help=_SCENE_HELP
+    )
+    bench.add_argument("--seed", type=int, default=0, help="start-pose seed (default 0)")
     bench.add_argument("--repeat", type=int, default=3, help="runs; the fastest counts")
     bench.add_argument("--duration", type=float, default=9.0, help="insertion duration [s]")
     bench.set_defaults(func=_cmd_bench)
