@@ -105,6 +105,8 @@ class AppState:
         durations = trained.demo_durations
         if durations is not None:  # a model of slow demos gets time to finish
             timeout_s = max(timeout_s, RUN_TIMEOUT_PER_DEMO * float(max(durations)))
+        with self.session.lock:
+            self.session.check_ready_to_run()  # before a run row exists
         run = self.catalog.add_run(model_id)
         try:
             self.session.start_run(

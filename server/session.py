@@ -291,6 +291,20 @@ class Session(SimLoop):
         return demo_states(self.catalog.path_of(record.file), self.model)
 
     # ------------------------------------------------------------------ runs
+    def check_ready_to_run(self) -> None:
+        """Raise ``SessionStateError`` unless a policy can start here: the grippers hold the
+        bracket and it is not on the pegs yet (a finished run leaves it seated and released,
+        and a new run would end at once as a "success")."""
+        w = self.world
+        if w.grasped and not w.inserted():
+            return
+        state = "seated on the pegs" if w.inserted() else "not held"
+        grip = "closed" if w.grasped else "open"
+        raise SessionStateError(
+            f"a run starts with the bracket held at a start pose; the bracket is {state} and"
+            f" the grippers are {grip}: press Reset (new start pose) first"
+        )
+
     def start_run(
         self,
         policy: PolicyLike,
@@ -308,6 +322,7 @@ class Session(SimLoop):
         with self.lock:
             if self._run is not None:
                 raise SessionStateError(f"run {self._run.run_id} is active; stop it first")
+            self.check_ready_to_run()
             policy.reset(seed=self.config.seed)
             self._inputs.clear()
             self.world.set_mode("policy")

@@ -9,6 +9,9 @@ import h5py
 import numpy as np
 from fastapi.testclient import TestClient
 
+from tests.server.conftest import wait_for
+from tests.server.test_models import _record_demo
+
 
 def _record(client: TestClient, seconds: float = 0.4) -> dict:
     assert client.post("/api/recording/start").status_code == 200
@@ -87,3 +90,28 @@ def test_pages_have_a_favicon(client: TestClient) -> None:
         html = client.get(page).text
         assert '<link rel="icon" href="/static/favicon.svg"' in html, page
     assert client.get("/static/favicon.svg").status_code == 200
+
+
+def test_run_refuses_to_start_from_a_finished_insertion(client: TestClient) -> None:
+    """Bug 6: Run again after a successful run (bracket seated, grippers open) stored
+    "success, 0.012 s, final phase 0.002": the world was already a success at the start."""
+    ids = [
+        _record_demo(client, [0.0, 0.0, -0.03, 0, 0, 0], 0.8),
+        _record_demo(client, [0.0, 0.0, -0.04, 0, 0, 0], 0.7),
+    ]
+    r = client.post("/api/models", json={"kind": "promp", "demo_ids": ids, "observe": ["joints"]})
+    job_id = r.json()["job_id"]
+    wait_for(lambda: client.get(f"/api/jobs/{job_id}").json()["status"] in ("done", "failed"), 30)
+    model_id = client.get(f"/api/jobs/{job_id}").json()["model_id"]
+    session = client.app.state.bm.session  # type: ignore[attr-defined]
+    with session.lock:  # how a successful run leaves the cell: the grippers let go
+        session.world.release()
+    n_runs = len(client.get("/api/runs").json())
+    r = client.post("/api/runs", json={"model_id": model_id})
+    assert r.status_code == 409, r.text
+    assert "Reset" in r.json()["detail"] and "grippers" in r.json()["detail"]
+    assert len(client.get("/api/runs").json()) == n_runs  # no run row for a refused start
+    assert client.post("/api/reset").status_code == 200  # picks the bracket up again
+    r = client.post("/api/runs", json={"model_id": model_id})
+    assert r.status_code == 200, r.text
+    client.post("/api/runs/stop")

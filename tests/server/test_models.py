@@ -79,12 +79,22 @@ def test_train_run_stop_delete(client: TestClient) -> None:
     assert not list((client.app.state.bm.catalog.data_dir / "models").iterdir())
 
 
-def test_training_failure_is_reported(client: TestClient) -> None:
-    demo_id = client.get("/api/demos").json()[0]["id"]
-    # one demo is too few for any model: the job fails with the learner's message
-    r = client.post("/api/models", json={"kind": "promp", "demo_ids": [demo_id], "observe": ["ft"]})
+def test_training_failure_is_reported(client: TestClient, monkeypatch) -> None:
+    ids = [d["id"] for d in client.get("/api/demos").json()][:2]
+    # one demo is too few for any model: refused up front (issue 11 bug 10), no job
+    r = client.post("/api/models", json={"kind": "promp", "demo_ids": ids[:1], "observe": ["ft"]})
+    assert r.status_code == 422 and "at least 2 demos" in r.json()["detail"][0]["msg"]
+    # a learner that fails inside the job: the job reports the learner's message
+    import learning.registry
+    from learning.errors import ShapeError
+
+    def failing_train(*args: object, **kwargs: object) -> None:
+        raise ShapeError("demo: expected at least 2 grasped samples, got 0")
+
+    monkeypatch.setattr(learning.registry, "train", failing_train)
+    r = client.post("/api/models", json={"kind": "promp", "demo_ids": ids, "observe": ["ft"]})
     job_id = r.json()["job_id"]
     wait_for(lambda: client.get(f"/api/jobs/{job_id}").json()["status"] in ("done", "failed"), 30)
     job = client.get(f"/api/jobs/{job_id}").json()
-    assert job["status"] == "failed" and "at least 2" in job["error"]
+    assert job["status"] == "failed" and "at least 2 grasped" in job["error"]
     assert client.get("/api/health").json()["status"] == "ok"
