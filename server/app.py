@@ -187,6 +187,7 @@ def _session_config(settings: ServerSettings) -> SessionConfig:
         record_hz=settings.record_hz,
         pick_up=settings.pick_up,
         run=RunSettings(timeout_s=settings.run_timeout_s),
+        max_recording_s=settings.max_recording_s,
     )
 
 

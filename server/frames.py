@@ -57,6 +57,7 @@ class Frame:
     twist_cmd: np.ndarray | None = None  # (6,) twist the world is applying [m/s, rad/s]
     pushing: bool = False  # a disturbance push is acting now
     obstruction: bool = False  # the obstruction block is in place
+    rec_notice: str | None = None  # how the last recording stopped by itself (server.autostop)
 
     def to_json(self) -> dict[str, object]:
         """Everything but ``xpos``/``xquat`` as plain JSON values (NaN → None)."""
@@ -83,6 +84,7 @@ class Frame:
             "twist_cmd": None if self.twist_cmd is None else _list(self.twist_cmd),
             "pushing": self.pushing,
             "obstruction": self.obstruction,
+            "rec_notice": self.rec_notice,
         }
 
 
@@ -187,6 +189,7 @@ def build_frame(
     rtf: float,
     last_reset_reason: str | None,
     last_error: str | None,
+    rec_notice: str | None = None,
 ) -> Frame:
     """Snapshot ``world`` (call under the world lock) into an immutable ``Frame``."""
     obs = world.observe()
@@ -217,6 +220,7 @@ def build_frame(
         twist_cmd=np.array(obs.twist_cmd, dtype=float),
         pushing=_pushing(world, float(obs.t)),
         obstruction=bool(getattr(world, "obstruction", False)),
+        rec_notice=rec_notice,
     )
 
 

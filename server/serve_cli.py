@@ -34,6 +34,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="MM",
         help="diametral grommet/peg clearance [mm] (default: 6 bimanual, 5 single)",
     )
+    p.add_argument(
+        "--max-recording",
+        type=float,
+        default=300.0,
+        metavar="S",
+        help="a demo recording stops and is saved at this length [s] (default 300)",
+    )
     p.add_argument("--no-ui", action="store_true", help="do not start the viser 3D view")
     p.add_argument(
         "--spacemouse",
@@ -74,6 +81,7 @@ def _serve(args: argparse.Namespace) -> int:
             data_dir=args.data,
             scene=args.scene,
             tolerance_mm=args.tolerance,
+            max_recording_s=args.max_recording,
             ui=not args.no_ui,
             spacemouse=args.spacemouse,
             token=_token(args),

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from server.autostop import RecordingGuard
 from server.driver import DriverSeat
 from server.frames import (
     Frame,
@@ -73,6 +74,8 @@ class Session(SimLoop):
         self._inputs = OperatorInputs()
         self.seat = DriverSeat()
         self.on_driver_change = self.seat.on_change
+        self._guard = RecordingGuard(config.max_recording_s)
+        self.seat.on_change.append(self._on_seat_change)
         self._run: PolicyRun | None = None
         self._reset_reason: str | None = None
         self._world_reset_flag: str | None = None
@@ -259,6 +262,8 @@ class Session(SimLoop):
                 raise SessionStateError("already recording; stop or discard first")
             self._recorder.start(operator=operator or "", **scene_attrs(self.config.scene))
             self._rec_ticks = 0
+            self._guard.started(self.seat.holder)
+            self._guard.notice = None
 
     def discard_recording(self) -> None:
         """Drop the current recording."""
@@ -267,8 +272,19 @@ class Session(SimLoop):
                 raise SessionStateError(self._not_recording())
 
     def _not_recording(self) -> str:
-        why = self._recorder.last_discard_reason
+        why, notice = self._recorder.last_discard_reason, self._guard.notice
+        if notice:
+            return f"not recording ({notice})"
         return "not recording" + (f" (last recording discarded: {why})" if why else "")
+
+    def _on_seat_change(self, holder: str | None) -> None:
+        """A recording whose driver leaves stops and is saved (``server.autostop``)."""
+        with self.lock:
+            if not self._recorder.recording:
+                return
+            reason = self._guard.driver_changed(holder)
+            if reason is not None:
+                self._auto_stop_locked(reason)
 
     def stop_recording(self) -> DemoRecord:
         """Stop, write the demo atomically under ``DATA/demos/`` and catalogue it."""

@@ -7,6 +7,7 @@ recorder, inputs, clock and catalogue and never runs outside that class.
 from __future__ import annotations
 
 import logging
+import threading
 import time
 from collections import deque
 from collections.abc import Callable
@@ -15,16 +16,16 @@ from typing import TYPE_CHECKING
 from server.frames import Frame, build_frame
 
 if TYPE_CHECKING:
-    import threading
-
     import numpy as np
 
+    from server.autostop import RecordingGuard
     from server.catalog import Catalog, RunRecord
     from server.driver import DriverSeat
     from server.inputs import OperatorInputs
     from server.runs import PolicyRun, RunEnd
     from server.settings import SessionConfig
     from server.simloop import RealTimeClock
+    from sim.dataset import Demo
     from sim.recorder import Recorder
     from sim.world import World
 
@@ -40,6 +41,7 @@ class SimLoop:
     world: World
     seat: DriverSeat
     _recorder: Recorder
+    _guard: RecordingGuard
     _rec_ticks: int
     _subs: list[Callable[[Frame], None]]
     _pending: deque[Callable[[World], None]]
@@ -130,8 +132,38 @@ class SimLoop:
                 if rec.recording:
                     self._rec_ticks += chunk
                     rec.tick()
+                    too_long = self._guard.too_long(rec.duration)
+                    if too_long is not None:
+                        self._auto_stop_locked(too_long)
                 if self._world_reset_flag is not None:
                     break
+
+    def _auto_stop_locked(self, reason: str) -> None:
+        """Stop the recording (under the lock) because of ``reason``; a thread saves it."""
+        rec = self._recorder
+        if rec.n_samples < 2 or self.catalog is None:
+            rec.discard()
+            rec.last_discard_reason = reason
+            self._guard.notice = f"recording discarded: {reason}"
+            return
+        demo = rec.stop()
+        self._guard.notice = f"recording stopped: {reason}; saving it"
+        log.info("recording stopped: %s", reason)
+        threading.Thread(
+            target=self._store_stopped, args=(demo, reason), name="bimanual-save", daemon=True
+        ).start()
+
+    def _store_stopped(self, demo: Demo, reason: str) -> None:
+        from server.recording import store_demo
+
+        assert self.catalog is not None
+        try:
+            record = store_demo(self.catalog, demo)
+        except Exception as exc:
+            log.exception("saving a stopped recording failed")
+            self._guard.notice = f"recording stopped: {reason}; saving it failed: {exc}"
+            return
+        self._guard.notice = f"recording stopped: {reason}; saved as demo {record.id}"
 
     def _policy_tick(self, w: World, dt: float) -> None:
         run = self._run
@@ -196,4 +228,5 @@ class SimLoop:
             rtf=self._clock.rtf,
             last_reset_reason=self._reset_reason,
             last_error=self._last_error,
+            rec_notice=self._guard.notice,
         )

@@ -57,6 +57,8 @@ class ServerSettings:
     run_timeout_s: float = 25.0
     """A policy run that has not ended by itself after this much sim time stops [s]; at least
     2.5 × the model's longest training demo (``server.app.RUN_TIMEOUT_PER_DEMO``)."""
+    max_recording_s: float = 300.0
+    """Longest demo recording [s]: at this length it stops and is saved, with a notice."""
     spacemouse: SpaceMouseSetting = "auto"
     """``auto``: drive with a real 3Dconnexion SpaceMouse when one is found (``server.spacemouse``);
     ``off``: never look for one."""
@@ -86,6 +88,10 @@ class ServerSettings:
             )
         if not (math.isfinite(self.run_timeout_s) and self.run_timeout_s > 0):
             raise SettingsError(f"run_timeout_s must be > 0 [s], got {self.run_timeout_s}")
+        if not (math.isfinite(self.max_recording_s) and 1.0 <= self.max_recording_s <= 3600.0):
+            raise SettingsError(
+                f"max_recording_s must be in [1, 3600] s, got {self.max_recording_s}"
+            )
         if self.spacemouse not in ("auto", "off"):
             raise SettingsError(f"spacemouse must be 'auto' or 'off', got {self.spacemouse!r}")
         if not (math.isfinite(self.spacemouse_speed) and 0.0 < self.spacemouse_speed <= 2.0):
@@ -151,3 +157,5 @@ class SessionConfig:
     """Seed of push directions."""
     run: RunSettings = field(default_factory=RunSettings)
     """When a policy run ends by itself (release phase, settle time, timeout)."""
+    max_recording_s: float = 300.0
+    """A recording stops and is saved at this length [s of sim time] (``server.autostop``)."""

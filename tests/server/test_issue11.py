@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import io
+import json
 import time
 
 import h5py
 import numpy as np
+import pytest
 from fastapi.testclient import TestClient
 
-from tests.server.conftest import wait_for
+from server.settings import ServerSettings, SettingsError
+from tests.server.conftest import make_client, receive_json, receive_until, wait_for
 from tests.server.test_models import _record_demo
 
 
@@ -115,3 +118,42 @@ def test_run_refuses_to_start_from_a_finished_insertion(client: TestClient) -> N
     r = client.post("/api/runs", json={"model_id": model_id})
     assert r.status_code == 200, r.text
     client.post("/api/runs/stop")
+
+
+def test_recording_stops_and_is_saved_when_its_driver_leaves(client: TestClient) -> None:
+    """Bug 8: closing the page while recording left the server recording with no driver."""
+    session = client.app.state.bm.session  # type: ignore[attr-defined]
+    n_demos = len(client.get("/api/demos").json())
+    with client.websocket_connect("/ws/control") as ws:
+        receive_json(ws)
+        ws.send_text(json.dumps({"type": "claim"}))
+        receive_until(ws, lambda m: m["type"] == "driver" and m["you"])
+        assert client.post("/api/recording/start").status_code == 200
+        time.sleep(0.4)
+        assert session.latest().recording
+    # the page closed: its control socket is gone
+    wait_for(lambda: len(client.get("/api/demos").json()) == n_demos + 1, 10)
+    assert not session.latest().recording
+    wait_for(lambda: "saved as demo" in (session.latest().rec_notice or ""), 5)
+    notice = session.latest().rec_notice
+    assert "left the driver seat" in notice, notice
+    demo = client.get("/api/demos").json()[-1]
+    assert f"saved as demo {demo['id']}" in notice and demo["duration_s"] >= 0.3
+    r = client.post("/api/recording/stop")
+    assert r.status_code == 409 and "left the driver seat" in r.json()["detail"]
+
+
+def test_recording_stops_at_the_maximum_length(tmp_path) -> None:
+    """Bug 8: a recording had no length limit (936 s, 46,822 samples)."""
+    with make_client(tmp_path, max_recording_s=1.0) as client:
+        session = client.app.state.bm.session  # type: ignore[attr-defined]
+        assert client.post("/api/recording/start").status_code == 200
+        wait_for(lambda: not session.latest().recording, 10)
+        wait_for(lambda: len(client.get("/api/demos").json()) == 1, 5)
+        (demo,) = client.get("/api/demos").json()
+        assert abs(demo["duration_s"] - 1.0) <= 0.03
+        wait_for(lambda: "saved as demo" in (session.latest().rec_notice or ""), 5)
+        assert "maximum recording length of 1 s" in session.latest().rec_notice
+    assert ServerSettings(data_dir=tmp_path, max_recording_s=600).max_recording_s == 600
+    with pytest.raises(SettingsError, match="max_recording_s"):
+        ServerSettings(data_dir=tmp_path, max_recording_s=0.1)

@@ -212,6 +212,13 @@ function onFrame(f) {
   // Keep the checkbox true to the world (another client or a reset may have changed it).
   if (prev && f.obstruction !== undefined && f.obstruction !== prev.obstruction) $("obstruction").checked = f.obstruction;
   if (prev && prev.recording && !f.recording) record.refresh();
+  // A recording that stopped by itself (driver left, maximum length): say so, list the demo.
+  const notice = f.rec_notice ?? null;
+  if (prev && notice && notice !== state.recNotice) {
+    toast(notice, notice.includes("failed") ? "error" : "info", 9000);
+    if (notice.includes("saved as demo")) record.refresh();
+  }
+  state.recNotice = notice;
 }
 
 const telemetry = new LiveSocket("/ws/telemetry", {
