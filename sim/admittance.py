@@ -112,6 +112,29 @@ def default_params(scene: str) -> dict[str, AdmittanceParams]:
     return {**DEFAULT_PARAMS, **(SINGLE_ARM_PARAMS if scene == "single" else {})}
 
 
+KINESTHETIC_DEADBAND = (0.05, 0.03)
+"""Wrist wrench deadband in kinesthetic mode (force [N], torque [N m]), ``deadband_wrench``.
+
+Hand guiding sets p_d = p each tick, so eq. 8 loses its spring and integrates any wrench the
+payload compensation leaves: the two arms' closed chain shares the bracket's load in a way the
+equal-share model misses by up to 0.017 N m at rest, mostly about the bracket's long axis, and
+the untouched bracket rolled ≈0.1°/s (issue 11). Hand-guiding controllers drop such sensor
+residue with a deadband; the kinesthetic drag spring (300 N/m, 15 N m/rad) crosses this one
+within 0.2 mm / 0.12°.
+"""
+
+
+def deadband_wrench(wrench: np.ndarray, force_n: float, torque_nm: float) -> np.ndarray:
+    """Soft deadband of wrenches (n, 6): each force and torque loses ``force_n`` [N] /
+    ``torque_nm`` [N m] of its magnitude (zero inside the band), its direction kept; continuous,
+    so a growing push starts moving the arm smoothly. Returns a new array."""
+    out = np.array(wrench, dtype=float)
+    for part, band in ((out[:, :3], force_n), (out[:, 3:], torque_nm)):
+        mag = np.sqrt(np.einsum("ni,ni->n", part, part))[:, None]
+        part *= np.clip(1.0 - band / np.maximum(mag, 1e-12), 0.0, None)
+    return out
+
+
 def wrench_to_world(wrench_s: np.ndarray, R_ws: np.ndarray) -> np.ndarray:
     """Rotate sensor-frame wrenches to the world frame, shapes (n, 6), (n, 3, 3) → (n, 6)."""
     f = np.einsum("nij,nj->ni", R_ws, wrench_s[:, :3])

@@ -21,9 +21,11 @@ import mujoco
 import numpy as np
 
 from sim.admittance import (
+    KINESTHETIC_DEADBAND,
     AdmittanceController,
     AdmittanceParams,
     BracketReference,
+    deadband_wrench,
     default_params,
 )
 from sim.bracket import (
@@ -353,7 +355,10 @@ class World:
             self.admittance.ref[:] = self.admittance.pose
         if self.forces.active:
             self.forces.apply(user=mode == "kinesthetic")
-        T_cmd = self.admittance.update(self.sensors.f_tcp_w)
+        f_tcp = self.sensors.f_tcp_w
+        if mode == "kinesthetic":  # p_d = p: no spring; drop the compensation's residue
+            f_tcp = deadband_wrench(f_tcp, *KINESTHETIC_DEADBAND)
+        T_cmd = self.admittance.update(f_tcp)
         self._ik_countdown -= 1
         if self._ik_countdown <= 0:  # full DLS step: fresh Jacobian, drift removed
             self._ik_countdown = self.ik.params.refresh_every

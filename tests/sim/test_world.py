@@ -117,6 +117,41 @@ def test_kinesthetic_without_user_force_holds_still(world: World) -> None:
     np.testing.assert_allclose(o.ref[:, :3], o.tcp[:, :3], atol=1e-3)  # references ≈ sensed
 
 
+def _tilt_deg(q_now: np.ndarray, q_start: np.ndarray) -> float:
+    """Angle between two bracket orientations [deg]."""
+    return math.degrees(2.0 * math.acos(min(1.0, abs(float(np.dot(q_now, q_start))))))
+
+
+@pytest.mark.parametrize("scene", ["bimanual", "single"])
+def test_untouched_kinesthetic_bracket_does_not_roll_or_creep(
+    scene: str, world: World, single: World
+) -> None:
+    """Issue 11 bug 5: untouched, the bracket rolled ≈0.1°/s (3.2° in 30 s) and crept 2 mm in
+    y; the tilt stayed after switching back to idle. 30 s of sim time, no user wrench."""
+    w = world if scene == "bimanual" else single
+    w.reset(seed=0)
+    w.set_mode("kinesthetic")
+    w.step(250)
+    b0 = w.bracket_pose()
+    w.step(round(30.0 / w.control_dt))
+    b = w.bracket_pose()
+    assert _tilt_deg(b[3:], b0[3:]) < 0.1
+    assert np.abs(b[:3] - b0[:3]).max() < 0.3e-3
+    w.set_mode("idle")
+    w.step(round(2.0 / w.control_dt))
+    assert _tilt_deg(w.bracket_pose()[3:], b0[3:]) < 0.1
+
+
+def test_kinesthetic_small_user_torque_still_rotates(world: World) -> None:
+    """The wrench deadband that stops the drift leaves a deliberate twist working."""
+    world.reset(seed=0)
+    world.set_mode("kinesthetic")
+    q0 = world.bracket_pose()[3:]
+    world.apply_user_wrench(np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.3]))
+    world.step(500)
+    assert _tilt_deg(world.bracket_pose()[3:], q0) > 0.5  # 0.74° before the deadband
+
+
 def test_set_references_moves_tcps(world: World) -> None:
     world.reset(seed=0)
     world.set_mode("policy")
