@@ -26,6 +26,7 @@ from server.frames import (
     validate_push,
     validate_twist,
 )
+from server.grip import GRIP_ACTIONS, grip_problem
 from server.inputs import OperatorInputs
 from server.recording import demo_states, scene_attrs, store_demo
 from server.runs import PolicyLike, PolicyRun
@@ -180,6 +181,22 @@ class Session(SimLoop):
         p = None if pose is None else validate_pose(pose)
         self.seat.require(client_id)
         self._inputs.set_drag(p)
+
+    def set_gripper(self, client_id: str, action: str) -> None:
+        """Driver opens (``release``) or closes (``grasp``) the grippers; a grasp only where
+        the last grasp held the bracket (``server.grip``)."""
+        if action not in GRIP_ACTIONS:
+            raise InvalidCommandError(
+                f"gripper action must be one of {', '.join(GRIP_ACTIONS)}, got {action!r}"
+            )
+        self.seat.require(client_id)
+        if self._run is not None:
+            raise InvalidCommandError("a policy run is active; stop it before using the grippers")
+        with self.lock:
+            problem = grip_problem(self.world, action)
+        if problem is not None:
+            raise InvalidCommandError(problem)
+        self._pending.append(lambda w: w.grasp() if action == "grasp" else w.release())
 
     def push(
         self,

@@ -149,6 +149,9 @@ def handle_control(session: Session, client_id: str, raw: str) -> str | None:
         if kind == "mode":
             session.set_mode(client_id, msg.get("mode"))  # type: ignore[arg-type]
             return None
+        if kind == "gripper":
+            session.set_gripper(client_id, msg.get("action"))  # type: ignore[arg-type]
+            return None
         if kind == "drag":
             if "pose" not in msg:
                 return error_message('drag needs "pose": [7 numbers] or null', request=kind)
@@ -157,7 +160,8 @@ def handle_control(session: Session, client_id: str, raw: str) -> str | None:
     except (InvalidCommandError, NotDriverError) as exc:
         return error_message(str(exc), request=kind)
     return error_message(
-        f"unknown type {kind!r}: expected claim, release, twist, mode or drag", request=kind
+        f"unknown type {kind!r}: expected claim, release, twist, mode, drag or gripper",
+        request=kind,
     )
 
 

@@ -157,3 +157,39 @@ def test_recording_stops_at_the_maximum_length(tmp_path) -> None:
     assert ServerSettings(data_dir=tmp_path, max_recording_s=600).max_recording_s == 600
     with pytest.raises(SettingsError, match="max_recording_s"):
         ServerSettings(data_dir=tmp_path, max_recording_s=0.1)
+
+
+def test_driver_releases_and_grasps_the_bracket_again(client: TestClient) -> None:
+    """Bug 3: teleop had no gripper control, so a teleop demo could never end released."""
+    session = client.app.state.bm.session  # type: ignore[attr-defined]
+    client.post("/api/reset", json={"seed": 0})
+    with client.websocket_connect("/ws/control") as ws:
+        receive_json(ws)
+        ws.send_text(json.dumps({"type": "gripper", "action": "release"}))  # not the driver
+        assert "not the driver" in receive_until(ws, lambda m: m["type"] == "error")["message"]
+        ws.send_text(json.dumps({"type": "claim"}))
+        receive_until(ws, lambda m: m["type"] == "driver" and m["you"])
+        gravity = session.world.model.opt.gravity.copy()
+        with session.lock:  # weightless: a bracket let go in mid-air stays where it was held
+            session.world.model.opt.gravity[:] = 0.0
+        try:
+            ws.send_text(json.dumps({"type": "gripper", "action": "release"}))
+            wait_for(lambda: not session.latest().grasped, 5)
+            ws.send_text(json.dumps({"type": "gripper", "action": "release"}))
+            assert "already open" in receive_until(ws, lambda m: m["type"] == "error")["message"]
+            time.sleep(0.3)
+            ws.send_text(json.dumps({"type": "gripper", "action": "grasp"}))  # where it let go
+            wait_for(lambda: session.latest().grasped, 5)
+        finally:
+            with session.lock:
+                session.world.model.opt.gravity[:] = gravity
+        ws.send_text(json.dumps({"type": "gripper", "action": "release"}))
+        wait_for(lambda: session.latest().bracket[2] < 0.01, 5)  # let go, it fell to the table
+        ws.send_text(json.dumps({"type": "gripper", "action": "grasp"}))
+        msg = receive_until(ws, lambda m: m["type"] == "error")["message"]
+        assert "from their grasp on the bracket" in msg and "Reset" in msg
+        ws.send_text(json.dumps({"type": "gripper", "action": "squeeze"}))
+        msg = receive_until(ws, lambda m: m["type"] == "error")["message"]
+        assert "release, grasp" in msg and "squeeze" in msg
+    client.post("/api/reset", json={"seed": 0})
+    assert session.latest().grasped

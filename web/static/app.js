@@ -78,6 +78,33 @@ for (const b of $("modes").querySelectorAll("button")) {
   b.addEventListener("click", () => control.send({ type: "mode", mode: b.dataset.mode }));
 }
 
+// ---- grippers: release the bracket (a demo ending seated and released is a success), grasp again
+function toggleGrip() {
+  if (!state.you) { toast("Claim the driver seat to use the grippers", "error", 2500); return; }
+  const action = state.frame?.grasped ? "release" : "grasp";
+  if (!control.send({ type: "gripper", action })) toast("Control link is down", "error");
+}
+$("grip").addEventListener("click", toggleGrip);
+window.addEventListener("keydown", (ev) => {
+  const t = ev.target;
+  if (ev.repeat || ev.ctrlKey || ev.metaKey || ev.altKey || ev.key.toLowerCase() !== "g") return;
+  if (t && (t.isContentEditable || ["INPUT", "SELECT", "TEXTAREA"].includes(t.tagName))) return;
+  ev.preventDefault();
+  toggleGrip();
+});
+
+function renderGrip(f) {
+  const b = $("grip");
+  b.disabled = !state.you || f.mode === "policy" || f.mode === "scripted";
+  b.textContent = f.grasped ? "Release grippers (G)" : "Grasp (G)";
+  b.title = f.grasped ? "Open the grippers (key G); a demo that ends seated and released is a success"
+    : "Close the grippers where they let go of the bracket (key G)";
+  const pill = $("gripState");
+  pill.textContent = [f.grasped ? "held" : "released", f.inserted ? "seated" : null,
+    f.success ? "✓ success" : null].filter(Boolean).join(" · ");
+  pill.dataset.state = f.success ? "ok" : f.inserted ? "seated" : "";
+}
+
 $("reset").addEventListener("click", async () => {
   plots.phase?.clear();
   plots.wrench?.clear();
@@ -240,6 +267,7 @@ setInterval(() => {
   record.update(f);
   learn.update(f);
   renderDriver();
+  renderGrip(f);
   if (!$("tab-monitor").hidden) {
     Object.values(plots).forEach((p) => p?.draw());
     const m = f.phase_mean;
