@@ -94,7 +94,9 @@ export class RecordPanel {
       ok.title = "Mark as successful";
       ok.addEventListener("change", async () => {
         const r = await api("PATCH", `/api/demos/${d.id}`, { success: ok.checked }).catch(() => null);
-        if (r === null) ok.checked = !ok.checked;
+        if (r === null) { ok.checked = !ok.checked; return; }
+        d.success = Boolean(r.success);
+        this.onDemos(this.demos);  // the Learn picker follows the new mark
       });
       cell(tr, ok);
       const actions = document.createElement("span");
@@ -147,14 +149,19 @@ export class LearnPanel {
 
   setDemos(demos) {
     const box = $("demoPick");
-    const before = new Map([...box.querySelectorAll("input")].map((c) => [c.value, c.checked]));
+    // A pick the user made survives a refresh, unless the demo's ok mark changed since: then the
+    // pick follows the mark (ok demos are picked, failed ones not).
+    const before = new Map([...box.querySelectorAll("input")].map((c) => [c.value, c]));
     box.replaceChildren();
     for (const d of demos) {
       const label = document.createElement("label");
       const c = document.createElement("input");
       c.type = "checkbox";
       c.value = String(d.id);
-      c.checked = before.has(c.value) ? before.get(c.value) : Boolean(d.success ?? true);
+      const ok = Boolean(d.success ?? true);
+      c.dataset.success = String(ok);
+      const old = before.get(c.value);
+      c.checked = old && old.dataset.success === String(ok) ? old.checked : ok;
       label.append(c, ` #${d.id}`);
       box.appendChild(label);
     }

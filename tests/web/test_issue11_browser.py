@@ -1,0 +1,176 @@
+"""Issue 11 regressions where the bug shows in the page: the real app (no 3D view, to spare the
+two cores) and headless Chromium. Tests run in file order on one page."""
+
+from __future__ import annotations
+
+import time
+import urllib.request
+from collections.abc import Callable, Iterator
+
+import pytest
+
+from tests.web.live import chromium_browser, running_app
+
+pytestmark = pytest.mark.browser
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, object]]:
+    with running_app(tmp_path_factory.mktemp("data"), ui=False) as (base, app):
+        yield base, app
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[object]:
+    with chromium_browser() as b:
+        yield b
+
+
+def _open(browser, base: str, path: str = "/"):
+    ctx = browser.new_context(viewport={"width": 1100, "height": 700})
+    pg = ctx.new_page()
+    pg.goto(base + path)
+    if path == "/":
+        pg.wait_for_function("window.bimanual && window.bimanual.state.frames > 0", timeout=30000)
+    return ctx, pg
+
+
+@pytest.fixture(scope="module")
+def page(browser, live) -> Iterator[object]:
+    base, _ = live
+    for _ in range(2):  # two short demos, both not ok (nothing was inserted)
+        _post(base, "/api/recording/start")
+        time.sleep(0.3)
+        _post(base, "/api/recording/stop")
+    ctx, pg = _open(browser, base)
+    errors: list[str] = []
+    pg.on("pageerror", lambda e: errors.append(str(e)))
+    yield pg
+    ctx.close()
+    assert errors == [], f"uncaught page errors: {errors}"
+
+
+def _post(base: str, path: str) -> None:
+    req = urllib.request.Request(base + path, data=b"{}", method="POST")
+    req.add_header("Content-Type", "application/json")
+    urllib.request.urlopen(req, timeout=10).close()
+
+
+def _session(live):
+    return live[1].state.bm.session
+
+
+def _wait(pred: Callable[[], bool], timeout: float, what: str) -> None:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+def _claim(pg) -> None:
+    if not pg.evaluate("window.bimanual.state.you"):
+        pg.click("#claim")
+    pg.wait_for_function("window.bimanual.state.you === true", timeout=10000)
+
+
+def _toasts(pg) -> str:
+    return pg.locator("#toasts").inner_text()
+
+
+def test_learn_picker_follows_ok_marks(page) -> None:
+    """Bug 4: ticking ok on the Record tab left the Learn tab's demo picker as it was."""
+    page.evaluate("window.bimanual.showTab('learn')")
+    picks = page.locator("#demoPick input")
+    page.wait_for_function("document.querySelectorAll('#demoPick input').length === 2")
+    assert [picks.nth(i).is_checked() for i in range(2)] == [False, False]
+    page.evaluate("window.bimanual.showTab('record')")
+    row = page.locator("#demoTable tbody tr").first
+    row.locator("input[type=checkbox]").check()
+    first = row.get_attribute("data-id")
+    page.wait_for_function(
+        f"document.querySelector('#demoPick input[value=\"{first}\"]').checked === true",
+        timeout=5000,
+    )
+    row.locator("input[type=checkbox]").uncheck()
+    page.wait_for_function(
+        f"document.querySelector('#demoPick input[value=\"{first}\"]').checked === false",
+        timeout=5000,
+    )
+
+
+def test_release_and_grasp_from_the_teleop_tab_and_key_g(page, live) -> None:
+    """Bug 3: no gripper control, so teleop demos could never end released (success)."""
+    session = _session(live)
+    page.evaluate("window.bimanual.showTab('teleop')")
+    assert page.locator("#grip").is_disabled()  # not the driver yet
+    _claim(page)
+    page.wait_for_function("!document.getElementById('grip').disabled", timeout=5000)
+    assert page.locator("#grip").inner_text() == "Release grippers (G)"
+    page.click("#grip")
+    _wait(lambda: not session.latest().grasped, 5, "the grippers to open")
+    page.wait_for_function("document.getElementById('grip').textContent === 'Grasp (G)'")
+    page.wait_for_function("document.getElementById('gripState').textContent === 'released'")
+    # let go in mid-air, the bracket fell to the table: key G refuses to grasp it there
+    _wait(lambda: session.latest().bracket[2] < 0.01, 5, "the released bracket to fall")
+    page.locator("h1").click()  # focus the page, not a field
+    page.keyboard.press("g")
+    page.wait_for_function(
+        "document.getElementById('toasts').innerText.includes('from their grasp on the bracket')",
+        timeout=5000,
+    )
+    assert not session.latest().grasped
+    page.click("#reset")  # picks it up again
+    _wait(lambda: session.latest().grasped, 20, "the reset to pick the bracket up")
+    page.wait_for_function("document.getElementById('gripState').textContent === 'held'")
+
+
+def test_push_limit_error_names_the_field(page) -> None:
+    """Bug 14: "Input should be less than or equal to 50" did not say which input."""
+    page.evaluate("window.bimanual.showTab('monitor')")
+    page.fill("#pushForm input[name=force_n]", "60")
+    page.click("button[data-push=bracket]")
+    page.wait_for_function(
+        "document.getElementById('toasts').innerText.includes('force_n: Input should be')",
+        timeout=5000,
+    )
+    page.fill("#pushForm input[name=force_n]", "20")
+
+
+def test_closing_the_page_while_recording_stops_and_saves(page, browser, live) -> None:
+    """Bug 8: the server kept recording for 936 s after the driver's page was closed."""
+    base, _ = live
+    session = _session(live)
+    page.click("#claim")  # give the seat up for the second page
+    page.wait_for_function("window.bimanual.state.you === false", timeout=5000)
+    ctx, other = _open(browser, base)
+    _claim(other)
+    other.evaluate("window.bimanual.showTab('record')")
+    other.click("#recStart")
+    _wait(lambda: session.latest().recording, 5, "the recording to start")
+    time.sleep(0.5)
+    ctx.close()  # the driver leaves mid-recording
+    _wait(lambda: not session.latest().recording, 10, "the recording to stop")
+    page.wait_for_function(
+        "document.getElementById('toasts').innerText.includes('saved as demo')", timeout=10000
+    )
+    assert "left the driver seat" in _toasts(page)
+    page.evaluate("window.bimanual.showTab('record')")
+    page.wait_for_function("document.querySelectorAll('#demoTable tbody tr').length === 3")
+
+
+def test_study_pages_have_a_favicon(browser, live) -> None:
+    """Bug 14: the study pages' favicon request was a 404."""
+    base, _ = live
+    ctx = browser.new_context()
+    pg = ctx.new_page()
+    missing: list[str] = []
+    pg.on("response", lambda r: missing.append(r.url) if r.status == 404 else None)
+    for path in ("/study/", "/"):
+        pg.goto(base + path)
+        pg.wait_for_load_state("networkidle")
+        href = pg.evaluate("document.querySelector('link[rel=icon]')?.href ?? null")
+        assert href == base + "/static/favicon.svg", path
+    ctx.close()
+    assert missing == []
