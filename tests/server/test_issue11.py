@@ -193,3 +193,22 @@ def test_driver_releases_and_grasps_the_bracket_again(client: TestClient) -> Non
         assert "release, grasp" in msg and "squeeze" in msg
     client.post("/api/reset", json={"seed": 0})
     assert session.latest().grasped
+
+
+def test_push_while_idle_moves_the_gripper(client: TestClient) -> None:
+    """Bug 14 (last part), not reproduced: a push while idle is applied; the page's default
+    20 N moves the single-arm UR5 gripper by centimetres (bimanual: 7–16 mm)."""
+    session = client.app.state.bm.session  # type: ignore[attr-defined]
+    client.post("/api/reset", json={"seed": 0})
+    assert session.latest().mode == "idle"
+    p0 = session.latest().tcp[0, :3].copy()
+    r = client.post(
+        "/api/disturbance/push", json={"target": "ur5_gripper", "force_n": 20, "duration_s": 1.0}
+    )
+    assert r.status_code == 200
+    moved = 0.0
+    t_end = time.monotonic() + 1.2
+    while time.monotonic() < t_end:
+        moved = max(moved, float(np.linalg.norm(session.latest().tcp[0, :3] - p0)))
+        time.sleep(0.02)
+    assert moved > 0.005

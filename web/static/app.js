@@ -109,6 +109,7 @@ $("reset").addEventListener("click", async () => {
   plots.phase?.clear();
   plots.wrench?.clear();
   await api("POST", "/api/reset", {}).catch(() => null);
+  loadScene();  // a reset without a seed drew a new one: show it
 });
 
 // ---- space-mouse
