@@ -174,3 +174,39 @@ def test_study_pages_have_a_favicon(browser, live) -> None:
         assert href == base + "/static/favicon.svg", path
     ctx.close()
     assert missing == []
+
+
+def test_run_after_the_bracket_was_let_go_says_press_reset(page, live) -> None:
+    """Bug 6: Run again after a successful run (grippers open) stored "success, 0.012 s"."""
+    import json
+
+    base, app = live
+    ids = [d.id for d in app.state.bm.catalog.list_demos()][:2]
+    body = json.dumps({"kind": "promp", "demo_ids": ids, "observe": ["joints"]}).encode()
+    req = urllib.request.Request(base + "/api/models", data=body, method="POST")
+    req.add_header("Content-Type", "application/json")
+    with urllib.request.urlopen(req, timeout=10) as resp:
+        job = json.loads(resp.read())["job_id"]
+
+    def job_status() -> str:
+        with urllib.request.urlopen(f"{base}/api/jobs/{job}", timeout=10) as resp:
+            return json.loads(resp.read())["status"]
+
+    _wait(lambda: job_status() in ("done", "failed"), 60, "training")
+    assert job_status() == "done"
+    session = _session(live)
+    page.evaluate("window.bimanual.showTab('teleop')")
+    _claim(page)
+    page.wait_for_function("!document.getElementById('grip').disabled", timeout=5000)
+    page.click("#grip")  # how a successful run leaves the cell: the grippers let go
+    _wait(lambda: not session.latest().grasped, 5, "the grippers to open")
+    n_runs = len(app.state.bm.catalog.list_runs())
+    page.evaluate("window.bimanual.showTab('learn')")
+    page.click("#modelsRefresh")
+    page.locator("#modelTable tbody tr button", has_text="Run").first.click()
+    page.wait_for_function(
+        "document.getElementById('toasts').innerText.includes('press Reset')", timeout=5000
+    )
+    assert session.latest().run_id is None and len(app.state.bm.catalog.list_runs()) == n_runs
+    page.click("#reset")
+    _wait(lambda: session.latest().grasped, 20, "the reset to pick the bracket up")
