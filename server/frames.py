@@ -24,6 +24,10 @@ class InvalidCommandError(ValueError):
     """A command was malformed: the message says what was expected and what was got."""
 
 
+class SessionStateError(RuntimeError):
+    """An action does not fit the session's state (e.g. stop recording while not recording)."""
+
+
 class NotDriverError(PermissionError):
     """A client that does not hold the driver lock tried to drive."""
 

@@ -21,6 +21,7 @@ from server.frames import (
     InvalidCommandError,
     NotDriverError,
     PushDirection,
+    SessionStateError,
     validate_mode,
     validate_pose,
     validate_push,
@@ -28,9 +29,10 @@ from server.frames import (
 )
 from server.grip import GRIP_ACTIONS, grip_problem
 from server.inputs import OperatorInputs
-from server.recording import demo_states, scene_attrs, store_demo
-from server.runs import PolicyLike, PolicyRun
+from server.runs import PolicyRun
 from server.session_loop import SimLoop
+from server.session_recording import RecordingMixin
+from server.session_runs import RunsMixin
 from server.settings import SessionConfig
 from server.simloop import RealTimeClock
 from sim.recorder import Recorder
@@ -38,18 +40,21 @@ from sim.recorder import Recorder
 if TYPE_CHECKING:
     import mujoco
 
-    from server.catalog import Catalog, DemoRecord, RunRecord
+    from server.catalog import Catalog
     from sim.scene import SceneConfig
     from sim.world import World
 
-__all__ = ["Frame", "InvalidCommandError", "NotDriverError", "Session", "SessionConfig"]
+__all__ = [
+    "Frame",
+    "InvalidCommandError",
+    "NotDriverError",
+    "Session",
+    "SessionConfig",
+    "SessionStateError",
+]
 
 
-class SessionStateError(RuntimeError):
-    """An action does not fit the session's state (e.g. stop recording while not recording)."""
-
-
-class Session(SimLoop):
+class Session(RecordingMixin, RunsMixin, SimLoop):
     """Owns the world and its lock; see docs/architecture.md, "Server ⇄ web contract"."""
 
     def __init__(
@@ -270,129 +275,6 @@ class Session(SimLoop):
             self._reset_reason = None
             self._clock.restart(world.time)
             self._publish_locked()
-
-    # ------------------------------------------------------------- recording
-    def start_recording(self, operator: str | None = None) -> None:
-        """Start sampling the world at ``record_hz``."""
-        with self.lock:
-            if self._recorder.recording:
-                raise SessionStateError("already recording; stop or discard first")
-            self._recorder.start(operator=operator or "", **scene_attrs(self.config.scene))
-            self._rec_ticks = 0
-            self._guard.started(self.seat.holder)
-            self._guard.notice = None
-
-    def discard_recording(self) -> None:
-        """Drop the current recording."""
-        with self.lock:
-            if not self._recorder.discard():
-                raise SessionStateError(self._not_recording())
-
-    def _not_recording(self) -> str:
-        why, notice = self._recorder.last_discard_reason, self._guard.notice
-        if notice:
-            return f"not recording ({notice})"
-        return "not recording" + (f" (last recording discarded: {why})" if why else "")
-
-    def _on_seat_change(self, holder: str | None) -> None:
-        """A recording whose driver leaves stops and is saved (``server.autostop``)."""
-        with self.lock:
-            if not self._recorder.recording:
-                return
-            reason = self._guard.driver_changed(holder)
-            if reason is not None:
-                self._auto_stop_locked(reason)
-
-    def stop_recording(self) -> DemoRecord:
-        """Stop, write the demo atomically under ``DATA/demos/`` and catalogue it."""
-        if self.catalog is None:
-            raise SessionStateError("this session has no catalogue to store demos in")
-        with self.lock:
-            if not self._recorder.recording:
-                raise SessionStateError(self._not_recording())
-            if self._recorder.n_samples < 2:
-                self._recorder.discard()
-                raise SessionStateError("recording too short to store (< 2 samples); discarded")
-            demo = self._recorder.stop()
-        return store_demo(self.catalog, demo)
-
-    def load_demo_states(self, demo_id: int) -> tuple[np.ndarray, np.ndarray]:
-        """(t (N,), qpos (N, nq)) of a catalogued demo, for replay."""
-        if self.catalog is None:
-            raise SessionStateError("this session has no catalogue")
-        record = self.catalog.get_demo(demo_id)
-        return demo_states(self.catalog.path_of(record.file), self.model)
-
-    # ------------------------------------------------------------------ runs
-    def check_ready_to_run(self) -> None:
-        """Raise ``SessionStateError`` unless a policy can start here: the grippers hold the
-        bracket and it is not on the pegs yet (a finished run leaves it seated and released,
-        and a new run would end at once as a "success")."""
-        w = self.world
-        if w.grasped and not w.inserted():
-            return
-        state = "seated on the pegs" if w.inserted() else "not held"
-        grip = "closed" if w.grasped else "open"
-        raise SessionStateError(
-            f"a run starts with the bracket held at a start pose; the bracket is {state} and"
-            f" the grippers are {grip}: press Reset (new start pose) first"
-        )
-
-    def start_run(
-        self,
-        policy: PolicyLike,
-        *,
-        run_id: int,
-        model_id: int,
-        observed: Sequence[str],
-        timeout_s: float | None = None,
-    ) -> None:
-        """Hand the sim thread a policy; it is queried at ``policy_hz``. ``timeout_s`` [s]
-        overrides the configured run timeout for this run."""
-        settings = self.config.run
-        if timeout_s is not None:
-            settings = replace(settings, timeout_s=float(timeout_s))
-        with self.lock:
-            if self._run is not None:
-                raise SessionStateError(f"run {self._run.run_id} is active; stop it first")
-            self.check_ready_to_run()
-            policy.reset(seed=self.config.seed)
-            self._inputs.clear()
-            self.world.set_mode("policy")
-            self._run = PolicyRun(
-                run_id=run_id,
-                model_id=model_id,
-                policy=policy,
-                observed=tuple(observed),
-                t_start=self.world.time,
-                settings=settings,
-            )
-            self._last_error = None
-
-    def stop_run(self) -> RunRecord | None:
-        """Stop the running policy (mode back to idle); returns the closed run record."""
-        return self._end_run("stopped")
-
-    @property
-    def run_id(self) -> int | None:
-        """Catalogue id of the active run, or None."""
-        run = self._run
-        return None if run is None else run.run_id
-
-    @property
-    def run_model_id(self) -> int | None:
-        """Model id of the active run, or None."""
-        run = self._run
-        return None if run is None else run.model_id
-
-    def _end_run(self, outcome: str) -> RunRecord | None:
-        with self.lock:
-            run, self._run = self._run, None
-            if run is None:
-                return None
-            self.world.set_mode("idle")
-            end = run.end(self.world, outcome)
-        return self._store_run_end(run.run_id, end)
 
 
 def _push_xy(world: World, direction: PushDirection, angle: float | None) -> np.ndarray:

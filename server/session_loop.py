@@ -7,7 +7,6 @@ recorder, inputs, clock and catalogue and never runs outside that class.
 from __future__ import annotations
 
 import logging
-import threading
 import time
 from collections import deque
 from collections.abc import Callable
@@ -16,6 +15,8 @@ from typing import TYPE_CHECKING
 from server.frames import Frame, build_frame
 
 if TYPE_CHECKING:
+    import threading
+
     import numpy as np
 
     from server.autostop import RecordingGuard
@@ -25,7 +26,6 @@ if TYPE_CHECKING:
     from server.runs import PolicyRun, RunEnd
     from server.settings import SessionConfig
     from server.simloop import RealTimeClock
-    from sim.dataset import Demo
     from sim.recorder import Recorder
     from sim.world import World
 
@@ -55,6 +55,10 @@ class SimLoop:
     _seq: int
     _stop: threading.Event
     _latest: Frame
+
+    if TYPE_CHECKING:  # provided by server.session_recording.RecordingMixin
+
+        def _auto_stop_locked(self, reason: str) -> None: ...
 
     def _store_run_end(self, run_id: int, end: RunEnd) -> RunRecord | None:
         """Write how a run ended into its catalogue row."""
@@ -137,33 +141,6 @@ class SimLoop:
                         self._auto_stop_locked(too_long)
                 if self._world_reset_flag is not None:
                     break
-
-    def _auto_stop_locked(self, reason: str) -> None:
-        """Stop the recording (under the lock) because of ``reason``; a thread saves it."""
-        rec = self._recorder
-        if rec.n_samples < 2 or self.catalog is None:
-            rec.discard()
-            rec.last_discard_reason = reason
-            self._guard.notice = f"recording discarded: {reason}"
-            return
-        demo = rec.stop()
-        self._guard.notice = f"recording stopped: {reason}; saving it"
-        log.info("recording stopped: %s", reason)
-        threading.Thread(
-            target=self._store_stopped, args=(demo, reason), name="bimanual-save", daemon=True
-        ).start()
-
-    def _store_stopped(self, demo: Demo, reason: str) -> None:
-        from server.recording import store_demo
-
-        assert self.catalog is not None
-        try:
-            record = store_demo(self.catalog, demo)
-        except Exception as exc:
-            log.exception("saving a stopped recording failed")
-            self._guard.notice = f"recording stopped: {reason}; saving it failed: {exc}"
-            return
-        self._guard.notice = f"recording stopped: {reason}; saved as demo {record.id}"
 
     def _policy_tick(self, w: World, dt: float) -> None:
         run = self._run

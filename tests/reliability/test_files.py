@@ -129,7 +129,7 @@ def test_damaged_demo_is_named_and_isolated(
         assert set(demos) <= set(listed)
         assert client.get(f"/api/demos/{good}/file").content == good_bytes
         assert client.get(f"/api/demos/{bad}").status_code == 200
-        job = _train(client, [bad])
+        job = _train(client, [good, bad])  # one demo alone is refused up front (422)
         assert job["status"] == "failed" and path.name in job["error"], job
         r = client.get("/api/health")
         assert r.status_code == 200 and r.json()["sim_running"]

@@ -1,0 +1,115 @@
+"""The session's recording: start, stop (save), discard, and the stops that happen by themselves
+(``server.autostop``: the driver left, the maximum length). ``RecordingMixin`` is a mixin of
+``server.session.Session`` and uses its world, lock, recorder, seat and catalogue.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from typing import TYPE_CHECKING
+
+from server.frames import SessionStateError
+from server.recording import demo_states, scene_attrs, store_demo
+
+if TYPE_CHECKING:
+    import mujoco
+    import numpy as np
+
+    from server.autostop import RecordingGuard
+    from server.catalog import Catalog, DemoRecord
+    from server.driver import DriverSeat
+    from server.settings import SessionConfig
+    from sim.dataset import Demo
+    from sim.recorder import Recorder
+
+log = logging.getLogger("server.session")
+
+
+class RecordingMixin:
+    """Recording commands; the attributes below are set by ``Session.__init__``."""
+
+    config: SessionConfig
+    catalog: Catalog | None
+    lock: threading.Lock
+    seat: DriverSeat
+    model: mujoco.MjModel
+    _recorder: Recorder
+    _rec_ticks: int
+    _guard: RecordingGuard
+
+    def start_recording(self, operator: str | None = None) -> None:
+        """Start sampling the world at ``record_hz``."""
+        with self.lock:
+            if self._recorder.recording:
+                raise SessionStateError("already recording; stop or discard first")
+            self._recorder.start(operator=operator or "", **scene_attrs(self.config.scene))
+            self._rec_ticks = 0
+            self._guard.started(self.seat.holder)
+            self._guard.notice = None
+
+    def discard_recording(self) -> None:
+        """Drop the current recording."""
+        with self.lock:
+            if not self._recorder.discard():
+                raise SessionStateError(self._not_recording())
+
+    def _not_recording(self) -> str:
+        why, notice = self._recorder.last_discard_reason, self._guard.notice
+        if notice:
+            return f"not recording ({notice})"
+        return "not recording" + (f" (last recording discarded: {why})" if why else "")
+
+    def _on_seat_change(self, holder: str | None) -> None:
+        """A recording whose driver leaves stops and is saved (``server.autostop``)."""
+        with self.lock:
+            if not self._recorder.recording:
+                return
+            reason = self._guard.driver_changed(holder)
+            if reason is not None:
+                self._auto_stop_locked(reason)
+
+    def stop_recording(self) -> DemoRecord:
+        """Stop, write the demo atomically under ``DATA/demos/`` and catalogue it."""
+        if self.catalog is None:
+            raise SessionStateError("this session has no catalogue to store demos in")
+        with self.lock:
+            if not self._recorder.recording:
+                raise SessionStateError(self._not_recording())
+            if self._recorder.n_samples < 2:
+                self._recorder.discard()
+                raise SessionStateError("recording too short to store (< 2 samples); discarded")
+            demo = self._recorder.stop()
+        return store_demo(self.catalog, demo)
+
+    def load_demo_states(self, demo_id: int) -> tuple[np.ndarray, np.ndarray]:
+        """(t (N,), qpos (N, nq)) of a catalogued demo, for replay."""
+        if self.catalog is None:
+            raise SessionStateError("this session has no catalogue")
+        record = self.catalog.get_demo(demo_id)
+        return demo_states(self.catalog.path_of(record.file), self.model)
+
+    def _auto_stop_locked(self, reason: str) -> None:
+        """Stop the recording (under the lock) because of ``reason``; a thread saves it."""
+        rec = self._recorder
+        if rec.n_samples < 2 or self.catalog is None:
+            rec.discard()
+            rec.last_discard_reason = reason
+            self._guard.notice = f"recording discarded: {reason}"
+            return
+        demo = rec.stop()
+        self._guard.notice = f"recording stopped: {reason}; saving it"
+        log.info("recording stopped: %s", reason)
+        threading.Thread(
+            target=self._store_stopped, args=(demo, reason), name="bimanual-save", daemon=True
+        ).start()
+
+    def _store_stopped(self, demo: Demo, reason: str) -> None:
+        assert self.catalog is not None
+        try:
+            record = store_demo(self.catalog, demo)
+        except Exception as exc:
+            log.exception("saving a stopped recording failed")
+            self._guard.notice = f"recording stopped: {reason}; saving it failed: {exc}"
+            return
+        self._guard.notice = f"recording stopped: {reason}; saved as demo {record.id}"
