@@ -109,6 +109,8 @@ class AppState:
         policy = trained.make_policy()
         # a model of slow demos gets time to finish
         timeout_s = run_timeout(self.session.config.run.timeout_s, trained.demo_durations)
+        with self.session.lock:
+            self.session.check_ready_to_run()  # before a run row exists
         run = self.catalog.add_run(model_id)
         try:
             self.session.start_run(
@@ -169,17 +171,28 @@ def _session_config(settings: ServerSettings) -> SessionConfig:
         record_hz=settings.record_hz,
         pick_up=settings.pick_up,
         run=RunSettings(timeout_s=settings.run_timeout_s),
+        max_recording_s=settings.max_recording_s,
     )
 
 
 async def _validation_error(request: Request, exc: Exception) -> Response:
     """422 listing where and what, without echoing the input (it may hold NaN, not JSON)."""
     errors = exc.errors() if isinstance(exc, RequestValidationError) else []
-    detail = [
-        {"loc": list(e.get("loc", ())), "msg": str(e.get("msg", "")), "type": e.get("type", "")}
-        for e in errors
-    ]
+    detail = []
+    for e in errors:
+        loc = list(e.get("loc", ()))
+        detail.append(
+            {"loc": loc, "msg": _named(loc, str(e.get("msg", ""))), "type": e.get("type", "")}
+        )
     return JSONResponse({"detail": detail}, status_code=422)
+
+
+def _named(loc: list, msg: str) -> str:
+    """``msg`` prefixed by the field it is about ("force_n: Input should be ..."); the
+    ``body``/``query``/``path`` part of the location is left out."""
+    parts = [str(p) for p in loc[1:]] if loc and loc[0] in ("body", "query", "path") else []
+    field = ".".join(parts) if parts else ".".join(str(p) for p in loc)
+    return f"{field}: {msg}" if field and field != "body" else msg
 
 
 async def _value_error(request: Request, exc: Exception) -> Response:
@@ -338,6 +351,10 @@ def create_app(
         if not page.is_file():
             return Response("web/static/index.html is missing", status_code=404)
         return FileResponse(page)
+
+    @app.get("/favicon.ico", include_in_schema=False)
+    def favicon() -> Response:  # browsers ask for it on pages without an icon link
+        return FileResponse(STATIC_DIR / "favicon.svg", media_type="image/svg+xml")
 
     if STATIC_DIR.is_dir():
         app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")

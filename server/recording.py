@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import logging
 import os
+import threading
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -92,21 +93,32 @@ def store_demo(catalog: Catalog, demo: Demo, *, success: bool | None = None) -> 
     return record
 
 
-def mark_success(catalog: Catalog, demo_id: int, success: bool) -> DemoRecord:
-    """Set a demo's success mark in its file (rewritten atomically) and in its row, so a
-    catalogue rebuilt from the files keeps it. A file that cannot be read keeps its old mark
-    (the row is still updated; the warning names the file)."""
-    record = catalog.get_demo(demo_id)
-    path = catalog.path_of(record.file)
-    try:
-        demo_file = load_demos(path)
-    except DemoFileError as exc:
-        log.warning("demo %d: success mark not written to its file (%s)", demo_id, exc)
-    else:
-        if len(demo_file) == 1 and demo_file[0].attrs.get("success") != success:
-            demo_file[0].attrs["success"] = bool(success)
-            write_file_atomic(path, encode_demos([demo_file[0]], env_kwargs=_env(demo_file)))
-    return catalog.set_demo_success(demo_id, success)
+_mark_lock = threading.Lock()
+
+
+def mark_demo_success(catalog: Catalog, demo_id: int, success: bool) -> DemoRecord:
+    """Set a demo's ok mark in its file (attrs, last reward, ``mask/successful``), then in the
+    catalogue, so a catalogue rebuilt from the files keeps it. The file is rebuilt in memory and
+    replaced atomically (``write_file_atomic``: a full disk leaves it untouched and raises). A
+    file that cannot be read keeps its old mark (the row is still updated; a warning names it)."""
+    with _mark_lock:
+        path = catalog.path_of(catalog.get_demo(demo_id).file)
+        try:
+            file = load_demos(path)
+        except DemoFileError as exc:
+            log.warning("demo %d: ok mark not written to its file (%s)", demo_id, exc)
+            return catalog.set_demo_success(demo_id, success)
+        for demo in file.demos:
+            demo.attrs["success"] = bool(success)
+        index = {name: i for i, name in enumerate(file.names)}
+        masks = {
+            key: [index[n] for n in names]
+            for key, names in file.masks.items()
+            if key != "successful"
+        }
+        content = encode_demos(file.demos, env_kwargs=_env(file), masks=masks)
+        write_file_atomic(path, content)
+        return catalog.set_demo_success(demo_id, success)
 
 
 def _env(demo_file: DemoFile) -> dict[str, object]:

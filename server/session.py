@@ -14,42 +14,48 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from server.autostop import RecordingGuard
 from server.driver import DriverSeat
 from server.frames import (
     Frame,
     InvalidCommandError,
     NotDriverError,
     PushDirection,
+    SessionStateError,
     validate_mode,
     validate_pose,
     validate_push,
     validate_twist,
 )
+from server.grip import GRIP_ACTIONS, grip_problem
 from server.inputs import OperatorInputs
-from server.recording import demo_states, scene_attrs, store_demo
-from server.runs import PolicyLike, PolicyRun
+from server.runs import PolicyRun
 from server.session_loop import SimLoop
+from server.session_recording import RecordingMixin
+from server.session_runs import RunsMixin
 from server.settings import SessionConfig
 from server.simloop import RealTimeClock
-from server.storage import StorageFullError
 from sim.recorder import Recorder
 
 if TYPE_CHECKING:
     import mujoco
 
-    from server.catalog import Catalog, DemoRecord, RunRecord
+    from server.catalog import Catalog
     from sim.dataset import Demo
     from sim.scene import SceneConfig
     from sim.world import World
 
-__all__ = ["Frame", "InvalidCommandError", "NotDriverError", "Session", "SessionConfig"]
+__all__ = [
+    "Frame",
+    "InvalidCommandError",
+    "NotDriverError",
+    "Session",
+    "SessionConfig",
+    "SessionStateError",
+]
 
 
-class SessionStateError(RuntimeError):
-    """An action does not fit the session's state (e.g. stop recording while not recording)."""
-
-
-class Session(SimLoop):
+class Session(RecordingMixin, RunsMixin, SimLoop):
     """Owns the world and its lock; see docs/architecture.md, "Server ⇄ web contract"."""
 
     def __init__(
@@ -77,6 +83,8 @@ class Session(SimLoop):
         self._inputs = OperatorInputs()
         self.seat = DriverSeat()
         self.on_driver_change = self.seat.on_change
+        self._guard = RecordingGuard(config.max_recording_s)
+        self.seat.on_change.append(self._on_seat_change)
         self._run: PolicyRun | None = None
         self._reset_reason: str | None = None
         self._world_reset_flag: str | None = None
@@ -182,6 +190,22 @@ class Session(SimLoop):
         self.seat.require(client_id)
         self._inputs.set_drag(p)
 
+    def set_gripper(self, client_id: str, action: str) -> None:
+        """Driver opens (``release``) or closes (``grasp``) the grippers; a grasp only where
+        the last grasp held the bracket (``server.grip``)."""
+        if action not in GRIP_ACTIONS:
+            raise InvalidCommandError(
+                f"gripper action must be one of {', '.join(GRIP_ACTIONS)}, got {action!r}"
+            )
+        self.seat.require(client_id)
+        if self._run is not None:
+            raise InvalidCommandError("a policy run is active; stop it before using the grippers")
+        with self.lock:
+            problem = grip_problem(self.world, action)
+        if problem is not None:
+            raise InvalidCommandError(problem)
+        self._pending.append(lambda w: w.grasp() if action == "grasp" else w.release())
+
     def push(
         self,
         target: str,
@@ -222,9 +246,13 @@ class Session(SimLoop):
         self._pending.append(lambda w: w.set_obstruction(flag))
 
     def reset(self, seed: int | None = None) -> None:
-        """Reset the world (stops a run and discards a recording)."""
+        """Reset the world (stops a run and discards a recording); without ``seed`` a fresh
+        random start pose, whose seed becomes the scene's (``GET /api/scene``) to reproduce it."""
+        if seed is None:
+            seed = int(np.random.default_rng().integers(0, 2**31 - 1))
         self._end_run("stopped: reset")
         with self.lock:
+            self.config = replace(self.config, scene=replace(self.config.scene, seed=int(seed)))
             self._recorder.discard()
             self._pending.clear()
             self._inputs.clear()
@@ -250,133 +278,6 @@ class Session(SimLoop):
             self._reset_reason = None
             self._clock.restart(world.time)
             self._publish_locked()
-
-    # ------------------------------------------------------------- recording
-    def start_recording(self, operator: str | None = None) -> None:
-        """Start sampling the world at ``record_hz``."""
-        with self.lock:
-            if self._recorder.recording:
-                raise SessionStateError("already recording; stop or discard first")
-            if self._unsaved is not None:
-                raise SessionStateError(self._unsaved_message())
-            self._recorder.start(operator=operator or "", **scene_attrs(self.config.scene))
-            self._rec_ticks = 0
-
-    def discard_recording(self) -> None:
-        """Drop the current recording (or the stopped one that could not be saved)."""
-        with self.lock:
-            if self._recorder.discard():
-                return
-            if self._unsaved is not None:
-                self._unsaved = None
-                return
-            raise SessionStateError(self._not_recording())
-
-    def _not_recording(self) -> str:
-        why = self._recorder.last_discard_reason
-        return "not recording" + (f" (last recording discarded: {why})" if why else "")
-
-    def _unsaved_message(self) -> str:
-        n = 0 if self._unsaved is None else self._unsaved.n_samples
-        return (
-            f"an unsaved recording ({n} samples) is kept in memory: POST /api/recording/stop"
-            " to save it again, or POST /api/recording/discard to drop it"
-        )
-
-    def stop_recording(self) -> DemoRecord:
-        """Stop, write the demo atomically under ``DATA/demos/`` and catalogue it.
-
-        If the save fails (e.g. the disk is full) the demo stays in memory and the error says
-        so; calling this again saves it (nothing else can be recorded until then).
-        """
-        if self.catalog is None:
-            raise SessionStateError("this session has no catalogue to store demos in")
-        with self._save_lock:
-            with self.lock:
-                if self._unsaved is None:
-                    if not self._recorder.recording:
-                        raise SessionStateError(self._not_recording())
-                    if self._recorder.n_samples < 2:
-                        self._recorder.discard()
-                        raise SessionStateError(
-                            "recording too short to store (< 2 samples); discarded"
-                        )
-                    self._unsaved = self._recorder.stop()
-                demo = self._unsaved
-            try:
-                record = store_demo(self.catalog, demo)
-            except StorageFullError as exc:
-                raise StorageFullError(f"{exc}. {self._unsaved_message()}") from exc
-            except Exception as exc:
-                raise SessionStateError(
-                    f"could not save the demo ({exc}); {self._unsaved_message()}"
-                ) from exc
-            with self.lock:
-                self._unsaved = None
-            return record
-
-    def load_demo_states(self, demo_id: int) -> tuple[np.ndarray, np.ndarray]:
-        """(t (N,), qpos (N, nq)) of a catalogued demo, for replay."""
-        if self.catalog is None:
-            raise SessionStateError("this session has no catalogue")
-        record = self.catalog.get_demo(demo_id)
-        return demo_states(self.catalog.path_of(record.file), self.model)
-
-    # ------------------------------------------------------------------ runs
-    def start_run(
-        self,
-        policy: PolicyLike,
-        *,
-        run_id: int,
-        model_id: int,
-        observed: Sequence[str],
-        timeout_s: float | None = None,
-    ) -> None:
-        """Hand the sim thread a policy; it is queried at ``policy_hz``. ``timeout_s`` [s]
-        overrides the configured run timeout for this run."""
-        settings = self.config.run
-        if timeout_s is not None:
-            settings = replace(settings, timeout_s=float(timeout_s))
-        with self.lock:
-            if self._run is not None:
-                raise SessionStateError(f"run {self._run.run_id} is active; stop it first")
-            policy.reset(seed=self.config.seed)
-            self._inputs.clear()
-            self.world.set_mode("policy")
-            self._run = PolicyRun(
-                run_id=run_id,
-                model_id=model_id,
-                policy=policy,
-                observed=tuple(observed),
-                t_start=self.world.time,
-                settings=settings,
-            )
-            self._last_error = None
-
-    def stop_run(self) -> RunRecord | None:
-        """Stop the running policy (mode back to idle); returns the closed run record."""
-        return self._end_run("stopped")
-
-    @property
-    def run_id(self) -> int | None:
-        """Catalogue id of the active run, or None."""
-        run = self._run
-        return None if run is None else run.run_id
-
-    @property
-    def run_model_id(self) -> int | None:
-        """Model id of the active run, or None."""
-        run = self._run
-        return None if run is None else run.model_id
-
-    def _end_run(self, outcome: str) -> RunRecord | None:
-        with self.lock:
-            run, self._run = self._run, None
-            if run is None:
-                return None
-            self.world.set_mode("idle")
-            end = run.end(self.world, outcome)
-        return self._store_run_end(run.run_id, end)
 
 
 def _push_xy(world: World, direction: PushDirection, angle: float | None) -> np.ndarray:

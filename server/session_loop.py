@@ -19,6 +19,7 @@ if TYPE_CHECKING:
 
     import numpy as np
 
+    from server.autostop import RecordingGuard
     from server.catalog import Catalog, RunRecord
     from server.driver import DriverSeat
     from server.inputs import OperatorInputs
@@ -40,6 +41,7 @@ class SimLoop:
     world: World
     seat: DriverSeat
     _recorder: Recorder
+    _guard: RecordingGuard
     _rec_ticks: int
     _subs: list[Callable[[Frame], None]]
     _pending: deque[Callable[[World], None]]
@@ -53,6 +55,10 @@ class SimLoop:
     _seq: int
     _stop: threading.Event
     _latest: Frame
+
+    if TYPE_CHECKING:  # provided by server.session_recording.RecordingMixin
+
+        def _auto_stop_locked(self, reason: str) -> None: ...
 
     def _store_run_end(self, run_id: int, end: RunEnd) -> RunRecord | None:
         """Write how a run ended into its catalogue row."""
@@ -130,6 +136,9 @@ class SimLoop:
                 if rec.recording:
                     self._rec_ticks += chunk
                     rec.tick()
+                    too_long = self._guard.too_long(rec.duration)
+                    if too_long is not None:
+                        self._auto_stop_locked(too_long)
                 if self._world_reset_flag is not None:
                     break
 
@@ -196,4 +205,5 @@ class SimLoop:
             rtf=self._clock.rtf,
             last_reset_reason=self._reset_reason,
             last_error=self._last_error,
+            rec_notice=self._guard.notice,
         )

@@ -80,8 +80,8 @@ def test_held_prediction_advances_the_phase_by_s_dt_phi_dot_and_keeps_phi_dot() 
     for _ in range(10):
         f.step(np.zeros(0), 0.01, hold=0.25)
         g.step(np.zeros(0), 0.01)
-    np.testing.assert_allclose(f.X[:, 0], 0.25 * 10 * 0.01 * v, rtol=1e-12)
-    np.testing.assert_allclose(g.X[:, 0], 10 * 0.01 * v, rtol=1e-12)
+    np.testing.assert_allclose(f.X[:, 0], 0.25 * 9 * 0.01 * v, rtol=1e-12)  # 1st step: no predict
+    np.testing.assert_allclose(g.X[:, 0], 9 * 0.01 * v, rtol=1e-12)
     np.testing.assert_array_equal(f.X[:, 1], v)
 
 

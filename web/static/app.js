@@ -78,10 +78,38 @@ for (const b of $("modes").querySelectorAll("button")) {
   b.addEventListener("click", () => control.send({ type: "mode", mode: b.dataset.mode }));
 }
 
+// ---- grippers: release the bracket (a demo ending seated and released is a success), grasp again
+function toggleGrip() {
+  if (!state.you) { toast("Claim the driver seat to use the grippers", "error", 2500); return; }
+  const action = state.frame?.grasped ? "release" : "grasp";
+  if (!control.send({ type: "gripper", action })) toast("Control link is down", "error");
+}
+$("grip").addEventListener("click", toggleGrip);
+window.addEventListener("keydown", (ev) => {
+  const t = ev.target;
+  if (ev.repeat || ev.ctrlKey || ev.metaKey || ev.altKey || ev.key.toLowerCase() !== "g") return;
+  if (t && (t.isContentEditable || ["INPUT", "SELECT", "TEXTAREA"].includes(t.tagName))) return;
+  ev.preventDefault();
+  toggleGrip();
+});
+
+function renderGrip(f) {
+  const b = $("grip");
+  b.disabled = !state.you || f.mode === "policy" || f.mode === "scripted";
+  b.textContent = f.grasped ? "Release grippers (G)" : "Grasp (G)";
+  b.title = f.grasped ? "Open the grippers (key G); a demo that ends seated and released is a success"
+    : "Close the grippers where they let go of the bracket (key G)";
+  const pill = $("gripState");
+  pill.textContent = [f.grasped ? "held" : "released", f.inserted ? "seated" : null,
+    f.success ? "✓ success" : null].filter(Boolean).join(" · ");
+  pill.dataset.state = f.success ? "ok" : f.inserted ? "seated" : "";
+}
+
 $("reset").addEventListener("click", async () => {
   plots.phase?.clear();
   plots.wrench?.clear();
   await api("POST", "/api/reset", {}).catch(() => null);
+  loadScene();  // a reset without a seed drew a new one: show it
 });
 
 // ---- space-mouse
@@ -212,6 +240,13 @@ function onFrame(f) {
   // Keep the checkbox true to the world (another client or a reset may have changed it).
   if (prev && f.obstruction !== undefined && f.obstruction !== prev.obstruction) $("obstruction").checked = f.obstruction;
   if (prev && prev.recording && !f.recording) record.refresh();
+  // A recording that stopped by itself (driver left, maximum length): say so, list the demo.
+  const notice = f.rec_notice ?? null;
+  if (prev && notice && notice !== state.recNotice) {
+    toast(notice, notice.includes("failed") ? "error" : "info", 9000);
+    if (notice.includes("saved as demo")) record.refresh();
+  }
+  state.recNotice = notice;
 }
 
 const telemetry = new LiveSocket("/ws/telemetry", {
@@ -233,6 +268,7 @@ setInterval(() => {
   record.update(f);
   learn.update(f);
   renderDriver();
+  renderGrip(f);
   if (!$("tab-monitor").hidden) {
     Object.values(plots).forEach((p) => p?.draw());
     const m = f.phase_mean;
