@@ -146,8 +146,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--velocity-range", default=None, metavar="LO,HI", help=vr_help)
     sweep_help = "evaluate with the push window moved to each START [s] (START:STOP:STEP or a,b,c)"
     p.add_argument("--push-sweep", default=None, metavar="STARTS", help=sweep_help)
-    ff_help = "feed the references' velocity forward to the admittance (as the app does)"
-    p.add_argument("--feedforward", action=argparse.BooleanOptionalAction, default=False,
+    ff_help = (
+        "feed the references' velocity forward to the admittance, as the app does "
+        "(default: on for demos made through the page's inputs, off for scripted ones)"
+    )
+    p.add_argument("--feedforward", action=argparse.BooleanOptionalAction, default=None,
                    help=ff_help)  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--out", required=True, metavar="DIR", help="results.json, results.csv, plots")

@@ -79,9 +79,13 @@ class EvalConfig:
     """Policy rate [Hz]."""
     timeout_s: float = 25.0
     """Per-trial timeout [s], raised to 2.5 × the longest training demo (as in the app)."""
-    reference_feedforward: bool = False
+    reference_feedforward: bool | None = None
     """Feed the policy references' velocity forward to the admittance controllers, as the app's
-    sessions do (``sim.reference_ff``); False: the paper's static targets."""
+    sessions do (``sim.reference_ff``); False: the paper's static targets; None: as the training
+    demos were tracked — on for demos made through the page's inputs (mode space_mouse or
+    kinesthetic: the twist is fed forward, the hand leads), off for scripted ones (static
+    targets). A policy that tracks its references better or worse than its demos did reads the
+    difference as progress (docs/phase_robustness.md)."""
     policy_overrides: dict[str, Any] = field(default_factory=dict)
     """Extra :class:`learning.registry.PolicySettings` fields (e.g. lookahead)."""
 
@@ -208,6 +212,16 @@ def training_demos(config: EvalConfig, out: Path, workers: int) -> list[Any]:
     return [d for d in demos if bool(d.attrs["success"])]
 
 
+TELEOP_MODES = ("space_mouse", "kinesthetic")
+"""Demo modes recorded through the page's inputs (the reference led by the operator's command)."""
+
+
+def demos_teleoperated(demos: Sequence[Any]) -> bool:
+    """Whether most training demos were made through the page's inputs (``attrs["mode"]``)."""
+    n = sum(str(getattr(d, "attrs", {}).get("mode", "")) in TELEOP_MODES for d in demos)
+    return 2 * n > len(demos)
+
+
 def summarise(records: Sequence[dict[str, Any]], models: Sequence[str]) -> dict[str, dict]:
     """Per model: n, successes, success rate [%], outcome counts, mean duration of successes."""
     out = {}
@@ -292,6 +306,9 @@ def evaluate(config: EvalConfig, out: str | Path, *, progress: bool = True) -> d
         tm = train(kind, demos, observe=config.observe, seed=config.seed, n_basis=config.n_basis)
         t_train[kind] = time.perf_counter() - t0
         paths[kind] = str(tm.save(model_dir / f"{kind}.npz"))
+    feedforward = config.reference_feedforward
+    if feedforward is None:
+        feedforward = demos_teleoperated(demos)
     pushes = push_magnitudes(config) if config.disturbance == "push" else None
     margin = 0.03 if config.varied_start else 0.01
     tasks = [
@@ -310,7 +327,7 @@ def evaluate(config: EvalConfig, out: str | Path, *, progress: bool = True) -> d
             "push_direction": config.push_direction,
             "policy_hz": config.policy_hz,
             "timeout_s": config.timeout_s,
-            "feedforward": config.reference_feedforward,
+            "feedforward": feedforward,
             "overrides": dict(config.policy_overrides),
         }
         for i in range(config.trials)
@@ -333,7 +350,7 @@ def evaluate(config: EvalConfig, out: str | Path, *, progress: bool = True) -> d
     summary = summarise(records, config.models)
     cfg = asdict(config)
     result = {"config": cfg, "n_demos": len(demos), "train_s": t_train, "summary": summary,
-              "trials": records}  # fmt: skip
+              "feedforward": feedforward, "trials": records}  # fmt: skip
     (out / "results.json").write_text(json.dumps(result, indent=1))
     with (out / "results.csv").open("w", newline="") as fh:
         cols = ["model", "trial", "seed", "outcome", "success", "inserted", "duration_s",

@@ -36,3 +36,16 @@ def test_format_sweep_has_one_row_per_window_and_a_column_per_model() -> None:
     lines = format_sweep(res, ["enbip", "promp"]).splitlines()
     assert lines[0] == "| push window [s] | enbip | promp |"
     assert lines[2] == "| 0–3 | 66.7 % (3) | 66.7 % (3) |" and len(lines) == 4
+
+
+def test_feedforward_follows_how_the_training_demos_were_made() -> None:
+    from types import SimpleNamespace
+
+    from learning.evaluate import demos_teleoperated
+
+    def demos(*modes: str) -> list[SimpleNamespace]:
+        return [SimpleNamespace(attrs={"mode": m}) for m in modes]
+
+    assert demos_teleoperated(demos("space_mouse", "kinesthetic", "scripted"))
+    assert not demos_teleoperated(demos("scripted", "scripted", "space_mouse"))
+    assert not demos_teleoperated([SimpleNamespace(attrs={}), SimpleNamespace(attrs={})])
