@@ -64,7 +64,9 @@ def test_phase_holds_while_obstructed_and_moves_on_once_free(enbip: TrainedModel
     t_stuck = r.t[stuck][0]
     assert t_stuck < t_off - 1.5
     held = r.phase_mean[stuck & (r.t > t_stuck + 0.5)]
-    assert held.max() < held[0] + 0.01  # no progress while stuck (a clock would gain > 0.2)
+    # no progress while stuck: the tracking hold lets the phase creep at s·φ̇ with s ≈ 0.02
+    # (+0.014 in these 5 s); a clock would gain > 0.8
+    assert held.max() < held[0] + 0.03
     assert held.min() > held[0] - 0.05 and held.max() < 0.95  # held, far from the release
     assert r.outcome == "success" and r.release_t > t_off
 
@@ -112,7 +114,9 @@ def test_push_holds_enbip_phase_back_while_a_clock_runs_on(
           for m in (enbip, promp)}  # fmt: skip
     gain = {k: np.subtract(*np.interp([6.0, 3.0], r.t, r.phase_mean)) for k, r in rs.items()}
     assert gain["promp"] > 0.35  # the fixed clock: 3 s of a 5.5 s task
-    assert gain["enbip"] < 0.1  # held back while displaced (undisturbed: ≈ 0.5 in 3 s)
+    # held back while displaced: 0.12 against 0.49 undisturbed in the same 3 s (without the
+    # tracking hold 0.39, and it releases unseated)
+    assert gain["enbip"] < 0.15
     assert rs["enbip"].outcome == "success"
     assert rs["promp"].outcome != "success"
 

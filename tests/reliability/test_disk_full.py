@@ -73,6 +73,10 @@ def test_disk_full_answers_507_and_keeps_the_recording(small_fs: Path, tmp_path:
         time.sleep(0.3)
         first = api.post("/api/recording/stop")
         assert first.status_code == 200, first.text
+        assert api.post("/api/recording/start").status_code == 200  # training needs two
+        time.sleep(0.3)
+        second = api.post("/api/recording/stop")
+        assert second.status_code == 200, second.text
         assert api.post("/api/recording/start").status_code == 200
         time.sleep(2.0)
         # Room for the catalogue row, not for the demo file (this used to segfault in libhdf5).
@@ -88,7 +92,8 @@ def test_disk_full_answers_507_and_keeps_the_recording(small_fs: Path, tmp_path:
         assert "disk" in msg.lower()
         assert "disk" in _json_507(api.patch(demo_url, json={"success": True})).lower()  # + file
         assert api.get(demo_url).json()["success"] is False  # nothing half-changed
-        train = {"kind": "promp", "demo_ids": [first.json()["id"]], "observe": ["ft"]}
+        pair = [first.json()["id"], second.json()["id"]]
+        train = {"kind": "promp", "demo_ids": pair, "observe": ["ft"]}
         assert "model file" in _json_507(api.post("/api/models", json=train))
         again = api.post("/api/recording/start")  # a pending recording is never overwritten
         assert again.status_code == 409 and "unsaved" in again.json()["detail"]
@@ -105,7 +110,7 @@ def test_disk_full_answers_507_and_keeps_the_recording(small_fs: Path, tmp_path:
         assert load_demos(small_fs / "back.hdf5")[0].n_samples == demo["n_samples"]
         assert api.post("/api/recording/stop").status_code == 409  # nothing left to save
         ids = [d["id"] for d in api.get("/api/demos").json()]
-        assert ids == [first.json()["id"], demo["id"]]
+        assert ids == [*pair, demo["id"]]
         srv.kill(15)
     assert not list((data / "demos").glob(".demo_*.tmp"))  # no half-written temp file left
 
