@@ -121,3 +121,26 @@ def test_policy_reads_tool_and_reference_positions_after_its_observations() -> N
     assert pol.last_hold < 0.01
     with pytest.raises(ShapeError, match=r"expected an observation of shape \(8,\)"):
         pol.act(y, 0.01)
+
+
+def test_trained_enbip_keeps_its_tracking_statistics_through_save_and_load(tmp_path) -> None:
+    from learning.fake_demos import fake_demos
+    from learning.registry import load_model, train
+
+    demos, _ = fake_demos(4, n_arms=2, seed=3)
+    for d in demos:  # a tool lagging its reference by 5 mm in x
+        tcp = d.obs["ref_pose"].copy()
+        tcp[:, [0, 7]] -= 0.005
+        d.obs["tcp_pose"] = tcp
+    tm = train("enbip", demos, observe=["joints"])
+    assert tm.tracking is not None and tm.tracking.mu.shape == (25, 2, 3)
+    np.testing.assert_allclose(tm.tracking.mu[:, :, 0], -0.005, atol=1e-12)
+    back = load_model(tm.save(tmp_path / "m.npz"))
+    assert back.tracking is not None
+    np.testing.assert_array_equal(back.tracking.sigma, tm.tracking.sigma)
+    pol = back.make_policy(seed=0)
+    assert pol.inputs[-12:-6] == tuple(f"tcp_pose[{i}]" for i in (0, 1, 2, 7, 8, 9))
+    assert back.make_policy(seed=0, tracking_hold=False).inputs == back.observed
+    without = train("enbip", fake_demos(3, seed=4)[0], observe=["joints"])  # no tcp_pose
+    assert without.tracking is None
+    assert load_model(without.save(tmp_path / "w.npz")).tracking is None
