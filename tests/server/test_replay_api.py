@@ -50,7 +50,9 @@ def test_replay_round_trip(ui_client: TestClient) -> None:
 
     ui = c.app.state.bm.ui
     bid = mujoco.mj_name2id(c.app.state.bm.session.model, mujoco.mjtObj.mjOBJ_BODY, "bracket")
-    for t in (0.9, 0.1):  # the 3D view shows the sample at the seek time
+    # the 3D view shows the sample at the seek time (times inside the demo, which spans less
+    # than the 1.2 s of wall time it was recorded over when the machine is busy)
+    for t in (round(0.75 * st["duration"], 3), 0.1):
         st = c.post("/api/replay/control", json={"action": "seek", "t": t}).json()
         assert st["t"] == pytest.approx(t) and c.get("/api/replay").json()["t"] == pytest.approx(t)
         np.testing.assert_allclose(

@@ -138,6 +138,8 @@ def test_experimenter_creates_study_and_starts_block(
     page.fill("#new-trials", "2")
     page.click("#create-form button[type=submit]")
     page.wait_for_selector("#study-panel:not([hidden])")
+    # the title is filled by the study fetch that follows (slow on a loaded machine)
+    page.wait_for_function("() => document.getElementById('study-title').textContent !== ''")
     assert page.locator("#study-title").inner_text() == "browser-exp"
     page.fill("#new-code", "eve@example.com")
     page.click("#participant-form button[type=submit]")
