@@ -13,7 +13,7 @@ import os
 import tempfile
 import time
 import urllib.request
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +21,7 @@ import pytest
 from PIL import Image
 
 from tests.web.live import chromium_browser, running_app
+from tests.web.live import wait_until as _wait
 
 pytestmark = pytest.mark.browser
 # Screenshots for a human to look at; kept out of the source tree unless asked for.
@@ -60,15 +61,6 @@ def _session(live):
 def _get(base: str, path: str) -> object:
     with urllib.request.urlopen(base + path, timeout=10) as resp:
         return json.loads(resp.read())
-
-
-def _wait(pred: Callable[[], bool], timeout: float, what: str) -> None:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 
 def _shot(pg, name: str) -> None:

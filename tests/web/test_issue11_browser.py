@@ -5,11 +5,12 @@ from __future__ import annotations
 
 import time
 import urllib.request
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 
 import pytest
 
 from tests.web.live import chromium_browser, running_app
+from tests.web.live import wait_until as _wait
 
 pytestmark = pytest.mark.browser
 
@@ -58,15 +59,6 @@ def _post(base: str, path: str) -> None:
 
 def _session(live):
     return live[1].state.bm.session
-
-
-def _wait(pred: Callable[[], bool], timeout: float, what: str) -> None:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 
 def _claim(pg) -> None:
