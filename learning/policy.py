@@ -136,7 +136,7 @@ class EnBIPPolicy:
             k = 3 * self.tracking.n_arms
             dev = (y[m : m + k] - y[m + k : m + 2 * k]).reshape(-1, 3)
             phase = 0.0 if self.last_estimate is None else self.last_estimate.phase_mean
-            hold = max(self.tracking.hold(phase, dev), 1e-3)
+            hold = self.tracking.hold(phase, dev)
         self.last_hold = hold
         est = self._filter.step(y[:m], dt, hold=hold)
         self.last_estimate = est

@@ -35,6 +35,8 @@ DEADBAND_Z = 3.0
 """Normalised deviation z₀ below which the phase runs freely (3σ of the demos' own spread)."""
 N_BINS = 25
 """Phase bins of the deviation statistics over [0, 1]."""
+MIN_HOLD = 1e-3
+"""Smallest factor :meth:`TrackingModel.hold` returns: R / s² stays finite (R × 10⁶ at most)."""
 
 
 def position_columns(n_arms: int) -> np.ndarray:
@@ -118,6 +120,6 @@ class TrackingModel:
         return float((far / self.sigma[j]).max())
 
     def hold(self, phase: float, deviation: np.ndarray) -> float:
-        """Phase-stopping factor s = 1 / (1 + max(0, z − z₀)²) ∈ (0, 1]."""
+        """Phase-stopping factor s = 1 / (1 + max(0, z − z₀)²) ∈ [MIN_HOLD, 1]."""
         x = max(0.0, self.z(phase, deviation) - self.deadband_z)
-        return 1.0 / (1.0 + x * x)
+        return max(1.0 / (1.0 + x * x), MIN_HOLD)
