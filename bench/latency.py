@@ -31,6 +31,8 @@ import httpx
 import numpy as np
 from websockets.sync.client import ClientConnection, connect
 
+from sim.vocabulary import SCENE_KINDS
+
 
 def _free_port() -> int:
     with socket.socket() as s:
@@ -184,11 +186,12 @@ def intrinsic_lag(scene: str, *, speed: float, threshold_m: float) -> float:
 
     This is the arm dynamics' share (admittance + IK + physics) of the end-to-end latency.
     """
+    from sim.planner import reset_world
     from sim.scene import SceneConfig
     from sim.world import World
 
     world = World(SceneConfig(scene=scene))  # type: ignore[arg-type]
-    world.reset(pick_up=True)
+    reset_world(world)
     world.set_mode("space_mouse")
     world.step(100)
     start = world.observe().bracket.copy()
@@ -230,7 +233,7 @@ def rate(
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("--scene", choices=("bimanual", "single"), default="bimanual")
+    p.add_argument("--scene", choices=SCENE_KINDS, default="bimanual")
     p.add_argument("--trials", type=int, default=50)
     p.add_argument("--viewers", type=int, default=10)
     p.add_argument("--seconds", type=float, default=3.0, help="per rate measurement [s]")

@@ -19,16 +19,17 @@ import time
 import numpy as np
 
 from sim.dataset import save_demos
-from sim.planner import scripted_insertion
+from sim.planner import reset_world, scripted_insertion
 from sim.recorder import Recorder
 from sim.scene import SceneConfig, SceneConfigError
+from sim.vocabulary import SCENE_KINDS
 from sim.world import World
 
 
 def main(argv: list[str] | None = None) -> int:
     """Parse arguments, run the insertion, print the outcome; returns the exit code."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scene", choices=("bimanual", "single"), default="bimanual")
+    parser.add_argument("--scene", choices=SCENE_KINDS, default="bimanual")
     parser.add_argument("--tolerance", type=float, default=None, metavar="MM")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--duration", type=float, default=9.0, help="scripted part [s]")
@@ -43,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
 
     wall0 = time.perf_counter()
     world = World(config)
-    world.reset(args.seed, pick_up=True)
+    reset_world(world, args.seed)
     print(f"scene: {config.scene} ({', '.join(world.arms)}), "
           f"tolerance {config.resolved_tolerance_mm():.1f} mm, seed {args.seed}")  # fmt: skip
     print(f"picked up: {world.grasped} (t = {world.time:.2f} s)")

@@ -27,6 +27,7 @@ from fastapi.testclient import TestClient
 
 from server.app import create_app
 from server.settings import ServerSettings
+from sim.vocabulary import PUSH_DIRECTIONS, PUSH_TARGETS
 
 TWIST_HZ = 50.0
 """Rate at which the 'user' sends twists / drag targets [Hz]."""
@@ -322,10 +323,8 @@ def main() -> int:
     )
     ap.add_argument("--push-s", type=float, default=1.5, help="push duration [s]")
     ap.add_argument("--push-at", type=float, default=3.0, help="push start after the run start [s]")
-    ap.add_argument("--push-dir", choices=("backwards", "sideways", "random"), default="backwards")
-    ap.add_argument(
-        "--push-target", choices=("ur5_gripper", "ur10_gripper", "bracket"), default="ur5_gripper"
-    )
+    ap.add_argument("--push-dir", choices=PUSH_DIRECTIONS, default="backwards")
+    ap.add_argument("--push-target", choices=PUSH_TARGETS, default="ur5_gripper")
     ap.add_argument("--obstruct-at", type=float, default=8.0, help="obstruction on [s] of the run")
     ap.add_argument(
         "--obstruct-phase",

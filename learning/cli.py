@@ -9,9 +9,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-_KINDS = ("enbip", "promp", "promp_dtw", "bc")
-_GROUPS = ("joints", "ft", "bracket")
-
+from learning.kinds import MODEL_KINDS, OBSERVE_GROUP_NAMES
+from sim.vocabulary import LAYOUT_PUSH_DIRECTIONS, SCENE_KINDS
 
 _OBSERVE_HELP = (
     "observed modalities, a comma-separated subset of joints,ft,bracket"
@@ -31,6 +30,9 @@ def _csv(choices: tuple[str, ...]):
         return items
 
     return parse
+
+
+_OBSERVED = _csv(OBSERVE_GROUP_NAMES)
 
 
 def _window(text: str) -> tuple[float, float]:
@@ -108,9 +110,9 @@ def _cmd_train(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     """Add this package's sub-commands to the ``bimanual`` parser."""
     p = sub.add_parser("eval", help="evaluate learned policies in closed loop (paper Table II)")
-    p.add_argument("--scene", choices=("single", "bimanual"), default="single",
+    p.add_argument("--scene", choices=SCENE_KINDS, default="single",
                    help="bimanual (UR5 + UR10) or single (UR5 alone); default single")  # fmt: skip
-    p.add_argument("--models", type=_csv(_KINDS), default=("enbip", "promp"),
+    p.add_argument("--models", type=_csv(MODEL_KINDS), default=("enbip", "promp"),
                    help="comma-separated model kinds")  # fmt: skip
     p.add_argument("--trials", type=int, default=30, help="closed-loop trials per model")
     p.add_argument("--seed", type=int, default=0, help="seed of start poses and pushes")
@@ -124,10 +126,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--push-window", type=_window, default=(4.5, 7.5), metavar="START,END",
                    help="push start and end [s] after the run begins (paper: 4.5,7.5)")  # fmt: skip
     dir_help = "horizontal push direction: against the approach (paper) or across it"
-    p.add_argument("--push-direction", choices=("backwards", "sideways"), default="backwards",
+    p.add_argument("--push-direction", choices=LAYOUT_PUSH_DIRECTIONS, default="backwards",
                    help=dir_help)  # fmt: skip
     p.add_argument("--varied-start", action="store_true", help="bracket start within ±3 cm")
-    p.add_argument("--observe", type=_csv(_GROUPS), default=("joints", "ft"), help=_OBSERVE_HELP)
+    p.add_argument(
+        "--observe", type=_csv(OBSERVE_GROUP_NAMES), default=("joints", "ft"), help=_OBSERVE_HELP
+    )
     train_help = "demos to train on (default: 30 generated scripted 1 mm demos)"
     p.add_argument("--train", default=None, metavar="DEMOS.hdf5", help=train_help)
     p.add_argument("--n-demos", type=int, default=30, help="scripted demos without --train")
@@ -159,11 +163,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     m = sub.add_parser("model", help="learned models")
     msub = m.add_subparsers(dest="model_command", required=True, metavar="ACTION")
     t = msub.add_parser("train", help="fit a model on a demo file and save it (npz + JSON)")
-    t.add_argument("--kind", choices=_KINDS, default="enbip",
+    t.add_argument("--kind", choices=MODEL_KINDS, default="enbip",
                    help="enbip, promp (fixed phase), promp_dtw or bc (default enbip)")  # fmt: skip
     t.add_argument("--demos", required=True, metavar="DEMOS.hdf5",
                    help="robomimic demo file; its successful demos (≥ 2) are used")  # fmt: skip
-    t.add_argument("--observe", type=_csv(_GROUPS), default=("joints", "ft"), help=_OBSERVE_HELP)
+    t.add_argument(
+        "--observe", type=_csv(OBSERVE_GROUP_NAMES), default=("joints", "ft"), help=_OBSERVE_HELP
+    )
     t.add_argument("--n-basis", type=int, default=10, help=_BASIS_HELP)
     t.add_argument("--seed", type=int, default=0, help="seed of the model's ensemble")
     t.add_argument("--out", required=True, metavar="MODEL.npz", help="model file (npz + JSON)")

@@ -18,7 +18,7 @@ import sys
 import time
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any, Literal
@@ -26,11 +26,18 @@ from typing import Any, Literal
 import numpy as np
 
 from learning.errors import ConfigError
-from learning.registry import MODEL_KINDS, ModelKind, load_model, train
+from learning.kinds import MODEL_KINDS, ModelKind
+from learning.registry import load_model, train
 from learning.rollout import PushSpec, RolloutConfig, run_policy, run_timeout
+from sim.vocabulary import (
+    LAYOUT_PUSH_DIRECTIONS,
+    TOLERANCE_MM,
+    LayoutPushDirection,
+    PushTarget,
+    SceneKind,
+)
 
 Disturbance = Literal["none", "push"]
-SceneKind = Literal["single", "bimanual"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -53,13 +60,13 @@ class EvalConfig:
     """Mean push magnitude [N]."""
     push_var_n2: float = 0.5
     """Variance of the push magnitude [N²] (paper: "variance of 0.5")."""
-    push_target: Literal["ur5_gripper", "ur10_gripper", "bracket"] = "ur5_gripper"
+    push_target: PushTarget = "ur5_gripper"
     """Body pushed."""
     push_start_s: float = 4.5
     """Push start [s] after the policy run begins (paper: 4.5 s)."""
     push_end_s: float = 7.5
     """Push end [s] after the policy run begins (paper: 7.5 s)."""
-    push_direction: Literal["backwards", "sideways"] = "backwards"
+    push_direction: LayoutPushDirection = "backwards"
     """Horizontal push direction: backwards along the approach (paper) or perpendicular to it."""
     varied_start: bool = False
     """Bracket start varied within ±3 cm instead of ±1 cm."""
@@ -97,8 +104,8 @@ class EvalConfig:
             raise ConfigError(f"trials: expected >= 1, got {self.trials}")
         if self.disturbance not in ("none", "push"):
             raise ConfigError(f"disturbance: expected 'none' or 'push', got {self.disturbance!r}")
-        if self.tolerance_mm is not None and not 0.2 <= self.tolerance_mm <= 10.0:
-            raise ConfigError(f"tolerance: expected in [0.2, 10] mm, got {self.tolerance_mm}")
+        if self.tolerance_mm is not None and self.tolerance_mm not in TOLERANCE_MM:
+            raise ConfigError(f"tolerance: expected in {TOLERANCE_MM}, got {self.tolerance_mm}")
         if self.push_var_n2 < 0:
             raise ConfigError(f"push variance: expected >= 0 N², got {self.push_var_n2}")
         if not 0 <= self.push_start_s < self.push_end_s:
@@ -106,9 +113,10 @@ class EvalConfig:
                 f"push window: expected 0 <= start < end [s], got {self.push_start_s}, "
                 f"{self.push_end_s}"
             )
-        if self.push_direction not in ("backwards", "sideways"):
+        if self.push_direction not in LAYOUT_PUSH_DIRECTIONS:
             raise ConfigError(
-                f"push direction: expected 'backwards' or 'sideways', got {self.push_direction!r}"
+                f"push direction: expected one of {LAYOUT_PUSH_DIRECTIONS},"
+                f" got {self.push_direction!r}"
             )
 
 
@@ -364,8 +372,3 @@ def evaluate(config: EvalConfig, out: str | Path, *, progress: bool = True) -> d
         phase_figure(records, kind, out / f"phase_{kind}.png", title)
     print(format_table(summary, config))
     return result
-
-
-def with_overrides(config: EvalConfig, **kw: Any) -> EvalConfig:
-    """Copy of ``config`` with fields replaced."""
-    return replace(config, **kw)

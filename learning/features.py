@@ -10,15 +10,18 @@ from __future__ import annotations
 import re
 from collections.abc import Sequence
 from functools import lru_cache
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
 from learning.errors import DimensionNameError, ShapeError
 
-ObserveGroup = Literal["joints", "ft", "bracket"]
-OBSERVE_GROUPS: dict[str, str] = {"joints": "joint_pos", "ft": "ft", "bracket": "bracket_pose"}
-"""Observation group (as chosen in the UI / CLI) → demo key."""
+OBSERVE_GROUPS: dict[str, str] = {
+    "joints": "joint_pos",
+    "ft": "ft",
+    "bracket": "bracket_pose",
+}
+"""Observation group (as chosen in the UI / CLI, ``ObserveGroup``) → demo key."""
 CONTROL_KEY = "ref_pose"
 """The demo key of the controls: admittance reference poses, (n_arms·7) columns."""
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal, get_args
+from typing import Any, Literal
 
 import numpy as np
 
@@ -25,13 +25,11 @@ from learning.errors import (
     ShapeError,
 )
 from learning.features import CONTROL_KEY, OBSERVE_GROUPS, demo_matrix
+from learning.kinds import MODEL_KINDS, ModelKind
 from learning.modelio import load_model_file
 from learning.policy import EnBIPPolicy, Policy
 from learning.promp import ProMP, ProMPPolicy
 from learning.tracking import TrackingModel
-
-ModelKind = Literal["enbip", "promp", "promp_dtw", "bc"]
-MODEL_KINDS: tuple[str, ...] = get_args(ModelKind)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -19,11 +19,11 @@ import numpy as np
 from learning.errors import ConfigError
 from learning.features import observation_vector
 from learning.policy import Policy, PolicyOutput
+from sim.vocabulary import LayoutPushDirection, PushTarget
 
 if TYPE_CHECKING:
     from sim.world import Observation, World
 
-PushTarget = Literal["ur5_gripper", "ur10_gripper", "bracket"]
 
 RUN_TIMEOUT_PER_DEMO = 2.5
 """A run of a model of slow demos times out after this many × its longest demo at the earliest
@@ -52,7 +52,7 @@ class PushSpec:
     """Start [s] after the policy run begins."""
     t_end: float = 7.5
     """End [s] after the policy run begins."""
-    direction: Literal["backwards", "sideways"] = "backwards"
+    direction: LayoutPushDirection = "backwards"
     """Backwards: from the pegs towards the start (against the approach); sideways: ⟂ to it."""
 
 
@@ -131,7 +131,9 @@ def run_policy(
             f"{config.timeout_s}"
         )
     if reset:
-        world.reset(seed, pick_up=True)
+        from sim.planner import reset_world  # sim is driven, never imported, at module level
+
+        reset_world(world, seed)
     resets: list[str] = []
     world.on_reset.append(resets.append)
     k = max(1, round(1.0 / (config.policy_hz * world.control_dt)))

@@ -9,7 +9,7 @@ teaching any more, and the recording stops and is saved. A recording also stops 
 
 from __future__ import annotations
 
-from server.spacemouse_bridge import SPACEMOUSE_CLIENT
+from server.spacemouse import SPACEMOUSE_CLIENT
 
 
 class RecordingGuard:

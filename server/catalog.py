@@ -19,6 +19,8 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
+from server.data_layout import CATALOG_FILE
+from server.errors import ConflictError, NotFoundError, ServerError
 from server.storage import StorageFullError, is_disk_full
 
 _SCHEMA = """
@@ -61,15 +63,11 @@ _RUN_OUTCOME_COLUMNS = (("success", "INTEGER"), ("duration_s", "REAL"), ("final_
 """Run columns added after the first release; older catalogues get them on open."""
 
 
-class NotFoundError(LookupError):
-    """A catalogue id does not exist."""
-
-
-class UnsafePathError(RuntimeError):
+class UnsafePathError(ConflictError):
     """A data-folder path is a symbolic link (never followed); names the path."""
 
 
-class CatalogError(RuntimeError):
+class CatalogError(ServerError, RuntimeError):
     """The catalogue file cannot be used (e.g. it is not a SQLite database); names the file."""
 
 
@@ -161,7 +159,7 @@ class Catalog:
         (self.data_dir / "demos").mkdir(parents=True, exist_ok=True)
         (self.data_dir / "models").mkdir(parents=True, exist_ok=True)
         self._lock = threading.Lock()
-        self.file = self.data_dir / "catalog.sqlite3"
+        self.file = self.data_dir / CATALOG_FILE
         self._db = sqlite3.connect(self.file, check_same_thread=False, isolation_level=None)
         try:
             self._db.row_factory = sqlite3.Row

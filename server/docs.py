@@ -15,6 +15,8 @@ from fastapi.openapi.docs import get_swagger_ui_html, get_swagger_ui_oauth2_redi
 from fastapi.responses import HTMLResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 
+from server.errors import ServerError
+
 log = logging.getLogger(__name__)
 DOCS_URL = "/docs"
 ASSETS_URL = "/docs-assets"
@@ -31,18 +33,14 @@ ASSET_FILES: tuple[str, ...] = (
 )
 
 
-class SwaggerAssetsMissingError(RuntimeError):
+class SwaggerAssetsMissingError(ServerError, RuntimeError):
     """The ``swagger-ui-bundle`` package or one of its asset files is not installed."""
 
 
 def swagger_assets_dir() -> Path:
     """Folder of the packaged Swagger UI assets; raises `SwaggerAssetsMissingError`."""
-    try:
-        import swagger_ui_bundle
-    except ImportError as exc:
-        raise SwaggerAssetsMissingError(
-            "swagger-ui-bundle is not installed (pip install swagger-ui-bundle==1.1.0)"
-        ) from exc
+    import swagger_ui_bundle  # a dependency: always installed; its files may still be missing
+
     folder = Path(swagger_ui_bundle.swagger_ui_path)
     missing = [name for name in ASSET_FILES if not (folder / name).is_file()]
     if missing:

@@ -9,26 +9,23 @@ from typing import Any, Literal, get_args
 
 import numpy as np
 
+from server.errors import ConflictError, ForbiddenError, InvalidInputError
+from sim.vocabulary import PUSH_DIRECTIONS, PUSH_TARGETS
+
 ClientMode = Literal["idle", "space_mouse", "kinesthetic"]
 """Modes a driving client may select; ``policy``/``scripted`` are entered through runs/scripts."""
 CLIENT_MODES: tuple[str, ...] = get_args(ClientMode)
-PUSH_TARGETS: tuple[str, ...] = ("ur5_gripper", "ur10_gripper", "bracket")
-PushDirection = Literal["backwards", "sideways", "random"]
-"""Horizontal push directions: ``backwards`` along the approach (from the pegs towards the
-bracket, ``sim.bracket.backwards_xy``), ``sideways`` (that turned +90° about world z) or
-``random`` (seeded by ``SessionConfig.seed``)."""
-PUSH_DIRECTIONS: tuple[str, ...] = get_args(PushDirection)
 
 
-class InvalidCommandError(ValueError):
+class InvalidCommandError(InvalidInputError):
     """A command was malformed: the message says what was expected and what was got."""
 
 
-class SessionStateError(RuntimeError):
+class SessionStateError(ConflictError):
     """An action does not fit the session's state (e.g. stop recording while not recording)."""
 
 
-class NotDriverError(PermissionError):
+class NotDriverError(ForbiddenError):
     """A client that does not hold the driver lock tried to drive."""
 
 

@@ -11,6 +11,8 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from typing import Literal
 
+from server.errors import NotFoundError
+
 log = logging.getLogger(__name__)
 
 JobStatus = Literal["queued", "running", "done", "failed"]
@@ -18,7 +20,7 @@ ProgressFn = Callable[[float], None]
 """Called by a job with its progress in [0, 1]; values outside are clipped, NaN ignored."""
 
 
-class JobNotFoundError(LookupError):
+class JobNotFoundError(NotFoundError):
     """No job with the given id."""
 
 

@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from server.errors import ConflictError
 from server.storage import StorageFullError, is_disk_full, need_space
 from sim.dataset import (
     Demo,
@@ -32,7 +33,7 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 
-class DemoStateError(ValueError):
+class DemoStateError(ConflictError, ValueError):
     """A demo's states do not fit the current model (e.g. recorded in another scene)."""
 
 

@@ -7,15 +7,16 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
-from fastapi import APIRouter, Request
+from fastapi import APIRouter
 
 from server import schemas as s
 from server.session import SessionStateError
+from server.state import AppState, State
 
 if TYPE_CHECKING:
-    from server.app import AppState
+    from web.replay import ReplayPanel
 
 _ERRORS: dict[int | str, dict] = {404: {"model": s.ErrorBody}, 409: {"model": s.ErrorBody}}
 
@@ -24,8 +25,7 @@ class ReplayUnavailableError(SessionStateError):
     """The replay cannot do what was asked (no 3D view, or the demo cannot be replayed)."""
 
 
-def _replay(request: Request) -> Any:
-    st: AppState = request.app.state.bm
+def _replay(st: AppState) -> ReplayPanel:
     ui = st.ui
     if ui is None:
         why = f" ({st.ui_error})" if st.ui_error else ""
@@ -38,15 +38,15 @@ def replay_router() -> APIRouter:
     r = APIRouter(prefix="/api/replay", tags=["replay"], responses=_ERRORS)
 
     @r.get("", response_model=s.ReplayStatus)
-    def status(request: Request) -> dict:
-        return _replay(request).status()
+    def status(st: State) -> dict:
+        return _replay(st).status()
 
     @r.post("", response_model=s.ReplayStatus)
-    def load(body: s.ReplayLoad, request: Request) -> dict:
+    def load(body: s.ReplayLoad, st: State) -> dict:
         from web.replay import ReplayError
 
-        replay = _replay(request)
-        request.app.state.bm.catalog.get_demo(body.demo_id)  # 404 for an unknown id
+        replay = _replay(st)
+        st.catalog.get_demo(body.demo_id)  # 404 for an unknown id
         try:
             replay.load(body.demo_id)
         except ReplayError as exc:
@@ -54,8 +54,8 @@ def replay_router() -> APIRouter:
         return replay.status()
 
     @r.post("/control", response_model=s.ReplayStatus)
-    def control(body: s.ReplayControl, request: Request) -> dict:
-        replay = _replay(request)
+    def control(body: s.ReplayControl, st: State) -> dict:
+        replay = _replay(st)
         if body.speed is not None:
             replay.set_speed(body.speed)
         if body.action == "live":

@@ -7,9 +7,9 @@ lock without blocking the event loop that serves the websockets.
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import TYPE_CHECKING, Annotated, get_args
+from typing import Annotated
 
-from fastapi import APIRouter, Path, Request
+from fastapi import APIRouter, Path
 from fastapi.responses import FileResponse
 
 from server import schemas as s
@@ -17,10 +17,9 @@ from server.catalog import NotFoundError
 from server.frames import InvalidCommandError
 from server.jobs import ProgressFn
 from server.recording import load_demo, mark_demo_success
+from server.state import State
 from server.storage import need_space, save_via_temp
-
-if TYPE_CHECKING:
-    from server.app import AppState
+from sim.vocabulary import PUSH_DIRECTIONS
 
 Id = Annotated[int, Path(ge=1, le=2**62, description="catalogue id")]
 MIN_TRAIN_DEMOS = 2
@@ -28,17 +27,12 @@ MIN_TRAIN_DEMOS = 2
 _ERRORS: dict[int | str, dict] = {code: {"model": s.ErrorBody} for code in (404, 409, 413, 507)}
 
 
-def _st(request: Request) -> AppState:
-    return request.app.state.bm
-
-
 def api_router() -> APIRouter:
     """All REST endpoints."""
     r = APIRouter(prefix="/api", responses=_ERRORS)
 
     @r.get("/health", response_model=s.Health, tags=["session"])
-    def health(request: Request) -> dict:
-        st = _st(request)
+    def health(st: State) -> dict:
         f = st.session.latest()
         return {
             "status": "ok",
@@ -51,8 +45,8 @@ def api_router() -> APIRouter:
         }
 
     @r.get("/scene", response_model=s.Scene, tags=["session"])
-    def get_scene(request: Request) -> dict:
-        c = _st(request).session.config.scene
+    def get_scene(st: State) -> dict:
+        c = st.session.config.scene
         return {
             "scene": c.scene,
             "tolerance_mm": c.resolved_tolerance_mm(),
@@ -61,8 +55,7 @@ def api_router() -> APIRouter:
         }
 
     @r.put("/scene", response_model=s.Scene, tags=["session"])
-    def put_scene(body: s.Scene, request: Request) -> dict:
-        st = _st(request)
+    def put_scene(body: s.Scene, st: State) -> dict:
         current = st.session.config.scene
         scene = replace(
             current,
@@ -73,21 +66,21 @@ def api_router() -> APIRouter:
         )
         scene.validate()
         st.change_scene(scene)
-        return get_scene(request)
+        return get_scene(st)
 
     @r.post("/reset", response_model=s.Ok, tags=["session"])
-    def reset(request: Request, body: s.ResetRequest | None = None) -> dict:
-        _st(request).session.reset(None if body is None else body.seed)
+    def reset(st: State, body: s.ResetRequest | None = None) -> dict:
+        st.session.reset(None if body is None else body.seed)
         return {"ok": True}
 
     # ---------------------------------------------------------------- demos
     @r.get("/demos", response_model=list[s.Demo], tags=["demos"])
-    def list_demos(request: Request) -> list[dict]:
-        return [d.to_json() for d in _st(request).catalog.list_demos()]
+    def list_demos(st: State) -> list[dict]:
+        return [d.to_json() for d in st.catalog.list_demos()]
 
     @r.get("/demos/{demo_id}", response_model=s.Demo, tags=["demos"])
-    def get_demo(demo_id: Id, request: Request) -> dict:
-        return _st(request).catalog.get_demo(demo_id).to_json()
+    def get_demo(demo_id: Id, st: State) -> dict:
+        return st.catalog.get_demo(demo_id).to_json()
 
     @r.get(
         "/demos/{demo_id}/file",
@@ -95,8 +88,8 @@ def api_router() -> APIRouter:
         response_class=FileResponse,
         responses={200: {"content": {"application/x-hdf5": {}}}},
     )
-    def demo_file(demo_id: Id, request: Request) -> FileResponse:
-        cat = _st(request).catalog
+    def demo_file(demo_id: Id, st: State) -> FileResponse:
+        cat = st.catalog
         record = cat.get_demo(demo_id)
         path = cat.path_of(record.file)  # never a link (UnsafePathError → 409)
         if not path.is_file():
@@ -108,38 +101,37 @@ def api_router() -> APIRouter:
         )
 
     @r.delete("/demos/{demo_id}", response_model=s.Demo, tags=["demos"])
-    def delete_demo(demo_id: Id, request: Request) -> dict:
-        return _st(request).catalog.delete_demo(demo_id).to_json()
+    def delete_demo(demo_id: Id, st: State) -> dict:
+        return st.catalog.delete_demo(demo_id).to_json()
 
     @r.patch("/demos/{demo_id}", response_model=s.Demo, tags=["demos"])
-    def patch_demo(demo_id: Id, body: s.DemoPatch, request: Request) -> dict:
-        return mark_demo_success(_st(request).catalog, demo_id, body.success).to_json()
+    def patch_demo(demo_id: Id, body: s.DemoPatch, st: State) -> dict:
+        return mark_demo_success(st.catalog, demo_id, body.success).to_json()
 
     # ------------------------------------------------------------ recording
     @r.post("/recording/start", response_model=s.RecordingState, tags=["recording"])
-    def start_recording(request: Request, body: s.RecordingStart | None = None) -> dict:
-        session = _st(request).session
+    def start_recording(st: State, body: s.RecordingStart | None = None) -> dict:
+        session = st.session
         session.start_recording(None if body is None else body.operator)
         f = session.latest()
         return {"recording": True, "n_samples": f.n_samples, "rec_duration": f.rec_duration}
 
     @r.post("/recording/stop", response_model=s.Demo, tags=["recording"])
-    def stop_recording(request: Request) -> dict:
-        return _st(request).session.stop_recording().to_json()
+    def stop_recording(st: State) -> dict:
+        return st.session.stop_recording().to_json()
 
     @r.post("/recording/discard", response_model=s.Ok, tags=["recording"])
-    def discard_recording(request: Request) -> dict:
-        _st(request).session.discard_recording()
+    def discard_recording(st: State) -> dict:
+        st.session.discard_recording()
         return {"ok": True}
 
     # --------------------------------------------------------------- models
     @r.get("/models", response_model=list[s.Model], tags=["models"])
-    def list_models(request: Request) -> list[dict]:
-        return [m.to_json() for m in _st(request).catalog.list_models()]
+    def list_models(st: State) -> list[dict]:
+        return [m.to_json() for m in st.catalog.list_models()]
 
     @r.post("/models", response_model=s.JobRef, status_code=202, tags=["models"])
-    def train_model(body: s.TrainRequest, request: Request) -> dict:
-        st = _st(request)
+    def train_model(body: s.TrainRequest, st: State) -> dict:
         demo_ids = tuple(dict.fromkeys(body.demo_ids))
         for i in demo_ids:
             st.catalog.get_demo(i)  # 404 now rather than a failed job later
@@ -172,45 +164,44 @@ def api_router() -> APIRouter:
         return {"job_id": st.jobs.submit(job).id}
 
     @r.get("/jobs/{job_id}", response_model=s.JobState, tags=["models"])
-    def get_job(job_id: Id, request: Request) -> dict:
-        return _st(request).jobs.get(job_id).to_json()
+    def get_job(job_id: Id, st: State) -> dict:
+        return st.jobs.get(job_id).to_json()
 
     @r.delete("/models/{model_id}", response_model=s.Model, tags=["models"])
-    def delete_model(model_id: Id, request: Request) -> dict:
-        st = _st(request)
+    def delete_model(model_id: Id, st: State) -> dict:
         if st.session.run_model_id == model_id:
             st.stop_run()
         return st.catalog.delete_model(model_id).to_json()
 
     # ----------------------------------------------------------------- runs
     @r.post("/runs", response_model=s.Run, tags=["runs"])
-    def start_run(body: s.RunRequest, request: Request) -> dict:
-        return _st(request).start_run(body.model_id).to_json()
+    def start_run(body: s.RunRequest, st: State) -> dict:
+        return st.start_run(body.model_id).to_json()
 
     @r.post("/runs/stop", response_model=s.Run | None, tags=["runs"])
-    def stop_run(request: Request) -> dict | None:
-        record = _st(request).stop_run()
+    def stop_run(st: State) -> dict | None:
+        record = st.stop_run()
         return None if record is None else record.to_json()
 
     @r.get("/runs", response_model=list[s.Run], tags=["runs"])
-    def list_runs(request: Request) -> list[dict]:
-        return [x.to_json() for x in _st(request).catalog.list_runs()]
+    def list_runs(st: State) -> list[dict]:
+        return [x.to_json() for x in st.catalog.list_runs()]
 
     # ---------------------------------------------------------- disturbance
     @r.get("/disturbance", response_model=s.Disturbances, tags=["disturbance"])
-    def disturbances(request: Request) -> dict:
-        session = _st(request).session
+    def disturbances(st: State) -> dict:
+        session = st.session
         c = session.config
         return {  # the tighter of the session's limits and the request schema's
             "max_push_n": min(c.max_push_n, s.PUSH_CEILING_N),
             "max_push_s": min(c.max_push_s, s.PUSH_CEILING_S),
-            "directions": list(get_args(s.PushDirection)),
+            "directions": list(PUSH_DIRECTIONS),
             "obstruction": session.world.obstruction,
         }
 
     @r.post("/disturbance/push", response_model=s.Ok, tags=["disturbance"])
-    def push(body: s.PushRequest, request: Request) -> dict:
-        _st(request).session.push(
+    def push(body: s.PushRequest, st: State) -> dict:
+        st.session.push(
             body.target,
             force_n=body.force_n,
             duration_s=body.duration_s,
@@ -219,8 +210,8 @@ def api_router() -> APIRouter:
         return {"ok": True}
 
     @r.post("/disturbance/obstruction", response_model=s.Ok, tags=["disturbance"])
-    def obstruction(body: s.ObstructionRequest, request: Request) -> dict:
-        _st(request).session.set_obstruction(body.enabled)
+    def obstruction(body: s.ObstructionRequest, st: State) -> dict:
+        st.session.set_obstruction(body.enabled)
         return {"ok": True}
 
     return r

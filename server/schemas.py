@@ -6,10 +6,9 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-ModelKind = Literal["enbip", "promp", "promp_dtw", "bc"]
-ObserveGroup = Literal["joints", "ft", "bracket"]
-PushTarget = Literal["ur5_gripper", "ur10_gripper", "bracket"]
-PushDirection = Literal["backwards", "sideways", "random"]
+from learning.kinds import ModelKind, ObserveGroup
+from sim.vocabulary import START_MARGIN_M, TOLERANCE_MM, PushDirection, PushTarget, SceneKind
+
 PUSH_CEILING_N = 50.0
 """Largest push force the request schema accepts [N] (``SessionConfig.max_push_n`` may be lower)."""
 PUSH_CEILING_S = 5.0
@@ -32,17 +31,22 @@ class Health(BaseModel):
     sim_running: bool
     t: float = Field(description="sim time [s]")
     rtf: float = Field(description="real-time factor over the last ~1 s")
-    scene: Literal["bimanual", "single"]
+    scene: SceneKind
     ui: bool = Field(description="the 3D view is running (served under /viser/ only)")
     spacemouse: SpaceMouseHealth
 
 
 class Scene(_Strict):
-    scene: Literal["bimanual", "single"] = "bimanual"
+    scene: SceneKind = "bimanual"
     tolerance_mm: float | None = Field(
-        default=None, ge=0.2, le=10.0, description="diametral clearance [mm]; null → default"
+        default=None,
+        ge=TOLERANCE_MM.lo,
+        le=TOLERANCE_MM.hi,
+        description="diametral clearance [mm]; null → default",
     )
-    start_margin_m: float = Field(default=0.01, ge=0.0, le=0.05, description="start box [m]")
+    start_margin_m: float = Field(
+        default=0.01, ge=START_MARGIN_M.lo, le=START_MARGIN_M.hi, description="start box [m]"
+    )
     seed: int = Field(default=0, ge=0, le=2**31 - 1)
 
 

@@ -13,15 +13,13 @@ One ASGI middleware guards every HTTP request and websocket handshake (REST, pag
    iframe and websockets included) without the token in later URLs.
 
 Binding a non-loopback address without a token is refused before the server starts
-(:func:`check_bind`, called by ``ServerSettings``).
+(``server.bind.check_bind``, called by ``ServerSettings``).
 """
 
 from __future__ import annotations
 
 import hmac
-import ipaddress
 import json
-import re
 from collections.abc import Awaitable, Callable, MutableMapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -32,7 +30,10 @@ from fastapi.exception_handlers import http_exception_handler
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from server.settings import SettingsError
+from server.bind import (
+    check_bind,
+    is_loopback,
+)
 
 if TYPE_CHECKING:
     from fastapi import FastAPI
@@ -45,12 +46,8 @@ Receive = Callable[[], Awaitable[Message]]
 Send = Callable[[Message], Awaitable[None]]
 ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
 
-TOKEN_ENV = "BIMANUAL_TOKEN"
-"""Environment variable ``bimanual serve`` reads the token from (``--token`` wins)."""
 COOKIE_NAME = "token"
 """Cookie (and query parameter) carrying the token."""
-TOKEN_PATTERN = re.compile(r"[A-Za-z0-9._~-]{16,256}")
-"""URL- and cookie-safe characters, at least 16 of them (``secrets.token_urlsafe(24)`` fits)."""
 LOOPBACK_HOST_NAMES = frozenset({"localhost", "testserver"})
 """Host names accepted as loopback besides loopback IPs; ``testserver`` is the in-process test
 client's host (Starlette/schemathesis), a single-label name no public DNS serves."""
@@ -61,48 +58,6 @@ SECURITY_HEADERS: tuple[tuple[bytes, bytes], ...] = (
     (b"x-frame-options", b"SAMEORIGIN"),  # our page frames /viser/; foreign pages cannot frame us
 )
 WS_POLICY_VIOLATION = 1008
-
-
-class InsecureBindError(SettingsError):
-    """A non-loopback address was to be bound without an access token."""
-
-
-class InvalidTokenError(SettingsError):
-    """The configured access token is too short or holds characters unsafe in a cookie/URL."""
-
-
-def is_loopback(host: str) -> bool:
-    """True for ``localhost``, 127.0.0.0/8 and ``::1`` (brackets allowed)."""
-    name = host.strip().strip("[]").lower()
-    if name in ("localhost", "localhost."):
-        return True
-    try:
-        return ipaddress.ip_address(name).is_loopback
-    except ValueError:
-        return False
-
-
-def check_token(token: str | None) -> None:
-    """Raise ``InvalidTokenError`` unless ``token`` is None or matches ``TOKEN_PATTERN``."""
-    if token is None:
-        return
-    if not TOKEN_PATTERN.fullmatch(token):
-        raise InvalidTokenError(
-            "token must be 16..256 characters from A-Z a-z 0-9 . _ ~ -, got "
-            f"{len(token)} characters; generate one with "
-            "python -c 'import secrets; print(secrets.token_urlsafe(24))'"
-        )
-
-
-def check_bind(host: str, token: str | None) -> None:
-    """Refuse a non-loopback ``host`` without a token (and any malformed token)."""
-    check_token(token)
-    if token is None and not is_loopback(host):
-        raise InsecureBindError(
-            f"host {host!r} is not a loopback address: binding it exposes the robot, the demos "
-            f"and the study data to the network; set an access token with --token or "
-            f"{TOKEN_ENV}, or bind 127.0.0.1"
-        )
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from sim.vocabulary import SCENE_KINDS
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``serve`` to the ``bimanual`` parser."""
@@ -23,7 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--scene",
-        choices=("bimanual", "single"),
+        choices=SCENE_KINDS,
         default="bimanual",
         help="scene to start with: bimanual (UR5 + UR10) or single (UR5 alone); default bimanual",
     )
@@ -62,7 +64,7 @@ def _token(args: argparse.Namespace) -> str | None:
     """``--token``, else ``$BIMANUAL_TOKEN``; empty means none."""
     import os
 
-    from server.security import TOKEN_ENV
+    from server.bind import TOKEN_ENV
 
     token = getattr(args, "token", None) or os.environ.get(TOKEN_ENV, "")
     return token or None

@@ -20,7 +20,6 @@ from server.frames import (
     Frame,
     InvalidCommandError,
     NotDriverError,
-    PushDirection,
     SessionStateError,
     validate_mode,
     validate_pose,
@@ -35,7 +34,9 @@ from server.session_recording import RecordingMixin
 from server.session_runs import RunsMixin
 from server.settings import SessionConfig
 from server.simloop import RealTimeClock
+from sim.planner import reset_world
 from sim.recorder import Recorder
+from sim.vocabulary import PushDirection
 
 if TYPE_CHECKING:
     import mujoco
@@ -95,7 +96,7 @@ class Session(RecordingMixin, RunsMixin, SimLoop):
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         with self.lock:
-            self.world.reset(config.scene.seed, pick_up=config.pick_up)
+            reset_world(self.world, config.scene.seed, pick_up=config.pick_up)
             self._world_reset_flag = None
             self._latest = self._make_frame()
 
@@ -217,7 +218,7 @@ class Session(RecordingMixin, RunsMixin, SimLoop):
         """Constant horizontal push of ``force_n`` [N] for ``duration_s`` [s] on a gripper or the
         bracket, starting at the next tick.
 
-        ``direction`` (``server.frames.PushDirection``): ``backwards`` along the approach, from
+        ``direction`` (``sim.vocabulary.PushDirection``): ``backwards`` along the approach, from
         the pegs towards the bracket where it is when the push starts (the paper's push: the
         robot looks as if at an earlier phase); ``sideways``, that turned +90° about world z;
         ``random``, a seeded direction.
@@ -256,7 +257,7 @@ class Session(RecordingMixin, RunsMixin, SimLoop):
             self._recorder.discard()
             self._pending.clear()
             self._inputs.clear()
-            self.world.reset(seed, pick_up=self.config.pick_up)
+            reset_world(self.world, seed, pick_up=self.config.pick_up)
             self._reset_reason = None
             self._world_reset_flag = None
             self._clock.restart(self.world.time)
@@ -265,7 +266,7 @@ class Session(RecordingMixin, RunsMixin, SimLoop):
     def set_scene(self, scene: SceneConfig) -> None:
         """Replace the world by one built from ``scene`` (the model may change)."""
         world = self._factory(scene, self.config.control_hz)
-        world.reset(scene.seed, pick_up=self.config.pick_up)
+        reset_world(world, scene.seed, pick_up=self.config.pick_up)
         world.on_reset.append(self._on_world_reset)
         self._end_run("stopped: scene change")
         with self.lock:

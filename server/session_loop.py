@@ -13,6 +13,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from server.frames import Frame, build_frame
+from sim.planner import reset_world
 
 if TYPE_CHECKING:
     import threading
@@ -90,7 +91,7 @@ class SimLoop:
                     log.exception("sim step failed")
                     self._last_error = f"sim error: {exc}"
                     with self.lock:
-                        self.world.reset(None, pick_up=False)
+                        self.world.reset(None)
                     self._world_reset_flag = f"error: {type(exc).__name__}: {exc}"
             if now >= next_publish:
                 with self.lock:
@@ -173,7 +174,7 @@ class SimLoop:
             self._inputs.clear()
             self._pending.clear()
             if self.config.pick_up:
-                self.world.reset(None, pick_up=True)
+                reset_world(self.world, None)
             self.world.set_mode("idle")
             self._world_reset_flag = None
             self._reset_reason = reason

@@ -7,6 +7,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
+from server.bind import check_bind
+from server.errors import SettingsError
 from server.runs import RunSettings
 from sim.teleop import (
     DRAG_MAX,
@@ -15,16 +17,12 @@ from sim.teleop import (
     TWIST_LIMIT_LINEAR_MPS,
     TWIST_TIMEOUT_S,
 )
+from sim.vocabulary import START_MARGIN_M, TOLERANCE_MM, SceneKind
 
 if TYPE_CHECKING:
     from sim.scene import SceneConfig
 
-SceneName = Literal["bimanual", "single"]
 SpaceMouseSetting = Literal["auto", "off"]
-
-
-class SettingsError(ValueError):
-    """A server setting is out of range; the message names the setting, the expected and the got."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -37,7 +35,7 @@ class ServerSettings:
     """TCP port of the FastAPI app (REST, websockets, /viser/ proxy)."""
     data_dir: Path = field(default_factory=lambda: Path("./bimanual-data"))
     """Data folder: ``catalog.sqlite3``, ``demos/*.hdf5``, ``models/``."""
-    scene: SceneName = "bimanual"
+    scene: SceneKind = "bimanual"
     """Scene the session starts with."""
     tolerance_mm: float | None = None
     """Diametral grommet/peg clearance [mm]; None → the scene's default."""
@@ -83,12 +81,12 @@ class ServerSettings:
             raise SettingsError(f"max_body_bytes must be in 1024..2**30, got {self.max_body_bytes}")
         if not 0 <= self.viser_port <= 65535:
             raise SettingsError(f"viser_port must be in 0..65535, got {self.viser_port}")
-        if self.tolerance_mm is not None and not (
-            math.isfinite(self.tolerance_mm) and 0.2 <= self.tolerance_mm <= 10.0
-        ):
-            raise SettingsError(f"tolerance_mm must be in [0.2, 10] mm, got {self.tolerance_mm}")
-        if not (math.isfinite(self.start_margin_m) and 0.0 <= self.start_margin_m <= 0.05):
-            raise SettingsError(f"start_margin_m must be in [0, 0.05] m, got {self.start_margin_m}")
+        if self.tolerance_mm is not None and self.tolerance_mm not in TOLERANCE_MM:
+            raise SettingsError(f"tolerance_mm must be in {TOLERANCE_MM}, got {self.tolerance_mm}")
+        if self.start_margin_m not in START_MARGIN_M:
+            raise SettingsError(
+                f"start_margin_m must be in {START_MARGIN_M}, got {self.start_margin_m}"
+            )
         for name in ("control_hz", "publish_hz", "policy_hz", "record_hz"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
@@ -109,24 +107,7 @@ class ServerSettings:
             raise SettingsError(f"spacemouse_speed must be in (0, 2], got {self.spacemouse_speed}")
         if self.client_queue < 1:
             raise SettingsError(f"client_queue must be >= 1, got {self.client_queue}")
-        from server.security import check_bind  # lazy: server.security imports this module
-
         check_bind(self.host, self.token)
-
-    @property
-    def catalog_path(self) -> Path:
-        """``DATA/catalog.sqlite3``."""
-        return self.data_dir / "catalog.sqlite3"
-
-    @property
-    def demos_dir(self) -> Path:
-        """``DATA/demos/``: one HDF5 file per demo."""
-        return self.data_dir / "demos"
-
-    @property
-    def models_dir(self) -> Path:
-        """``DATA/models/``: one saved model per catalogue row."""
-        return self.data_dir / "models"
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -36,7 +36,11 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from server.errors import ServerError
 from sim.teleop import PAGE_MAX_ANGULAR_RPS, PAGE_MAX_LINEAR_MPS
+
+SPACEMOUSE_CLIENT = "spacemouse"
+"""Driver-seat client id of the hardware SpaceMouse (``server.spacemouse_bridge``)."""
 
 log = logging.getLogger(__name__)
 
@@ -55,11 +59,11 @@ READ_SIZE = 64
 """Bytes asked for per read (reports are at most 13 bytes)."""
 
 
-class SpaceMouseUnavailable(RuntimeError):  # noqa: N818 (the name the issue specifies)
+class SpaceMouseUnavailable(ServerError, RuntimeError):  # noqa: N818 (the name the issue specifies)
     """No SpaceMouse can be used; the message says why (module missing, no device, no access)."""
 
 
-class ReportError(ValueError):
+class ReportError(ServerError, ValueError):
     """A HID report is too short for its report id."""
 
 

@@ -16,6 +16,7 @@ import numpy as np
 
 from server.frames import Frame, InvalidCommandError, NotDriverError
 from server.spacemouse import (
+    SPACEMOUSE_CLIENT,
     OpenDevice,
     SpaceMouseConfig,
     SpaceMouseReader,
@@ -28,9 +29,6 @@ if TYPE_CHECKING:
     from server.settings import ServerSettings
 
 log = logging.getLogger(__name__)
-
-SPACEMOUSE_CLIENT = "spacemouse"
-"""Client id under which the hardware device holds the driver seat."""
 
 
 class SpaceMouseBridge:

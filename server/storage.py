@@ -20,11 +20,13 @@ from pathlib import Path
 from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse, Response
 
+from server.errors import ServerError
+
 log = logging.getLogger(__name__)
 _FULL_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT})
 
 
-class StorageFullError(OSError):
+class StorageFullError(ServerError, OSError):
     """The data folder's disk is full; the message says what was not written and what to do."""
 
     def __init__(self, message: str) -> None:

@@ -12,9 +12,11 @@ import contextlib
 import json
 import logging
 import uuid
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from fastapi import APIRouter, WebSocket
+from starlette.requests import HTTPConnection
 from starlette.websockets import WebSocketDisconnect, WebSocketState
 
 from server.frames import Frame, InvalidCommandError, NotDriverError
@@ -91,10 +93,6 @@ class Hub:
     def remove_control(self, client_id: str) -> None:
         self._controls.pop(client_id, None)
 
-    @property
-    def n_viewers(self) -> int:
-        return len(self._viewers)
-
 
 def driver_message(driver: str | None, client_id: str) -> str:
     """``{"type": "driver", "driver": id|null, "you": bool}``."""
@@ -165,13 +163,13 @@ def handle_control(session: Session, client_id: str, raw: str) -> str | None:
     )
 
 
-def ws_router() -> APIRouter:
-    """The two websockets; the hub is read from ``app.state.hub``."""
+def ws_router(hub_of: Callable[[HTTPConnection], Hub]) -> APIRouter:
+    """The two websockets; ``hub_of(ws)`` is the running app's ``Hub``."""
     router = APIRouter()
 
     @router.websocket("/ws/telemetry")
     async def telemetry(ws: WebSocket) -> None:
-        hub: Hub = ws.app.state.hub
+        hub = hub_of(ws)
         await ws.accept()
         q = hub.add_viewer()
         hub.put(q, json.dumps({"type": "frame", **hub.session.latest().to_json()}))
@@ -180,7 +178,7 @@ def ws_router() -> APIRouter:
 
     @router.websocket("/ws/control")
     async def control(ws: WebSocket) -> None:
-        hub: Hub = ws.app.state.hub
+        hub = hub_of(ws)
         session = hub.session
         client_id = uuid.uuid4().hex[:12]
         await ws.accept()

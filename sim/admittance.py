@@ -30,13 +30,14 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from sim.errors import SimError
 from sim.ik import pose_error, pose_inv, pose_mul, quat_exp, quat_mul, quat_to_mat
 
 GRAVITY_W = np.array([0.0, 0.0, -9.81])
 """Gravity in the world frame [m/s²]."""
 
 
-class AdmittanceError(ValueError):
+class AdmittanceError(SimError, ValueError):
     """Bad admittance parameters or inputs."""
 
 

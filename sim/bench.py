@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sim.generate import SceneKind
+from sim.vocabulary import SceneKind
 
 if TYPE_CHECKING:
     from sim.world import World
@@ -76,10 +76,10 @@ def _run_insertion(
     import mujoco
 
     import sim.world as world_module
-    from sim.planner import scripted_insertion
+    from sim.planner import reset_world, scripted_insertion
     from sim.recorder import Recorder
 
-    world.reset(seed, pick_up=True)
+    reset_world(world, seed)
     m = world.model
     fixture = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "fixture")
     is_bracket = m.geom_bodyid == world.scene.bracket_body

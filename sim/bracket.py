@@ -9,15 +9,13 @@ the plate centre, mid-thickness, axes aligned with the world when level.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
 
 import mujoco
 import numpy as np
 
 from sim.grippers import COLLIDE_BRACKET, COLLIDE_ENV, COLLIDE_GRIPPER
 from sim.ik import quat_to_mat
-
-SceneKind = Literal["bimanual", "single"]
+from sim.vocabulary import SceneKind
 
 PEG_RADIUS_M = 0.008
 """Peg radius [m] (16 mm pegs)."""

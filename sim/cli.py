@@ -15,8 +15,9 @@ from pathlib import Path
 import numpy as np
 
 from sim.bench import BenchResult, bench_insertion, format_bench
-from sim.generate import GenerateConfig, SceneKind, generate_demos, record_scripted_demo
+from sim.generate import GenerateConfig, generate_demos, record_scripted_demo
 from sim.operator_params import APP_RECORD_HZ
+from sim.vocabulary import SCENE_KINDS, START_MARGIN_M, TOLERANCE_MM, SceneKind
 
 __all__ = [
     "BenchResult",
@@ -51,9 +52,9 @@ def _cmd_generate(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
-    if not 0.0 <= args.start_margin <= 0.05:
+    if args.start_margin not in START_MARGIN_M:
         print(
-            f"error: --start-margin must be in [0, 0.05] m, got {args.start_margin}",
+            f"error: --start-margin must be in {START_MARGIN_M}, got {args.start_margin}",
             file=sys.stderr,
         )
         return 2
@@ -146,12 +147,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     demos = sub.add_parser("demos", help="scripted demonstrations (robomimic HDF5)")
     demos_sub = demos.add_subparsers(dest="demos_command", required=True, metavar="ACTION")
     gen = demos_sub.add_parser("generate", help="record scripted Bézier insertions")
-    gen.add_argument(
-        "--scene", choices=("single", "bimanual"), default="bimanual", help=_SCENE_HELP
-    )
+    gen.add_argument("--scene", choices=SCENE_KINDS, default="bimanual", help=_SCENE_HELP)
     gen.add_argument(
         "--tolerance", type=float, default=1.0, metavar="MM",
-        help="diametral grommet/peg clearance [mm], in [0.2, 10] (default 1)",
+        help=f"diametral grommet/peg clearance [mm], in {TOLERANCE_MM} (default 1)",
     )  # fmt: skip
     gen.add_argument("--n", type=int, default=30, help="number of demos")
     gen.add_argument("--seed", type=int, default=0, help="master seed of start poses (default 0)")
@@ -196,9 +195,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     sim_sub = sim.add_subparsers(dest="sim_command", required=True, metavar="ACTION")
     bench = sim_sub.add_parser("bench", help="real-time factor of the insertion loop")
     bench.add_argument("--json", action="store_true", help="print JSON")
-    bench.add_argument(
-        "--scene", choices=("single", "bimanual"), default="bimanual", help=_SCENE_HELP
-    )
+    bench.add_argument("--scene", choices=SCENE_KINDS, default="bimanual", help=_SCENE_HELP)
     bench.add_argument("--seed", type=int, default=0, help="start-pose seed (default 0)")
     bench.add_argument("--repeat", type=int, default=3, help="runs; the fastest counts")
     bench.add_argument("--duration", type=float, default=9.0, help="insertion duration [s]")

@@ -5,8 +5,10 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from sim.errors import SimError
 
-class DemoFileError(Exception):
+
+class DemoFileError(SimError):
     """A demo file is missing, corrupt, truncated or does not follow the schema."""
 
     def __init__(self, path: str | os.PathLike[str], problem: str) -> None:
@@ -15,5 +17,5 @@ class DemoFileError(Exception):
         self.problem = problem
 
 
-class InvalidDemoError(ValueError):
+class InvalidDemoError(SimError, ValueError):
     """An in-memory `Demo` breaks the schema (shapes, dtypes, attrs)."""

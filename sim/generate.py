@@ -18,12 +18,12 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 
 from sim.operator_params import Assignment, Modality
+from sim.vocabulary import SceneKind
 
 if TYPE_CHECKING:
     from sim.dataset import Demo
     from sim.world import World
 
-SceneKind = Literal["bimanual", "single"]
 OperatorKind = Literal["scripted", "human"]
 
 
@@ -81,13 +81,13 @@ def record_scripted_demo(config: GenerateConfig, index: int, attempt: int = 0) -
 
     Returns None when the world reset itself (divergence) during the demo.
     """
-    from sim.planner import InsertionTiming, scripted_insertion
+    from sim.planner import InsertionTiming, reset_world, scripted_insertion
     from sim.recorder import Recorder
 
     world = _world(config.scene, config.tolerance_mm, config.start_margin_m)
     seq = np.random.SeedSequence([config.seed, index, attempt])
     reset_seed = int(seq.generate_state(1)[0] & 0x7FFFFFFF)
-    world.reset(reset_seed, pick_up=True)
+    reset_world(world, reset_seed)
     world.set_mode("scripted")
     world.phase_gt = 0.0
     recorder = Recorder(world, rate_hz=config.rate_hz)
@@ -132,6 +132,7 @@ def record_operator_demo(config: GenerateConfig, index: int, attempt: int = 0) -
     """
     from sim.operator import HumanOperator
     from sim.operator_params import PROFILES, draw_demo, draw_operator, operator_of
+    from sim.planner import reset_world
     from sim.recorder import Recorder
 
     o = operator_of(index, n=config.n, operators=config.operators, assign=config.assign)
@@ -139,7 +140,7 @@ def record_operator_demo(config: GenerateConfig, index: int, attempt: int = 0) -
     world = _world(config.scene, config.tolerance_mm, config.start_margin_m)
     seq = np.random.SeedSequence([config.seed, index, attempt])
     reset_seed = int(seq.generate_state(1)[0] & 0x7FFFFFFF)
-    world.reset(reset_seed, pick_up=True)
+    reset_world(world, reset_seed)
     rng = np.random.default_rng(seq)
     draw = draw_demo(op, rng)
     world.set_mode(config.modality)

@@ -17,8 +17,10 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from sim.errors import SimError
 
-class IKError(ValueError):
+
+class IKError(SimError, ValueError):
     """Bad input to the IK (wrong shapes or non-finite targets)."""
 
 

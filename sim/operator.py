@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from sim.bracket import PLATE_THICKNESS_M, all_seated, grommet_offsets
+from sim.errors import SimError
 from sim.ik import quat_to_mat
 from sim.operator_motion import DelayedView, SubMovement, Tremor, fitts_time
 from sim.operator_params import DemoDraw, Modality, ModalityProfile, OperatorParams
@@ -55,7 +56,7 @@ SCRIPTED = InsertionTiming.for_duration(9.0)
 """The scripted demo's timing: pace 1 moves at its mean approach and descent speeds."""
 
 
-class OperatorError(RuntimeError):
+class OperatorError(SimError, RuntimeError):
     """The operator could not drive the world (e.g. an unknown modality)."""
 
 

@@ -11,6 +11,7 @@ from typing import Literal
 
 import numpy as np
 
+from sim.errors import SimError
 from sim.teleop import PAGE_SPEED_DEFAULT, PAGE_SPEED_RANGE
 
 Modality = Literal["space_mouse", "kinesthetic"]
@@ -21,7 +22,7 @@ OPERATOR_SEED_KEY = 0x0E7A
 """``SeedSequence(seed, spawn_key=(OPERATOR_SEED_KEY, o))`` draws operator ``o``'s parameters."""
 
 
-class OperatorParamsError(ValueError):
+class OperatorParamsError(SimError, ValueError):
     """Operator parameters or their assignment are out of range."""
 
 

@@ -19,8 +19,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sim.bracket import PLATE_THICKNESS_M, BracketLayout
-from sim.ik import pose_mul
+from sim.bracket import PLATE_THICKNESS_M
+from sim.errors import SimError
+from sim.grasp import grasp_tcp_poses
 
 if TYPE_CHECKING:
     from sim.world import World
@@ -31,7 +32,7 @@ APPROACH_LIFT_M = 0.12
 """Height of the bracket frame above its table pose at the approach start [m]."""
 
 
-class PlannerError(RuntimeError):
+class PlannerError(SimError, RuntimeError):
     """A planned motion could not be executed (e.g. the grasp did not close)."""
 
 
@@ -123,18 +124,6 @@ def _run(
             on_tick(world)
 
 
-def grasp_tcp_poses(layout: BracketLayout, T_wb: np.ndarray) -> np.ndarray:
-    """Nominal TCP poses grasping the handles of a bracket at ``T_wb`` (7,), shape (n_arms, 7).
-
-    Tool z points down (TCP 22 mm below the handle top), fingers close along bracket y.
-    """
-    T_bt = np.zeros((len(layout.handle_x), 7))
-    T_bt[:, 0] = layout.handle_x
-    T_bt[:, 2] = layout.handle_top_offset_m - 0.022
-    T_bt[:, 3:] = [0.0, 0.0, 1.0, 0.0]
-    return pose_mul(np.broadcast_to(T_wb, T_bt.shape), T_bt)
-
-
 def approach_start_pose(world: World) -> np.ndarray:
     """Bracket pose where the pick-up ends: straight above the bracket's table pose, (7,)."""
     T = world.bracket_pose()
@@ -183,6 +172,18 @@ def pick_up(
 
     _run(world, lift_s, lift)
     _run(world, settle_s)
+
+
+_planner_pick_up = pick_up  # ``reset_world``'s flag of the same name shadows it
+
+
+def reset_world(world: World, seed: int | None = None, *, pick_up: bool = True) -> None:
+    """``world.reset(seed)``, with ``pick_up`` followed by this planner's :func:`pick_up`.
+
+    The caller (not the world) decides the world starts grasped and lifted at the approach
+    start, mode ``idle``; without ``pick_up`` the bracket stays on the table.
+    """
+    world.reset(seed, pick_up=_planner_pick_up if pick_up else None)
 
 
 def insertion_path(

@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 
 from sim.dataset import DEFAULT_ACTION_BOUNDS, ActionBounds, Demo, reference_actions
+from sim.errors import SimError
 from sim.observation import Observation
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -26,7 +27,7 @@ _EPS_SAMPLES = 1e-6
 """Slack on due times, in sample periods, against round-off in the summed sim time."""
 
 
-class RecorderStateError(RuntimeError):
+class RecorderStateError(SimError, RuntimeError):
     """A recorder call does not fit its state (e.g. stop without start)."""
 
 

@@ -21,6 +21,8 @@ from typing import Literal
 import mujoco
 import numpy as np
 
+from sim.errors import SimError
+
 ArmKind = Literal["ur5", "ur10"]
 
 JOINT_NAMES: tuple[str, ...] = (
@@ -40,7 +42,7 @@ _PACKAGE_PREFIX = "package://example-robot-data/robots/ur_description/"
 _ROS_ONLY_LINKS = ("world", "base", "tool0", "ee_link")
 
 
-class RobotModelError(RuntimeError):
+class RobotModelError(SimError, RuntimeError):
     """The ``example-robot-data`` UR description could not be found or parsed."""
 
 

@@ -9,20 +9,21 @@ collide, which keeps the contact count and the physics cost low.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
 
 import mujoco
 import numpy as np
 
 from sim.bracket import BracketLayout, add_bracket, add_fixture, bracket_layout
+from sim.errors import SimError
 from sim.grippers import COLLIDE_ENV, GRIPPERS, GripperSpec, add_gripper
 from sim.robots import JOINT_NAMES, ArmKind, load_arm_spec
+from sim.vocabulary import SCENE_KINDS, START_MARGIN_M, TOLERANCE_MM, SceneKind
 
 TIMESTEP_S = 0.002
 """Physics time step [s] (one step per 500 Hz control tick)."""
 
 
-class SceneConfigError(ValueError):
+class SceneConfigError(SimError, ValueError):
     """A ``SceneConfig`` field is out of range."""
 
 
@@ -30,7 +31,7 @@ class SceneConfigError(ValueError):
 class SceneConfig:
     """What to build (docs/architecture.md)."""
 
-    scene: Literal["bimanual", "single"] = "bimanual"
+    scene: SceneKind = "bimanual"
     """Two arms + four pegs, or one UR5 + two pins."""
     tolerance_mm: float | None = None
     """Diametral hole/peg clearance [mm]; None → 6 mm bimanual, 5 mm single."""
@@ -47,14 +48,15 @@ class SceneConfig:
 
     def validate(self) -> None:
         """Raise ``SceneConfigError`` for an unknown scene or out-of-range numbers."""
-        if self.scene not in ("bimanual", "single"):
-            raise SceneConfigError(f"expected scene 'bimanual' or 'single', got {self.scene!r}")
+        if self.scene not in SCENE_KINDS:
+            kinds = " or ".join(map(repr, SCENE_KINDS))
+            raise SceneConfigError(f"expected scene {kinds}, got {self.scene!r}")
         tol = self.resolved_tolerance_mm()
-        if not 0.2 <= tol <= 10.0:
-            raise SceneConfigError(f"expected tolerance_mm in [0.2, 10], got {tol}")
-        if not 0.0 <= self.start_margin_m <= 0.05:
+        if tol not in TOLERANCE_MM:
+            raise SceneConfigError(f"expected tolerance_mm in {TOLERANCE_MM}, got {tol}")
+        if self.start_margin_m not in START_MARGIN_M:
             raise SceneConfigError(
-                f"expected start_margin_m in [0, 0.05] m, got {self.start_margin_m}"
+                f"expected start_margin_m in {START_MARGIN_M}, got {self.start_margin_m}"
             )
 
 

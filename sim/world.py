@@ -37,22 +37,22 @@ from sim.bracket import (
     obstruction_hidden_pos,
     start_pose,
 )
+from sim.errors import SimError
+from sim.grasp import grasp_tcp_poses
 from sim.grippers import Grippers, WristSensors
 from sim.ik import DifferentialIK
 from sim.observation import Observation
-from sim.planner import grasp_tcp_poses
-from sim.planner import pick_up as pick_up_bracket
 from sim.reference_ff import ReferenceFeedForward
 from sim.scene import SceneConfig, build_scene
+from sim.vocabulary import PushTarget
 
 InputMode = Literal["idle", "space_mouse", "kinesthetic", "policy", "scripted"]
-PushTarget = Literal["ur5_gripper", "ur10_gripper", "bracket"]
 
 MAX_QVEL = 100.0
 """Any |qvel| above this [rad/s or m/s] counts as divergence."""
 
 
-class WorldError(ValueError):
+class WorldError(SimError, ValueError):
     """A command to the world was malformed (wrong shape, non-finite, unknown name)."""
 
 
@@ -210,19 +210,28 @@ class World:
         self.mode = "idle"
         self._warn_counts = [w.number for w in self._warn]
 
-    def reset(self, seed: int | None = None, *, pick_up: bool = True) -> None:
-        """Reset the cell; with ``pick_up`` the waypoint planner grasps and lifts the bracket.
+    def reset(
+        self, seed: int | None = None, *, pick_up: Callable[[World], None] | None = None
+    ) -> None:
+        """Reset the cell: bracket on the table at the seeded start, grippers open, mode idle.
 
-        ``seed`` randomises the bracket start (None keeps the current seed). The pick-up stops
-        at the approach start pose; mode is ``idle`` afterwards.
+        ``seed`` randomises the bracket start (None keeps the current seed). ``pick_up`` is the
+        caller's pick-up, run after the state reset (``sim.planner.reset_world`` passes the
+        waypoint planner's ``pick_up``: grasp, lift, stop at the approach start); the reset
+        listeners hear of the reset once, after it. The world itself plans nothing.
         """
+        if pick_up is not None and not callable(pick_up):
+            raise WorldError(
+                "expected pick_up to be a callable taking the world (e.g. sim.planner.pick_up;"
+                f" sim.planner.reset_world(world, seed, pick_up=True) does both), got {pick_up!r}"
+            )
         if seed is not None:
             self.seed = int(seed)
         self._reset_state(self.seed)
-        if pick_up:
-            pick_up_bracket(self)
+        if pick_up is not None:
+            pick_up(self)
             self.mode = "idle"
-        self._announce_reset(f"reset (seed={self.seed}, pick_up={pick_up})")
+        self._announce_reset(f"reset (seed={self.seed}, pick_up={pick_up is not None})")
 
     def _announce_reset(self, reason: str) -> None:
         self.last_reset_reason = reason

@@ -45,7 +45,7 @@ def test_scripted_insertion_succeeds_and_saves_what_it_recorded(tmp_path: Path) 
 def test_scripted_insertion_rejects_a_bad_tolerance() -> None:
     proc = _run("--tolerance", "50")
     assert proc.returncode == 2
-    assert "expected tolerance_mm in [0.2, 10], got 50.0" in proc.stderr
+    assert "expected tolerance_mm in [0.2, 10] mm, got 50.0" in proc.stderr
     assert proc.stdout == ""
 
 

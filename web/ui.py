@@ -14,20 +14,15 @@ import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Protocol
 
 import mujoco
 import numpy as np
 import viser
 import viser._client_autobuild as _autobuild
 
+from web.protocol import SessionLike, ViewFrame
 from web.replay import ReplayPanel
 from web.scene_view import SceneView, ViewConfig
-
-if TYPE_CHECKING:
-    from collections.abc import Sequence
-
-    from server.frames import Frame
 
 __all__ = ["UiHandle", "ViewConfig", "ViserClientMissingError", "start_ui"]
 log = logging.getLogger(__name__)
@@ -37,31 +32,20 @@ class ViserClientMissingError(RuntimeError):
     """viser's prebuilt web client is missing; we never let viser rebuild it (no network)."""
 
 
-class SessionLike(Protocol):
-    """The part of ``server.session.Session`` the 3D view uses."""
-
-    model: mujoco.MjModel
-
-    def latest(self) -> Frame: ...
-    def subscribe(self, cb: Callable[[Frame], None]) -> Callable[[], None]: ...
-    def set_drag_target(self, client_id: str, pose: Sequence[float] | None) -> None: ...
-    def load_demo_states(self, demo_id: int) -> tuple[np.ndarray, np.ndarray]: ...
-
-
 class _Mailbox:
     """Holds only the newest frame; ``put`` never blocks the sim thread."""
 
     def __init__(self) -> None:
-        self._frame: Frame | None = None
+        self._frame: ViewFrame | None = None
         self._lock = threading.Lock()
         self.event = threading.Event()
 
-    def put(self, frame: Frame) -> None:
+    def put(self, frame: ViewFrame) -> None:
         with self._lock:
             self._frame = frame
         self.event.set()
 
-    def take(self) -> Frame | None:
+    def take(self) -> ViewFrame | None:
         with self._lock:
             frame, self._frame = self._frame, None
             self.event.clear()
@@ -119,7 +103,7 @@ class DragBridge:
         except Exception as exc:
             self._notify("Release failed", str(exc))
 
-    def follow(self, frame: Frame) -> None:
+    def follow(self, frame: ViewFrame) -> None:
         """Drop a drag whose driver left the seat (the session already dropped its target)."""
         if self.dragging and frame.driver != self._owner:
             self._forget()
@@ -185,7 +169,7 @@ class UiHandle:
     def _notify(self, title: str, body: str) -> None:
         self.server.add_notification(title, body, color="red", auto_close_seconds=5.0)
 
-    def _draw(self, frame: Frame) -> None:
+    def _draw(self, frame: ViewFrame) -> None:
         if self._session.model is not self._stage.source:  # the scene was replaced
             self.replay.live()
             self._stage = _Stage(
@@ -253,7 +237,7 @@ class _Stage:
             else:
                 drag.update(_pose_of(event.target), source=source)
 
-    def draw(self, frame: Frame) -> None:
+    def draw(self, frame: ViewFrame) -> None:
         with self.view.server.atomic():
             self.view.show_bodies(frame.xpos, frame.xquat)
             self.view.show_wrenches(frame.tcp, frame.wrench)

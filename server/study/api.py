@@ -71,38 +71,6 @@ def mount_study(
     app.include_router(router)
 
 
-def _catalog_demo_path(app: FastAPI) -> Callable[[int], Path]:
-    """Demo file of a catalogue id through the running app's catalogue (``app.state.bm``)."""
-
-    def demo_path(demo_id: int) -> Path:
-        catalog = getattr(getattr(app.state, "bm", None), "catalog", None)
-        if catalog is None:
-            raise DemoStatsError("the demo catalogue is not running")
-        return catalog.path_of(catalog.get_demo(demo_id).file)
-
-    return demo_path
-
-
-def configure(app: FastAPI, db_path: Path) -> None:
-    """Hook called by ``server.app``: the store on ``db_path`` and demo stats via the catalogue."""
-    app.state.study_store = StudyStore(db_path)
-    app.state.study_demo_stats = catalog_stats_loader(_catalog_demo_path(app))
-    app.state.study_demo_exists = _catalog_has_demo(app)
-
-
-def _catalog_has_demo(app: FastAPI) -> Callable[[int], bool]:
-    """Is a demo id in the running app's catalogue?"""
-
-    def exists(demo_id: int) -> bool:
-        catalog = getattr(getattr(app.state, "bm", None), "catalog", None)
-        try:
-            return catalog is not None and catalog.get_demo(demo_id) is not None
-        except LookupError:
-            return False
-
-    return exists
-
-
 Store = Annotated[StudyStore, Depends(get_study_store)]
 StudyId = Annotated[int, PathParam(ge=1, le=2**63 - 1, description="study id")]
 DemoId = Annotated[int, PathParam(ge=0, le=2**63 - 1, description="catalogue demo id")]

@@ -6,14 +6,15 @@ import argparse
 import sys
 from pathlib import Path
 
+from server.data_layout import CATALOG_FILE
+
 DEFAULT_DATA = Path("bimanual-data")
-DB_NAME = "catalog.sqlite3"
 
 
 def _store(args: argparse.Namespace):
     from server.study.store import StudyStore
 
-    return StudyStore(Path(args.data) / DB_NAME)
+    return StudyStore(Path(args.data) / CATALOG_FILE)
 
 
 def _run(fn):
@@ -83,7 +84,7 @@ def _data_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--data",
         default=str(DEFAULT_DATA),
-        help=f"data folder holding {DB_NAME} (default: ./{DEFAULT_DATA})",
+        help=f"data folder holding {CATALOG_FILE} (default: ./{DEFAULT_DATA})",
     )
 
 

@@ -148,37 +148,16 @@ def demo_stats(
     )
 
 
-def read_bracket_h5(path: Path, *, index: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """Read the documented robomimic layout directly with h5py.
-
-    ``data/demo_<i>/obs/bracket_pose`` (N, 7) and ``obs/time`` (N, 1); demos sorted by number.
-    Returns bracket position (N, 3) [m] and time (N,) [s].
-    """
-    import h5py
-
-    with h5py.File(path, "r") as f:
-        if "data" not in f:
-            raise DemoStatsError(f"{path}: no 'data' group (not a robomimic file)")
-        names = sorted(f["data"].keys(), key=lambda k: int(k.rsplit("_", 1)[-1]))
-        if not 0 <= index < len(names):
-            raise DemoStatsError(f"{path}: demo index {index} out of range ({len(names)} demos)")
-        obs = f["data"][names[index]]["obs"]
-        for key in ("bracket_pose", "time"):
-            if key not in obs:
-                raise DemoStatsError(f"{path}: {names[index]} has no obs/{key}")
-        pose, t = obs["bracket_pose"][()], obs["time"][()]
-    return np.asarray(pose, dtype=float)[:, :3], np.asarray(t, dtype=float).reshape(-1)
-
-
 def load_bracket_path(path: Path, *, index: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Bracket position (N, 3) [m] and time (N,) [s] of demo ``index`` in a robomimic HDF5 file.
 
-    Uses ``sim.dataset.load_demos`` when that module is available, else ``read_bracket_h5``.
+    Read with ``sim.dataset.load_demos`` (``DemoFileError`` for a bad file).
     """
-    try:
-        from sim.dataset import load_demos
-    except ImportError:
-        return read_bracket_h5(path, index=index)
-    demo = load_demos(path).demos[index]
+    from sim.dataset import load_demos
+
+    demos = load_demos(path).demos
+    if not 0 <= index < len(demos):
+        raise DemoStatsError(f"{path}: demo index {index} out of range ({len(demos)} demos)")
+    demo = demos[index]
     pose, t = demo.obs["bracket_pose"], demo.obs["time"]
     return np.asarray(pose, dtype=float)[:, :3], np.asarray(t, dtype=float).reshape(-1)

@@ -395,14 +395,3 @@ class StudyStore:
             con.execute(
                 "DELETE FROM study_demos WHERE study_id=? AND demo_id=?", (study_id, demo_id)
             )
-
-    def set_demo_stats(self, study_id: int, demo_id: int, stats: DemoStats) -> None:
-        """Store (or replace) the statistics of a linked demo."""
-        with self.transaction() as con:
-            cur = con.execute(
-                "UPDATE study_demos SET ldlj=?, spread_m=?, duration_s=?, insertion_index=?, "
-                "n_samples=? WHERE study_id=? AND demo_id=?",
-                (*_stats_values(stats), study_id, demo_id),
-            )
-            if cur.rowcount == 0:
-                raise StudyNotFoundError(f"demo {demo_id} is not linked in study {study_id}")

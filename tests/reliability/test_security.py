@@ -13,14 +13,9 @@ import pytest
 from fastapi.testclient import TestClient
 from starlette.websockets import WebSocketDisconnect
 
+from server.bind import InsecureBindError, InvalidTokenError
 from server.cli import build_parser
-from server.security import (
-    COOKIE_NAME,
-    InsecureBindError,
-    InvalidTokenError,
-    SecurityPolicy,
-    judge,
-)
+from server.security import COOKIE_NAME, SecurityPolicy, judge
 from server.settings import ServerSettings, SettingsError
 from tests.reliability.conftest import TOKEN, make_client, receive_json
 

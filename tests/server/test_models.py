@@ -8,8 +8,6 @@ import time
 import numpy as np
 from fastapi.testclient import TestClient
 
-from learning.registry import MODEL_KINDS
-from server import schemas
 from tests.server.conftest import receive_json, receive_until, wait_for
 
 
@@ -29,10 +27,6 @@ def _record_demo(client: TestClient, v: list[float], seconds: float) -> int:
         ws.send_text(json.dumps({"type": "mode", "mode": "idle"}))
     assert r.status_code == 200, r.text
     return r.json()["id"]
-
-
-def test_model_kinds_match_learning() -> None:
-    assert set(schemas.ModelKind.__args__) == set(MODEL_KINDS)
 
 
 def test_train_run_stop_delete(client: TestClient) -> None:

@@ -16,8 +16,8 @@ from fastapi.testclient import TestClient
 from server.app import create_app
 from server.cli import main
 from server.settings import ServerSettings, SettingsError
-from server.spacemouse import SpaceMouseUnavailable
-from server.spacemouse_bridge import SPACEMOUSE_CLIENT, start_spacemouse
+from server.spacemouse import SPACEMOUSE_CLIENT, SpaceMouseUnavailable
+from server.spacemouse_bridge import start_spacemouse
 from tests.server.conftest import wait_for
 
 

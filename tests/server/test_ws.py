@@ -141,7 +141,7 @@ def test_mode_change_rejected_for_watcher(client: TestClient) -> None:
 
 def test_stalled_viewer_queue_stays_bounded(client: TestClient) -> None:
     session = client.app.state.bm.session
-    hub = client.app.state.hub
+    hub = client.app.state.bm.hub
     q = hub.add_viewer()  # a viewer whose socket never drains
     try:
         dropped0 = hub.dropped

@@ -17,7 +17,7 @@ from sim.bracket import (
     bracket_layout,
     obstruction_half_size,
 )
-from sim.planner import scripted_insertion
+from sim.planner import reset_world, scripted_insertion
 from sim.scene import SceneConfig
 from sim.world import World
 
@@ -50,7 +50,7 @@ def _insert(w: World, on_tick: Callable[[World], None]) -> bool:
 
 
 def test_obstruction_stops_the_descent_above_the_pegs(world: World) -> None:
-    world.reset(seed=1)
+    reset_world(world, seed=1)
     world.set_obstruction(True)
     first_contact: list[float] = []
     force: list[float] = []
@@ -76,7 +76,7 @@ def test_obstruction_stops_the_descent_above_the_pegs(world: World) -> None:
 
 
 def test_removing_the_obstruction_lets_the_insertion_finish(world: World) -> None:
-    world.reset(seed=1)
+    reset_world(world, seed=1)
     world.set_obstruction(True)
     stalled: list[float] = []
 
@@ -91,7 +91,7 @@ def test_removing_the_obstruction_lets_the_insertion_finish(world: World) -> Non
 
 
 def test_obstruction_off_is_parked_and_the_scene_stays_solvable(world: World) -> None:
-    world.reset(seed=1)
+    reset_world(world, seed=1)
     world.set_obstruction(False)
     touched: list[float] = []
     assert _insert(world, lambda w: touched.append(_obstruction_force(w)))
@@ -101,7 +101,7 @@ def test_obstruction_off_is_parked_and_the_scene_stays_solvable(world: World) ->
 
 def test_enabling_under_a_lower_bracket_stalls_it_where_it_is(world: World) -> None:
     """Enabled mid-descent (plate already on the pegs), the block rises to just below the plate."""
-    world.reset(seed=1)
+    reset_world(world, seed=1)
     seen: dict[str, float] = {}
     h = obstruction_half_size(world.scene.layout)
 

@@ -15,6 +15,7 @@ from sim.planner import (
     bezier_coefficients,
     insertion_path,
     min_jerk,
+    reset_world,
     scripted_insertion,
 )
 from sim.scene import SceneConfig
@@ -79,7 +80,7 @@ def test_overlapping_descent_lowers_the_bracket_while_it_still_moves_sideways(
         "overlap": InsertionTiming.for_duration(6.0),
         "sequential": InsertionTiming.for_duration(6.0, approach_end=0.7, descent_start=0.7),
     }.items():
-        world.reset(seed=1)
+        reset_world(world, seed=1)
         refs: list[np.ndarray] = []
         ok = scripted_insertion(
             world, np.random.default_rng(1), timing=timing,
@@ -98,7 +99,7 @@ def test_overlapping_descent_lowers_the_bracket_while_it_still_moves_sideways(
 
 
 def test_insertion_paths_vary_with_rng_and_repeat_with_seed(world: World) -> None:
-    world.reset(seed=0)
+    reset_world(world, seed=0)
     a, above, seat = insertion_path(world, np.random.default_rng(1))
     b, _, _ = insertion_path(world, np.random.default_rng(1))
     c, _, _ = insertion_path(world, np.random.default_rng(2))
@@ -110,7 +111,7 @@ def test_insertion_paths_vary_with_rng_and_repeat_with_seed(world: World) -> Non
 
 
 def test_scripted_insertion_succeeds_with_monotone_phase(world: World) -> None:
-    world.reset(seed=1)
+    reset_world(world, seed=1)
     phases: list[float] = []
     ok = scripted_insertion(
         world,
@@ -126,7 +127,7 @@ def test_scripted_insertion_succeeds_with_monotone_phase(world: World) -> None:
 
 
 def test_obstruction_stops_the_insertion(world: World) -> None:
-    world.reset(seed=1)
+    reset_world(world, seed=1)
     world.set_obstruction(True)
     try:
         ok = scripted_insertion(world, np.random.default_rng(1), duration_s=6.0)

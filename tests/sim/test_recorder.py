@@ -11,6 +11,7 @@ import pytest
 
 from sim.dataset import actions_to_deltas, load_demos, save_demos, state_qpos
 from sim.observation import Observation
+from sim.planner import reset_world
 from sim.recorder import Recorder, RecorderStateError
 
 _XML = """
@@ -189,7 +190,7 @@ def test_real_world_space_mouse_recording_and_reset() -> None:
     from sim.world import World
 
     world = World(SceneConfig(scene="single"))
-    world.reset(0, pick_up=True)
+    reset_world(world, 0)
     world.set_mode("space_mouse")
     rec = Recorder(world)
     rec.start(operator="tester")
@@ -207,7 +208,7 @@ def test_real_world_space_mouse_recording_and_reset() -> None:
     assert demo.attrs["success"] is False and demo.attrs["nq"] == world.model.nq
     np.testing.assert_allclose(state_qpos(demo)[-1], world.data.qpos, atol=1e-12)
     rec.start()
-    world.reset(1, pick_up=False)
+    world.reset(1)
     assert not rec.recording
     assert rec.last_discard_reason == "world reset: reset (seed=1, pick_up=False)"
 

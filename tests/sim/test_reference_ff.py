@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from sim.ik import pose_error, quat_exp, quat_mul
+from sim.planner import reset_world
 from sim.reference_ff import ReferenceFeedForward
 
 DT = 0.002  # control step [s]
@@ -63,7 +64,7 @@ def test_world_tracks_a_scripted_reference_closer_with_feed_forward() -> None:
     median_lag = {}
     for ff in (False, True):
         world = World(SceneConfig(scene="single", tolerance_mm=5.0), reference_feedforward=ff)
-        world.reset(seed=1)
+        reset_world(world, seed=1)
         lag: list[float] = []
         ref_prev: list[np.ndarray] = [world.admittance.ref.copy()]
 

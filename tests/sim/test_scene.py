@@ -84,7 +84,9 @@ def test_config_validation_messages() -> None:
         SceneConfigError, match="expected scene 'bimanual' or 'single', got 'triple'"
     ):
         build_scene(SceneConfig(scene="triple"))  # type: ignore[arg-type]
-    with pytest.raises(SceneConfigError, match=r"expected tolerance_mm in \[0.2, 10\], got 50.0"):
+    with pytest.raises(
+        SceneConfigError, match=r"expected tolerance_mm in \[0.2, 10\] mm, got 50.0"
+    ):
         build_scene(SceneConfig(tolerance_mm=50.0))
 
 

@@ -10,7 +10,7 @@ import pytest
 from sim.admittance import SINGLE_ARM_PARAMS
 from sim.bracket import FIXTURE_HEIGHT_M
 from sim.ik import quat_to_mat
-from sim.planner import APPROACH_LIFT_M
+from sim.planner import APPROACH_LIFT_M, reset_world
 from sim.scene import SceneConfig
 from sim.world import Observation, World, WorldError
 
@@ -26,7 +26,7 @@ def single() -> World:
 
 
 def test_reset_picks_up_the_bracket_quickly(world: World) -> None:
-    world.reset(seed=3)
+    reset_world(world, seed=3)
     assert world.grasped and world.mode == "idle"
     assert world.time <= 2.0  # pick-up is short in sim time
     b = world.bracket_pose()
@@ -39,16 +39,16 @@ def test_start_pose_is_randomised_within_margin_and_seeded() -> None:
     w = World(SceneConfig(scene="single", start_margin_m=0.03))
     starts = []
     for seed in range(6):
-        w.reset(seed=seed, pick_up=False)
+        w.reset(seed=seed)
         starts.append(w.bracket_pose()[:2] - np.asarray(w.scene.layout.start_xy))
     starts = np.array(starts)
     assert np.all(np.abs(starts) <= 0.03) and np.std(starts[:, 0]) > 0.005
-    w.reset(seed=2, pick_up=False)
+    w.reset(seed=2)
     np.testing.assert_array_equal(w.bracket_pose()[:2] - w.scene.layout.start_xy, starts[2])
 
 
 def test_observation_shapes(world: World) -> None:
-    world.reset(seed=0)
+    reset_world(world, seed=0)
     o = world.observe()
     assert isinstance(o, Observation)
     n = len(world.arms)
@@ -59,7 +59,7 @@ def test_observation_shapes(world: World) -> None:
 
 
 def test_held_bracket_reads_small_compensated_wrench(world: World) -> None:
-    world.reset(seed=0)
+    reset_world(world, seed=0)
     world.step(100)
     w = world.observe().wrench_w
     assert np.all(np.abs(w[:, 2]) < 1.5)  # payload (gripper + half bracket) removed [N]
@@ -67,7 +67,7 @@ def test_held_bracket_reads_small_compensated_wrench(world: World) -> None:
 
 def test_sensor_wrench_equals_push_rotated_into_sensor_frame(single: World) -> None:
     """A free gripper pushed by a known world force: the sensor sees it, in its own frame."""
-    single.reset(seed=0, pick_up=False)
+    single.reset(seed=0)
     f_w = np.array([3.0, -2.0, 4.0])
     single.add_push("ur5_gripper", f_w, single.time, single.time + 5.0)
     T0 = single.tcp_poses()
@@ -82,7 +82,7 @@ def test_sensor_wrench_equals_push_rotated_into_sensor_frame(single: World) -> N
 
 
 def test_space_mouse_twist_moves_bracket_in_its_frame(world: World) -> None:
-    world.reset(seed=0)
+    reset_world(world, seed=0)
     world.set_mode("space_mouse")
     b0 = world.bracket_pose()
     world.command_twist(np.array([0.0, 0.05, 0.0, 0.0, 0.0, 0.0]))
@@ -95,7 +95,7 @@ def test_space_mouse_twist_moves_bracket_in_its_frame(world: World) -> None:
 
 
 def test_kinesthetic_user_wrench_drags_the_bracket(world: World) -> None:
-    world.reset(seed=0)
+    reset_world(world, seed=0)
     world.set_mode("kinesthetic")
     b0 = world.bracket_pose()
     world.apply_user_wrench(np.array([0.0, 0.0, 10.0, 0.0, 0.0, 0.0]))
@@ -107,7 +107,7 @@ def test_kinesthetic_user_wrench_drags_the_bracket(world: World) -> None:
 
 
 def test_kinesthetic_without_user_force_holds_still(world: World) -> None:
-    world.reset(seed=0)
+    reset_world(world, seed=0)
     world.set_mode("kinesthetic")
     world.step(100)
     b0 = world.bracket_pose()
@@ -129,7 +129,7 @@ def test_untouched_kinesthetic_bracket_does_not_roll_or_creep(
     """Issue 11 bug 5: untouched, the bracket rolled ≈0.1°/s (3.2° in 30 s) and crept 2 mm in
     y; the tilt stayed after switching back to idle. 30 s of sim time, no user wrench."""
     w = world if scene == "bimanual" else single
-    w.reset(seed=0)
+    reset_world(w, seed=0)
     w.set_mode("kinesthetic")
     w.step(250)
     b0 = w.bracket_pose()
@@ -144,7 +144,7 @@ def test_untouched_kinesthetic_bracket_does_not_roll_or_creep(
 
 def test_kinesthetic_small_user_torque_still_rotates(world: World) -> None:
     """The wrench deadband that stops the drift leaves a deliberate twist working."""
-    world.reset(seed=0)
+    reset_world(world, seed=0)
     world.set_mode("kinesthetic")
     q0 = world.bracket_pose()[3:]
     world.apply_user_wrench(np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.3]))
@@ -153,7 +153,7 @@ def test_kinesthetic_small_user_torque_still_rotates(world: World) -> None:
 
 
 def test_set_references_moves_tcps(world: World) -> None:
-    world.reset(seed=0)
+    reset_world(world, seed=0)
     world.set_mode("policy")
     ref = world.observe().ref
     ref[:, 2] += 0.03
@@ -176,7 +176,7 @@ def test_bad_commands_raise_clear_errors(world: World) -> None:
 
 
 def test_push_displaces_then_recovers(world: World) -> None:
-    world.reset(seed=0)
+    reset_world(world, seed=0)
     world.set_mode("policy")
     b0 = world.bracket_pose()
     world.add_push("bracket", np.array([0.0, 4.0, 0.0]), world.time + 0.1, world.time + 1.1)
@@ -187,7 +187,7 @@ def test_push_displaces_then_recovers(world: World) -> None:
 
 
 def test_nan_divergence_resets_with_reason_and_callbacks(world: World) -> None:
-    world.reset(seed=0)
+    reset_world(world, seed=0)
     seen: list[str] = []
     world.on_reset.append(seen.append)
     try:
@@ -201,11 +201,11 @@ def test_nan_divergence_resets_with_reason_and_callbacks(world: World) -> None:
 
 
 def test_velocity_blowup_and_internal_errors_never_escape(world: World) -> None:
-    world.reset(seed=0)
+    reset_world(world, seed=0)
     world.data.qvel[0] = 1e4
     world.step(1)
     assert "|qvel|" in (world.last_reset_reason or "")
-    world.reset(seed=0)
+    reset_world(world, seed=0)
 
     def broken(*_: object) -> None:
         raise RuntimeError("boom")
@@ -220,7 +220,7 @@ def test_velocity_blowup_and_internal_errors_never_escape(world: World) -> None:
 
 
 def test_release_drops_the_weld(world: World) -> None:
-    world.reset(seed=0)
+    reset_world(world, seed=0)
     world.release()
     world.step(400)
     assert not world.grasped and world.grippers.is_open()
@@ -229,11 +229,11 @@ def test_release_drops_the_weld(world: World) -> None:
 
 
 def test_same_seed_same_trajectory_regardless_of_history(world: World) -> None:
-    world.reset(seed=1)
-    world.reset(seed=4)
+    reset_world(world, seed=1)
+    reset_world(world, seed=4)
     world.step(50)
     other = World(SceneConfig(scene="bimanual"))
-    other.reset(seed=4)
+    reset_world(other, seed=4)
     other.step(50)
     np.testing.assert_array_equal(world.data.qpos, other.data.qpos)
 
@@ -242,7 +242,7 @@ def test_joint_targets_track_the_commanded_pose_while_moving(world: World) -> No
     """Resolved-rate ticks between full DLS steps keep FK(q_cmd) on the admittance pose."""
     from sim.ik import DifferentialIK, pose_error
 
-    world.reset(seed=0)
+    reset_world(world, seed=0)
     s = world.scene
     fk = DifferentialIK(world.model, s.tcp_site, s.qpos_adr, s.dof_adr)
     world.set_mode("space_mouse")
@@ -263,7 +263,7 @@ itself needs 1 ms for 0.1 mm, the tick order adds one 2 ms control period; 10 ms
 
 @pytest.mark.parametrize("axis", [0, 1, 2])
 def test_twist_step_moves_bracket_within_budget(world: World, axis: int) -> None:
-    world.reset(seed=0)
+    reset_world(world, seed=0)
     world.set_mode("space_mouse")
     world.step(100)
     b0 = world.bracket_pose()
@@ -294,19 +294,19 @@ def test_reset_is_history_free_in_full_state() -> None:
         return s
 
     used = World(SceneConfig(scene="single"))
-    used.reset(3)
+    reset_world(used, 3)
     used.set_mode("space_mouse")
     used.command_twist(np.array([0.05, -0.02, 0.01, 0.1, 0.0, 0.3]))
     used.step(200)
     used.add_push("ur5_gripper", np.array([2.0, 1.0, 0.0]), used.time, used.time + 0.2)
     used.set_mode("kinesthetic")
     used.step(150)
-    used.reset(7)
+    reset_world(used, 7)
     used.set_mode("policy")
     used.step(100)
-    used.reset(3)
+    reset_world(used, 3)
     fresh = World(SceneConfig(scene="single"))
-    fresh.reset(3)
+    reset_world(fresh, 3)
     np.testing.assert_array_equal(state(used), state(fresh))
     for w in (used, fresh):
         w.set_mode("policy")
@@ -320,7 +320,7 @@ def test_single_arm_is_laterally_compliant_and_vertically_stiff(single: World) -
     K = SINGLE_ARM_PARAMS["ur5"].K.diagonal()
     assert K[0] == K[1] < 0.1 * K[2]
     assert np.allclose(single.admittance.params[0].K, SINGLE_ARM_PARAMS["ur5"].K)
-    single.reset(seed=0)
+    reset_world(single, seed=0)
     single.set_mode("policy")
     b0 = single.bracket_pose()
     f = np.array([0.0, 1.75, -1.75])  # [N]
@@ -339,5 +339,5 @@ def test_disabled_obstruction_is_parked_out_of_sight(world: World) -> None:
     world.set_obstruction(True)
     assert world.data.mocap_pos[mocap][2] > FIXTURE_HEIGHT_M - 1e-9
     world.set_obstruction(False)
-    world.reset(seed=0, pick_up=False)
+    world.reset(seed=0)
     assert world.data.mocap_pos[mocap][2] < -10.0  # [m], far below the floor

@@ -14,9 +14,9 @@ from server.study.demo_stats import (
     StatsConfig,
     demo_stats,
     find_insertion_start,
+    load_bracket_path,
     log_dimensionless_jerk,
     pre_insertion_spread,
-    read_bracket_h5,
 )
 
 
@@ -107,25 +107,6 @@ def _descending_path(n: int = 200) -> tuple[np.ndarray, np.ndarray]:
     return p, t
 
 
-def test_read_bracket_h5_robomimic_layout(tmp_path: Path) -> None:
-    import h5py
-
-    p, t = _descending_path()
-    path = tmp_path / "demos.hdf5"
-    with h5py.File(path, "w") as f:
-        for i, scale in ((0, 1.0), (1, 2.0), (10, 3.0)):  # demo_10 sorts after demo_1
-            obs = f.create_group(f"data/demo_{i}/obs")
-            pose = np.column_stack([scale * p, np.ones(len(t)), np.zeros((len(t), 3))])
-            obs["bracket_pose"] = pose.astype(np.float32)
-            obs["time"] = t[:, None].astype(np.float32)
-    pos, time = read_bracket_h5(path, index=2)
-    assert pos.shape == (200, 3) and time.shape == (200,)
-    assert pos[0, 0] == pytest.approx(3 * 0.2)
-    with pytest.raises(DemoStatsError) as exc:
-        read_bracket_h5(path, index=3)
-    assert str(exc.value) == f"{path}: demo index 3 out of range (3 demos)"
-
-
 def test_catalog_loader_reads_sim_dataset_files(tmp_path: Path) -> None:
     from sim.dataset import Demo, save_demos
 
@@ -159,3 +140,6 @@ def test_catalog_loader_reads_sim_dataset_files(tmp_path: Path) -> None:
     assert st.duration_s == pytest.approx(8.0, abs=1e-5)
     assert st.insertion_index == expected.insertion_index
     assert st.ldlj == pytest.approx(expected.ldlj, rel=1e-6)
+    with pytest.raises(DemoStatsError) as exc:
+        load_bracket_path(path, index=1)
+    assert str(exc.value) == f"{path}: demo index 1 out of range (1 demos)"
