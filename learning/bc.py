@@ -12,6 +12,7 @@ import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -105,7 +106,8 @@ class BCModel:
             h = h @ W + b
             if k < len(self.coefs) - 1:
                 np.maximum(h, 0.0, out=h)
-        return h * self.y_std + self.y_mean
+        y: np.ndarray = h * self.y_std + self.y_mean
+        return y
 
     def save(self, path: str | Path) -> Path:
         arrays = {f"coef_{k}": c for k, c in enumerate(self.coefs)}
@@ -122,7 +124,9 @@ class BCModel:
         return cls.from_file_contents(path, header, arrays)
 
     @classmethod
-    def from_file_contents(cls, path: str | Path, header: dict, arrays: dict) -> BCModel:
+    def from_file_contents(
+        cls, path: str | Path, header: dict[str, Any], arrays: dict[str, np.ndarray]
+    ) -> BCModel:
         require(path, header, arrays, meta={"observed": list, "controls": list, "n_layers": int},
                 shapes={})  # fmt: skip
         L = header["n_layers"]

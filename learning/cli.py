@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 
 from learning.kinds import MODEL_KINDS, OBSERVE_GROUP_NAMES
 from sim.vocabulary import LAYOUT_PUSH_DIRECTIONS, SCENE_KINDS
@@ -19,7 +20,7 @@ _OBSERVE_HELP = (
 _BASIS_HELP = "basis functions per dimension (default 10)"
 
 
-def _csv(choices: tuple[str, ...]):
+def _csv(choices: tuple[str, ...]) -> Callable[[str], tuple[str, ...]]:
     def parse(text: str) -> tuple[str, ...]:
         items = tuple(s.strip() for s in text.split(",") if s.strip())
         bad = [s for s in items if s not in choices]
@@ -107,7 +108,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add this package's sub-commands to the ``bimanual`` parser."""
     p = sub.add_parser("eval", help="evaluate learned policies in closed loop (paper Table II)")
     p.add_argument("--scene", choices=SCENE_KINDS, default="single",

@@ -39,7 +39,7 @@ def open_end_dtw_phase(
     last = np.asarray(C[-1, 1:], dtype=float)
     best = float(np.min(last))
     j = int(np.flatnonzero(last <= best * (1.0 + tie_rtol) + 1e-12)[-1])
-    return j / (K - 1)
+    return j / float(K - 1)
 
 
 class DTWClock:

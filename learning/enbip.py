@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -70,7 +70,8 @@ class PhaseEstimate:
         """Posterior-mean trajectory Φ(φ)ᵀ w at the phases (clipped to [0, 1]), shape (P, D)."""
         phi = np.clip(np.atleast_1d(np.asarray(phases, dtype=float)), 0.0, 1.0)
         m = self._filter.model
-        return m.spec.evaluate(phi) @ self.weights.T + m.offset
+        trajectory: np.ndarray = m.spec.evaluate(phi) @ self.weights.T + m.offset
+        return trajectory
 
     def trajectory(self, n: int = 50) -> tuple[np.ndarray, np.ndarray]:
         """Prediction from the current phase to 1: (phases shape (n,), values shape (n, D))."""
@@ -81,7 +82,10 @@ class PhaseEstimate:
         """Prediction at φ + lookahead·φ̇ (lookahead [s], ≥ 0) for every dimension, shape (D,)."""
         if lookahead < 0:
             raise ConfigError(f"lookahead: expected >= 0 s, got {lookahead}")
-        return self.predict(self.phase_mean + lookahead * max(self.phase_velocity, 0.0))[0]
+        control: np.ndarray = self.predict(
+            self.phase_mean + lookahead * max(self.phase_velocity, 0.0)
+        )[0]
+        return control
 
 
 class EnBIPFilter:
@@ -277,7 +281,10 @@ class EnBIP:
 
     def mean_trajectory(self, phases: np.ndarray) -> np.ndarray:
         """Prior mean trajectory at the phases, shape (P, D)."""
-        return self.spec.evaluate(phases) @ self.weights.mean(axis=0).T + self.offset
+        trajectory: np.ndarray = (
+            self.spec.evaluate(phases) @ self.weights.mean(axis=0).T + self.offset
+        )
+        return trajectory
 
     # --- persistence -----------------------------------------------------------------------
     def save(self, path: str | Path) -> Path:
@@ -310,7 +317,9 @@ class EnBIP:
         return cls.from_file_contents(path, header, arrays)
 
     @classmethod
-    def from_file_contents(cls, path: str | Path, header: dict, arrays: dict) -> EnBIP:
+    def from_file_contents(
+        cls, path: str | Path, header: dict[str, Any], arrays: dict[str, np.ndarray]
+    ) -> EnBIP:
         """Validate and build from a loaded header and arrays (used by the registry)."""
         from learning.errors import ModelFileError
 

@@ -64,7 +64,8 @@ def perturbed_observations(
     intprim code scales the noise by R itself, i.e. treats the variance as a standard deviation.)
     """
     y = np.asarray(y, dtype=float)
-    return y + rng.standard_normal((n_members, y.shape[0])) * np.sqrt(R)
+    Y: np.ndarray = y + rng.standard_normal((n_members, y.shape[0])) * np.sqrt(R)
+    return Y
 
 
 class PhaseEnKF:
@@ -187,13 +188,14 @@ class PhaseEnKF:
     def _draw(self) -> np.ndarray:
         """Next step's pre-drawn noise: [:, :2] ε_x ~ N(0, Q), [:, 2:] ε_y ~ N(0, R); (E, 2 + m)."""
         if self._k >= self._noise.shape[0]:
-            z = self._rng.standard_normal((self._block, self.E, 2 + self.m), dtype=np.float32)
-            z = z.astype(np.float64)
+            z32 = self._rng.standard_normal((self._block, self.E, 2 + self.m), dtype=np.float32)
+            z = z32.astype(np.float64)
             z[..., :2] = z[..., :2] @ self._L.T
             z[..., 2:] *= self._sqrtR
             self._noise, self._k = z, 0
         self._k += 1
-        return self._noise[self._k - 1]
+        noise: np.ndarray = self._noise[self._k - 1]
+        return noise
 
     def _phase_noise_map(self, dt: float) -> np.ndarray:
         """Matrix M (2, 2) turning default-step phase noise into noise for step dt [s]."""

@@ -133,11 +133,11 @@ def trial_seed(config: EvalConfig, i: int) -> int:
 
 
 # --- worker side -----------------------------------------------------------------------------
-_WORLD: dict[tuple, Any] = {}
+_WORLD: dict[tuple[object, ...], Any] = {}
 _MODELS: dict[str, Any] = {}
 
 
-def _world(scene: str, tolerance_mm: float | None, margin: float, ff: bool = False) -> Any:
+def _world(scene: SceneKind, tolerance_mm: float | None, margin: float, ff: bool = False) -> Any:
     from sim.scene import SceneConfig
     from sim.world import World
 
@@ -230,7 +230,9 @@ def demos_teleoperated(demos: Sequence[Any]) -> bool:
     return 2 * n > len(demos)
 
 
-def summarise(records: Sequence[dict[str, Any]], models: Sequence[str]) -> dict[str, dict]:
+def summarise(
+    records: Sequence[dict[str, Any]], models: Sequence[str]
+) -> dict[str, dict[str, Any]]:
     """Per model: n, successes, success rate [%], outcome counts, mean duration of successes."""
     out = {}
     for m in models:
@@ -249,7 +251,7 @@ def summarise(records: Sequence[dict[str, Any]], models: Sequence[str]) -> dict[
     return out
 
 
-def format_table(summary: dict[str, dict], config: EvalConfig) -> str:
+def format_table(summary: dict[str, dict[str, Any]], config: EvalConfig) -> str:
     tol = config.tolerance_mm if config.tolerance_mm is not None else (
         5.0 if config.scene == "single" else 6.0)  # fmt: skip
     lines = [
@@ -283,8 +285,7 @@ def phase_figure(records: Sequence[dict[str, Any]], model: str, path: Path, titl
             tr = np.asarray(r["t"])
             P.append(np.where(grid <= tr[-1], np.interp(grid, tr, ph), ph[-1]))
         if P:
-            P = np.array(P)
-            mu, sd = np.nanmean(P, 0), np.nanstd(P, 0)
+            mu, sd = np.nanmean(np.array(P), 0), np.nanstd(np.array(P), 0)
             ax.fill_between(grid, mu - sd, mu + sd, color="tab:blue", alpha=0.3, label="±1 std")
             ax.plot(grid, mu, color="tab:red", lw=1.8, label="mean")
             ax.legend(loc="lower right")

@@ -8,9 +8,9 @@ matrix; ``observation_vector`` reads the same names from a live ``sim.world.Obse
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from functools import lru_cache
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -52,12 +52,21 @@ def parse_dim_name(name: str) -> tuple[str, int]:
     return m.group(1), int(m.group(2))
 
 
+class DemoLike(Protocol):
+    """What models read of a demonstration (``sim.dataset.Demo`` is one)."""
+
+    @property
+    def obs(self) -> Mapping[str, np.ndarray]:
+        """Observation key → samples, shape (T, D) (or (T,))."""
+        ...
+
+
 def key_names(key: str, n: int) -> list[str]:
     """Names of the n columns of ``key``."""
     return [dim_name(key, i) for i in range(n)]
 
 
-def demo_matrix(demo: Any, keys: Sequence[str]) -> tuple[np.ndarray, list[str]]:
+def demo_matrix(demo: DemoLike, keys: Sequence[str]) -> tuple[np.ndarray, list[str]]:
     """Concatenate ``demo.obs[key]`` for the keys: (array shape (T, D), dim names)."""
     cols, names = [], []
     T = None

@@ -40,7 +40,8 @@ def save_model_file(
             raise TypeError(f"array {name!r}: expected a numeric array, got dtype=object")
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("wb") as fh:
-        np.savez(fh, **{_META: blob}, **{k: np.asarray(v) for k, v in arrays.items()})
+        contents = {_META: blob, **{k: np.asarray(v) for k, v in arrays.items()}}
+        np.savez(fh, allow_pickle=False, **contents)
     return path
 
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 import scipy.linalg
@@ -116,7 +116,9 @@ class ProMP:
         return cls.from_file_contents(path, header, arrays)
 
     @classmethod
-    def from_file_contents(cls, path: str | Path, header: dict, arrays: dict) -> ProMP:
+    def from_file_contents(
+        cls, path: str | Path, header: dict[str, Any], arrays: dict[str, np.ndarray]
+    ) -> ProMP:
         base = EnBIP.from_file_contents(path, header, arrays)
         n = base.weights.shape[1] * base.weights.shape[2]
         cov = arrays.get("cov_w")
@@ -127,7 +129,7 @@ class ProMP:
         return cls(base=base, mean_w=Wf.mean(axis=0), cov_w=cov.astype(float))
 
 
-def _base_meta(base: EnBIP) -> dict:
+def _base_meta(base: EnBIP) -> dict[str, Any]:
     return {
         "dim_names": list(base.dim_names),
         "basis": {"kind": base.spec.kind, "n_basis": base.spec.n_basis, "width": base.spec.width},

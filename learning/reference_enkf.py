@@ -74,7 +74,8 @@ class TextbookEnKF:
         E = X.shape[0]
         W = X[:, 2:].reshape(E, -1, self.B)[:, self.observed]  # (E, m, B)
         Phi = self.spec.evaluate(X[:, 0])  # (E, B)
-        return np.einsum("emb,eb->em", W, Phi)
+        y: np.ndarray = np.einsum("emb,eb->em", W, Phi)
+        return y
 
     def step(self, y: np.ndarray) -> float:
         """One predict + update with observation y (m,); returns the ensemble-mean phase."""

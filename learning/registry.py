@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
 
@@ -24,7 +24,7 @@ from learning.errors import (
     ModelFileError,
     ShapeError,
 )
-from learning.features import CONTROL_KEY, OBSERVE_GROUPS, demo_matrix
+from learning.features import CONTROL_KEY, OBSERVE_GROUPS, DemoLike, demo_matrix
 from learning.kinds import MODEL_KINDS, ModelKind
 from learning.modelio import load_model_file
 from learning.policy import EnBIPPolicy, Policy
@@ -74,6 +74,10 @@ class PolicySettings:
     (a guard against closed-loop runaway; None = unbounded)."""
 
 
+SettingValue = float | bool | tuple[float, float] | None
+"""The value type of a :class:`PolicySettings` field (``make_policy`` overrides)."""
+
+
 @dataclass(frozen=True)
 class TrainedModel:
     """A fitted model of one kind plus the dimension names it observes and controls."""
@@ -103,7 +107,7 @@ class TrainedModel:
 
         inner = self.model
         arrays: dict[str, np.ndarray] = {}
-        meta: dict[str, Any] = {}
+        meta: dict[str, object] = {}
         if isinstance(inner, BCModel):
             arrays = {f"coef_{k}": c for k, c in enumerate(inner.coefs)}
             arrays |= {f"intercept_{k}": b for k, b in enumerate(inner.intercepts)}
@@ -138,7 +142,7 @@ class TrainedModel:
         }  # fmt: skip
         return save_model_file(path, kind=self.kind, meta=meta, arrays=arrays)
 
-    def make_policy(self, *, seed: int = 0, **overrides: Any) -> Policy:
+    def make_policy(self, *, seed: int = 0, **overrides: SettingValue) -> Policy:
         """A fresh policy of this model; ``overrides`` replace fields of :class:`PolicySettings`."""
         s = PolicySettings(**{**self.settings.__dict__, **overrides})
         m = self.model
@@ -197,7 +201,7 @@ STILL_M = 5e-4
 sample's are cut [m] (see :func:`grasp_span`)."""
 
 
-def grasp_span(demo: Any, trim: Trim) -> slice:
+def grasp_span(demo: DemoLike, trim: Trim) -> slice:
     """Samples the policy is responsible for (``trim="grasped"``).
 
     Scripted and recorded demos go on after the insertion (hold, release, retreat); the policy
@@ -226,7 +230,7 @@ def grasp_span(demo: Any, trim: Trim) -> slice:
     return slice(a, b)
 
 
-def _demo_dt(demo: Any, span: slice) -> tuple[float, float]:
+def _demo_dt(demo: DemoLike, span: slice) -> tuple[float, float]:
     """(sample interval [s], duration [s]) of the ``span`` of a demo from ``obs["time"]``."""
     t = np.asarray(demo.obs.get("time", []), dtype=float).reshape(-1)[span]
     if t.size < 2 or not np.all(np.diff(t) > 0):
@@ -236,7 +240,7 @@ def _demo_dt(demo: Any, span: slice) -> tuple[float, float]:
 
 def train(
     kind: ModelKind,
-    demos: Sequence[Any],
+    demos: Sequence[DemoLike],
     *,
     observe: Sequence[str],
     progress: Callable[[float], None] | None = None,

@@ -22,7 +22,8 @@ from learning.policy import Policy, PolicyOutput
 from sim.vocabulary import LayoutPushDirection, PushTarget
 
 if TYPE_CHECKING:
-    from sim.world import Observation, World
+    from sim.observation import Observation
+    from sim.world import World
 
 
 RUN_TIMEOUT_PER_DEMO = 2.5

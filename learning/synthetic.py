@@ -44,7 +44,8 @@ class SyntheticTask:
         a, f, p, b, L = self._shape()
         phi = np.asarray(phases, dtype=float)[:, None]
         gain = 1.0 + L @ style  # (D,)
-        return gain * a * np.sin(2 * np.pi * f * phi + p) + b * phi + 0.5 * (L @ style)
+        y: np.ndarray = gain * a * np.sin(2 * np.pi * f * phi + p) + b * phi + 0.5 * (L @ style)
+        return y
 
     def sample(self, n: int, rng: np.random.Generator) -> tuple[list[np.ndarray], list[np.ndarray]]:
         """n demonstrations (each shape (T_i, D)) and their true phases (each shape (T_i,))."""

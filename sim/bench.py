@@ -8,7 +8,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -47,7 +47,7 @@ class BenchResult:
 class _Timed:
     """Wraps a callable and adds its CPU time [s] to ``acc[key]``."""
 
-    def __init__(self, fn: Callable, acc: dict[str, float], key: str) -> None:
+    def __init__(self, fn: Callable[..., object], acc: dict[str, float], key: str) -> None:
         self.fn, self.acc, self.key = fn, acc, key
 
     def __call__(self, *args: object, **kwargs: object) -> object:
@@ -71,7 +71,7 @@ class _MujocoProxy:
 
 def _run_insertion(
     world: World, seed: int, rate_hz: float, duration_s: float, instrument: bool
-) -> dict:
+) -> dict[str, Any]:
     """One recorded scripted insertion; per-tick costs split by bracket contact."""
     import mujoco
 
@@ -86,16 +86,17 @@ def _run_insertion(
     is_env = m.geom_bodyid == fixture
     acc = dict.fromkeys(_PARTS, 0.0)
     seen = dict(acc)
-    res = {"ticks": 0, "contact_ticks": 0, "cpu": 0.0, "wall": 0.0, "contact_cpu": 0.0}
+    res: dict[str, Any] = {"ticks": 0, "contact_ticks": 0, "cpu": 0.0, "wall": 0.0}
+    res["contact_cpu"] = 0.0
     res["dt"] = world.control_dt
     res |= {"contact_wall": 0.0, "parts": dict(acc)}
     recorder = Recorder(world, rate_hz=rate_hz)
-    original = world_module.mujoco
+    original = world_module.mujoco  # type: ignore[attr-defined]
     if instrument:
-        world_module.mujoco = _MujocoProxy(original, acc)  # type: ignore[assignment]
-        world.admittance.update = _Timed(world.admittance.update, acc, "admittance")  # type: ignore[method-assign]
-        world.ik.step_unchecked = _Timed(world.ik.step_unchecked, acc, "ik")  # type: ignore[method-assign]
-        world.ik.rate_step = _Timed(world.ik.rate_step, acc, "ik")  # type: ignore[method-assign]
+        world_module.mujoco = _MujocoProxy(original, acc)  # type: ignore[attr-defined]
+        world.admittance.update = _Timed(world.admittance.update, acc, "admittance")  # type: ignore[method-assign, assignment]
+        world.ik.step_unchecked = _Timed(world.ik.step_unchecked, acc, "ik")  # type: ignore[method-assign, assignment]
+        world.ik.rate_step = _Timed(world.ik.rate_step, acc, "ik")  # type: ignore[method-assign, assignment]
     last = [0.0, 0.0]
 
     def on_tick(w: World) -> None:
@@ -129,7 +130,7 @@ def _run_insertion(
         scripted_insertion(world, rng, duration_s=duration_s, on_tick=on_tick)
         recorder.discard()
     finally:
-        world_module.mujoco = original  # type: ignore[assignment]
+        world_module.mujoco = original  # type: ignore[attr-defined]
         timed = (
             (world.admittance, "update"),
             (world.ik, "step_unchecked"),
@@ -157,7 +158,7 @@ def bench_insertion(
     if repeat < 1:
         raise ValueError(f"repeat must be >= 1, got {repeat}")
 
-    def run(instrument: bool) -> dict:
+    def run(instrument: bool) -> dict[str, Any]:
         world = World(SceneConfig(scene=scene))  # fresh: every run simulates the same motion
         return _run_insertion(world, seed, rate_hz, duration_s, instrument=instrument)
 

@@ -271,7 +271,10 @@ def obstruction_hidden_pos(layout: BracketLayout) -> np.ndarray:
 
     Far out of reach and out of sight of the 3D view (1 m below it showed under the table).
     """
-    return obstruction_active_pos(layout) + np.array([0.0, 0.0, -OBSTRUCTION_PARK_DEPTH_M])
+    pos: np.ndarray = obstruction_active_pos(layout) + np.array(
+        [0.0, 0.0, -OBSTRUCTION_PARK_DEPTH_M]
+    )
+    return pos
 
 
 SEAT_SLACK_M = 0.006
@@ -320,7 +323,8 @@ def backwards_xy(layout: BracketLayout, bracket_xy: np.ndarray) -> np.ndarray:
     d = np.asarray(bracket_xy, dtype=float)[:2] - np.asarray(layout.fixture_xy, dtype=float)
     if not np.hypot(*d) >= BACKWARDS_MIN_DIST_M:
         d = np.asarray(layout.start_xy, dtype=float) - np.asarray(layout.fixture_xy, dtype=float)
-    return d / np.hypot(*d)
+    direction: np.ndarray = d / np.hypot(*d)
+    return direction
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -97,10 +97,10 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     if not demos:
         print(f"error: all {attempts} attempts diverged; nothing written", file=sys.stderr)
         return 1
-    env_kwargs = {
+    env_kwargs: dict[str, object] = {
         "scene": config.scene,
         "tolerance_mm": config.tolerance_mm,
-        "start_margin_m": float(demos[0].attrs["start_margin_m"]),
+        "start_margin_m": float(config.start_margin_m),  # every demo's attrs carry it too
         "rate_hz": config.rate_hz,
     }
     if human:
@@ -142,7 +142,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 _SCENE_HELP = "bimanual (UR5 + UR10 carry the bracket) or single (UR5 alone); default bimanual"
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add ``demos generate`` and ``sim bench`` to the ``bimanual`` parser."""
     demos = sub.add_parser("demos", help="scripted demonstrations (robomimic HDF5)")
     demos_sub = demos.add_subparsers(dest="demos_command", required=True, metavar="ACTION")

@@ -145,7 +145,10 @@ def state_qpos(demo: Demo) -> np.ndarray:
 
 
 def _schema_problem(
-    obs: Mapping[str, np.ndarray], actions: np.ndarray, states: np.ndarray, attrs: Mapping
+    obs: Mapping[str, np.ndarray],
+    actions: np.ndarray,
+    states: np.ndarray,
+    attrs: Mapping[str, object],
 ) -> str | None:
     """The first schema violation of a demo's arrays and attrs, or None."""
     missing = [k for k in OBS_KEYS if k not in obs]
@@ -179,7 +182,7 @@ def _schema_problem(
         if not isinstance(attrs.get(key), kind):
             return f"attr {key!r} must be {kind.__name__}, got {attrs.get(key)!r}"
     for key in ("action_scale", "action_offset"):
-        if np.shape(attrs.get(key)) != (a_width,):
+        if np.asarray(attrs.get(key)).shape != (a_width,):
             return f"attr {key!r} must have shape ({a_width},), got {_describe(attrs.get(key))}"
     if not np.all(np.asarray(attrs["action_scale"]) > 0):
         return "attr 'action_scale' must be positive"
@@ -188,7 +191,7 @@ def _schema_problem(
 
 
 def _describe(value: object) -> str:
-    return f"{getattr(value, 'dtype', type(value).__name__)} shape {np.shape(value)}"
+    return f"{getattr(value, 'dtype', type(value).__name__)} shape {np.shape(value)}"  # type: ignore[call-overload]
 
 
 # --- writing -------------------------------------------------------------------------------------
@@ -277,7 +280,9 @@ def encode_demos(
         keys = ("scene", "tolerance_mm", "start_margin_m")
         env_kwargs = {k: demos[0].attrs[k] for k in keys if k in demos[0].attrs}
     names = [f"demo_{i}" for i in range(len(demos))]
-    all_masks = {"successful": [i for i, d in enumerate(demos) if d.attrs["success"]]}
+    all_masks: dict[str, Sequence[int]] = {
+        "successful": [i for i, d in enumerate(demos) if d.attrs["success"]]
+    }
     all_masks.update(masks or {})
     for key, indices in all_masks.items():
         if any(not 0 <= i < len(demos) for i in indices):
@@ -374,7 +379,7 @@ def _read_attrs(group: h5py.Group) -> dict[str, object]:
     raw = {k: _read_attr(v) for k, v in group.attrs.items()}
     as_json = json.loads(str(raw.pop("json_attrs", "[]")))
     raw.pop("num_samples", None)
-    return {k: json.loads(v) if k in as_json else v for k, v in raw.items()}
+    return {k: json.loads(str(v)) if k in as_json else v for k, v in raw.items()}
 
 
 def load_demos(path: str | os.PathLike[str]) -> DemoFile:
@@ -418,7 +423,7 @@ def _read_file(path: Path, f: h5py.File) -> DemoFile:
     _need(path, len(data) > 0, "group 'data' holds no demos")
     names = sorted(data, key=lambda n: int(n[5:]))
     try:
-        env_args = json.loads(_read_attr(data.attrs["env_args"]))
+        env_args = json.loads(str(_read_attr(data.attrs["env_args"])))
     except (KeyError, ValueError, TypeError, AttributeError):
         raise DemoFileError(path, "data.attrs['env_args'] missing or not JSON") from None
     kinds = {"env_name": str, "type": int, "env_kwargs": dict}
@@ -448,7 +453,8 @@ def _read_demo(path: Path, group: h5py.Group, name: str) -> Demo:
     def array(key: str) -> np.ndarray:
         ds = group.get(key)
         _need(path, isinstance(ds, h5py.Dataset), f"missing dataset 'data/{name}/{key}'")
-        return ds[()]
+        values: np.ndarray = ds[()]
+        return values
 
     for sub in ("obs", "next_obs"):
         ok = isinstance(group.get(sub), h5py.Group)

@@ -53,4 +53,5 @@ def reference_actions(
 
 def actions_to_deltas(actions: np.ndarray, scale: np.ndarray, offset: np.ndarray) -> np.ndarray:
     """Reference deltas shape (N, A) from actions shape (N, A) and attrs scale/offset shape (A,)."""
-    return np.asarray(actions, np.float64) * np.asarray(scale) + np.asarray(offset)
+    deltas: np.ndarray = np.asarray(actions, np.float64) * np.asarray(scale) + np.asarray(offset)
+    return deltas

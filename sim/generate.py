@@ -108,12 +108,11 @@ def record_scripted_demo(config: GenerateConfig, index: int, attempt: int = 0) -
             approach_end=config.approach_end,
             descent_start=config.descent_start,
         )
-        ok = scripted_insertion(
-            world,
-            rng,
-            timing=timing,
-            on_tick=lambda _w: recorder.tick(),
-        )
+
+        def tick(_w: World) -> None:
+            recorder.tick()
+
+        ok = scripted_insertion(world, rng, timing=timing, on_tick=tick)
         if not recorder.recording:  # the world reset itself (divergence) mid-demo
             return None
         demo = recorder.stop()

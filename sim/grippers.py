@@ -292,7 +292,8 @@ class WristSensors:
         n = len(self.ft_site)
         R = self._site_xmat[self.ft_site].reshape(n, 3, 3)
         w = self.wrench_s.reshape(n, 2, 3)
-        return np.matmul(w, R.transpose(0, 2, 1)).reshape(n, 6)
+        wrench_w: np.ndarray = np.matmul(w, R.transpose(0, 2, 1)).reshape(n, 6)
+        return wrench_w
 
     def clear(self) -> None:
         """Zero the stored readings (after a reset)."""

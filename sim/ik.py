@@ -41,7 +41,8 @@ def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def quat_conj(q: np.ndarray) -> np.ndarray:
     """Conjugate (inverse of a unit quaternion), shape (..., 4)."""
-    return q * np.array([1.0, -1.0, -1.0, -1.0])
+    q_conj: np.ndarray = q * np.array([1.0, -1.0, -1.0, -1.0])
+    return q_conj
 
 
 def quat_log(q: np.ndarray) -> np.ndarray:
@@ -244,7 +245,10 @@ class DifferentialIK:
                 f"expected finite target poses of shape ({self.n_arms}, 7), got "
                 f"shape {T_target.shape}"
             )
-        return np.clip(self.step_unchecked(q, T_target), self.params.q_min, self.params.q_max)
+        q_cmd: np.ndarray = np.clip(
+            self.step_unchecked(q, T_target), self.params.q_min, self.params.q_max
+        )
+        return q_cmd
 
     def step_unchecked(self, q: np.ndarray, T_target: np.ndarray) -> np.ndarray:
         """``step`` without input checks or joint-limit clamping (the per-tick hot path).
@@ -274,7 +278,7 @@ class DifferentialIK:
         A = np.matmul(J, Jt)
         A += self._lam2I
         self.J_pinv = np.matmul(Jt, np.linalg.inv(A))  # DLS pseudo-inverse Jᵀ (J Jᵀ + λ² I)⁻¹
-        dq = np.matmul(self.J_pinv, self._e_col).reshape(self.qpos_adr.shape)
+        dq: np.ndarray = np.matmul(self.J_pinv, self._e_col).reshape(self.qpos_adr.shape)
         p = self.params
         step = float(np.abs(dq).max())
         if step > p.max_step_rad:  # scale the whole step down, keeping its direction
@@ -289,7 +293,7 @@ class DifferentialIK:
         ``dt`` [s]. First-order exact between the full DLS steps that refresh J⁺ and remove the
         drift (every ``refresh_every`` ticks in the world); returns shape (n_arms, 6) [rad].
         """
-        dq = np.matmul(self.J_pinv, twist_w[..., None]).reshape(q.shape)
+        dq: np.ndarray = np.matmul(self.J_pinv, twist_w[..., None]).reshape(q.shape)
         dq *= dt
         dq += q
         return dq

@@ -98,7 +98,7 @@ class HumanOperator:
         start_z = PLATE_THICKNESS_M / 2 + APPROACH_LIFT_M
         dz = self.above[2] - start_z
         d_nominal = np.linalg.norm([*np.subtract(L.fixture_xy, L.start_xy), dz])
-        self.v_approach = d_nominal / SCRIPTED.approach  # scripted mean speeds [m/s]
+        self.v_approach = float(d_nominal) / SCRIPTED.approach  # scripted mean speeds [m/s]
         self.v_descent = (self.above[2] - L.seated_z_m + 0.004) / SCRIPTED.descent
         self.view.add(world.time, world.bracket_pose())
 

@@ -58,7 +58,8 @@ class Tremor:
 
     def __call__(self, t: float) -> np.ndarray:
         """Tremor at time ``t`` [s], shape (dims,)."""
-        return self.amp * np.sin(self.omega * t + self.phase).sum(axis=0)
+        tremor: np.ndarray = self.amp * np.sin(self.omega * t + self.phase).sum(axis=0)
+        return tremor
 
 
 class DelayedView:

@@ -86,7 +86,8 @@ class InsertionTiming:
 def min_jerk(tau: np.ndarray | float) -> np.ndarray:
     """Minimum-jerk time scaling of τ ∈ [0, 1] (clipped), same shape."""
     t = np.clip(tau, 0.0, 1.0)
-    return t**3 * (10 - 15 * t + 6 * t * t)
+    s: np.ndarray = t**3 * (10 - 15 * t + 6 * t * t)
+    return s
 
 
 def _min_jerk1(tau: float) -> float:
@@ -106,7 +107,8 @@ def bezier(P: np.ndarray, s: np.ndarray | float) -> np.ndarray:
     """Cubic Bézier through control points ``P`` (4, 3) at s ∈ [0, 1], shape (..., 3)."""
     s = np.asarray(s, dtype=float)[..., None]
     u = 1.0 - s
-    return u**3 * P[0] + 3 * u * u * s * P[1] + 3 * u * s * s * P[2] + s**3 * P[3]
+    points: np.ndarray = u**3 * P[0] + 3 * u * u * s * P[1] + 3 * u * s * s * P[2] + s**3 * P[3]
+    return points
 
 
 def _run(

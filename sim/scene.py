@@ -186,16 +186,16 @@ def build_scene(config: SceneConfig) -> BuiltScene:
     model = spec.compile()
 
     def jid(name: str) -> int:
-        return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+        return int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name))
 
     def aid(name: str) -> int:
-        return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, name)
+        return int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, name))
 
     def sid(name: str) -> int:
-        return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name)
+        return int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name))
 
     def bid(name: str) -> int:
-        return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
+        return int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name))
 
     grippers = tuple(GRIPPERS[a] for a in arms)
     qpos_adr = np.array([[model.jnt_qposadr[jid(f"{a}/{j}")] for j in JOINT_NAMES] for a in arms])

@@ -47,8 +47,15 @@ DRAG_CHUNK_TICKS = 5
 class DragConfig(Protocol):
     """Anything carrying the drag spring's parameters (``server.settings.SessionConfig``)."""
 
-    drag_stiffness: tuple[float, float]
-    drag_max: tuple[float, float]
+    @property
+    def drag_stiffness(self) -> tuple[float, float]:
+        """Translational [N/m], rotational [N m/rad] stiffness."""
+        ...
+
+    @property
+    def drag_max(self) -> tuple[float, float]:
+        """Force [N], torque [N m] saturation."""
+        ...
 
 
 def _js_round(x: np.ndarray, step: float) -> np.ndarray:

@@ -255,7 +255,8 @@ class World:
 
     def bracket_pose(self) -> np.ndarray:
         """Bracket pose, shape (7,)."""
-        return self.data.qpos[self._b_q : self._b_q + 7].copy()
+        pose: np.ndarray = self.data.qpos[self._b_q : self._b_q + 7].copy()
+        return pose
 
     # ------------------------------------------------------------------ commands
     def set_mode(self, mode: InputMode) -> None:
