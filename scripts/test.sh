@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Installs everything the test suite needs on a fresh Debian machine, then lints and runs all tests.
+# Installs everything the test suite needs on a fresh Debian machine, then lints, type-checks and
+# runs all tests.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if ! command -v /usr/bin/chromium >/dev/null 2>&1; then
@@ -10,4 +11,5 @@ fi
 python -m pip install -q -e ".[dev]"
 python -m ruff check .
 python -m ruff format --check .
+python -m mypy  # the whole project, strict (configured in pyproject.toml)
 python -m pytest -q "$@"

@@ -89,7 +89,7 @@ async def _validation_error(request: Request, exc: Exception) -> Response:
     return JSONResponse({"detail": detail}, status_code=422)
 
 
-def _named(loc: list, msg: str) -> str:
+def _named(loc: list[object], msg: str) -> str:
     """``msg`` prefixed by the field it is about ("force_n: Input should be ..."); the
     ``body``/``query``/``path`` part of the location is left out."""
     parts = [str(p) for p in loc[1:]] if loc and loc[0] in ("body", "query", "path") else []

@@ -5,12 +5,17 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Literal, get_args
+from typing import TYPE_CHECKING, Literal, get_args
 
 import numpy as np
 
 from server.errors import ConflictError, ForbiddenError, InvalidInputError
 from sim.vocabulary import PUSH_DIRECTIONS, PUSH_TARGETS
+
+if TYPE_CHECKING:
+    from sim.observation import Observation
+    from sim.recorder import Recorder
+    from sim.world import World
 
 ClientMode = Literal["idle", "space_mouse", "kinesthetic"]
 """Modes a driving client may select; ``policy``/``scripted`` are entered through runs/scripts."""
@@ -96,7 +101,7 @@ def _num(x: float | None) -> float | None:
     return x if math.isfinite(x) else None
 
 
-def _list(a: np.ndarray) -> list:
+def _list(a: np.ndarray) -> list[object]:
     a = np.asarray(a, dtype=float)
     return np.where(np.isfinite(a), a, np.nan).round(6).tolist() if a.size else []
 
@@ -180,11 +185,11 @@ def validate_push(
 
 
 def build_frame(
-    world: Any,
+    world: World,
     *,
     seq: int,
     driver: str | None,
-    recorder: Any,
+    recorder: Recorder,
     phase: tuple[float | None, float | None],
     run_id: int | None,
     rtf: float,
@@ -225,14 +230,14 @@ def build_frame(
     )
 
 
-def _pushing(world: Any, t: float) -> bool:
+def _pushing(world: World, t: float) -> bool:
     """Whether a push of ``world.forces`` (if it has any) acts at sim time ``t`` [s]."""
     forces = getattr(world, "forces", None)
     pushes = getattr(forces, "pushes", ())
     return any(p.t_start <= t < p.t_end for p in pushes)
 
 
-def _wrench_world(obs: Any) -> np.ndarray:
+def _wrench_world(obs: Observation) -> np.ndarray:
     """(n_arms, 6) world-frame wrench; the world provides it as ``wrench_w``."""
     wrench_w = getattr(obs, "wrench_w", None)
     if wrench_w is not None and np.shape(wrench_w) == np.shape(obs.wrench):

@@ -4,12 +4,15 @@ written by the web layers and applied by the sim thread each control chunk."""
 from __future__ import annotations
 
 import time
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from server.settings import SessionConfig
 from sim.teleop import DRAG_CHUNK_TICKS, drag_wrench
+
+if TYPE_CHECKING:
+    from sim.world import World
 
 
 class OperatorInputs:
@@ -35,13 +38,13 @@ class OperatorInputs:
         """(7,) validated drag target, or None to let go."""
         self._drag = pose
 
-    def apply_twist(self, world: Any, cfg: SessionConfig) -> None:
+    def apply_twist(self, world: World, cfg: SessionConfig) -> None:
         """Hand the world the twist, or zero once it is older than ``twist_timeout_s``."""
         if time.monotonic() - self._twist_wall > cfg.twist_timeout_s:
             self._twist = np.zeros(6)
         world.command_twist(self._twist)
 
-    def apply_drag(self, world: Any, cfg: SessionConfig) -> int | None:
+    def apply_drag(self, world: World, cfg: SessionConfig) -> int | None:
         """Apply the drag spring (or clear it once); returns a tick cap while dragging."""
         target = self._drag
         if target is not None:

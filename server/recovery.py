@@ -28,6 +28,7 @@ from server.recording import demo_fields, store_demo
 
 if TYPE_CHECKING:
     from server.catalog import Catalog, Reconciliation
+    from sim.dataset import DemoFile
 
 log = logging.getLogger(__name__)
 QUARANTINE = "quarantine"
@@ -112,7 +113,9 @@ def import_orphans(catalog: Catalog, rec: Reconciliation) -> OrphanImport:
     return done
 
 
-def _load_or_quarantine(catalog: Catalog, rel: str, done: OrphanImport) -> tuple | None:
+def _load_or_quarantine(
+    catalog: Catalog, rel: str, done: OrphanImport
+) -> tuple[DemoFile, float] | None:
     """``(DemoFile, mtime)`` of an orphan, or None after quarantining what cannot be read."""
     from sim.dataset import load_demos
 

@@ -18,7 +18,10 @@ from server.state import AppState, State
 if TYPE_CHECKING:
     from web.replay import ReplayPanel
 
-_ERRORS: dict[int | str, dict] = {404: {"model": s.ErrorBody}, 409: {"model": s.ErrorBody}}
+_ERRORS: dict[int | str, dict[str, object]] = {
+    404: {"model": s.ErrorBody},
+    409: {"model": s.ErrorBody},
+}
 
 
 class ReplayUnavailableError(SessionStateError):
@@ -38,11 +41,11 @@ def replay_router() -> APIRouter:
     r = APIRouter(prefix="/api/replay", tags=["replay"], responses=_ERRORS)
 
     @r.get("", response_model=s.ReplayStatus)
-    def status(st: State) -> dict:
+    def status(st: State) -> dict[str, object]:
         return _replay(st).status()
 
     @r.post("", response_model=s.ReplayStatus)
-    def load(body: s.ReplayLoad, st: State) -> dict:
+    def load(body: s.ReplayLoad, st: State) -> dict[str, object]:
         from web.replay import ReplayError
 
         replay = _replay(st)
@@ -54,7 +57,7 @@ def replay_router() -> APIRouter:
         return replay.status()
 
     @r.post("/control", response_model=s.ReplayStatus)
-    def control(body: s.ReplayControl, st: State) -> dict:
+    def control(body: s.ReplayControl, st: State) -> dict[str, object]:
         replay = _replay(st)
         if body.speed is not None:
             replay.set_speed(body.speed)

@@ -13,7 +13,7 @@ from fastapi import APIRouter, Path
 from fastapi.responses import FileResponse
 
 from server import schemas as s
-from server.catalog import NotFoundError
+from server.errors import NotFoundError
 from server.frames import InvalidCommandError
 from server.jobs import ProgressFn
 from server.recording import load_demo, mark_demo_success
@@ -24,7 +24,9 @@ from sim.vocabulary import PUSH_DIRECTIONS
 Id = Annotated[int, Path(ge=1, le=2**62, description="catalogue id")]
 MIN_TRAIN_DEMOS = 2
 """Fewest distinct demos a model is trained on (``learning.registry.train`` needs two)."""
-_ERRORS: dict[int | str, dict] = {code: {"model": s.ErrorBody} for code in (404, 409, 413, 507)}
+_ERRORS: dict[int | str, dict[str, object]] = {
+    code: {"model": s.ErrorBody} for code in (404, 409, 413, 507)
+}
 
 
 def api_router() -> APIRouter:
@@ -32,7 +34,7 @@ def api_router() -> APIRouter:
     r = APIRouter(prefix="/api", responses=_ERRORS)
 
     @r.get("/health", response_model=s.Health, tags=["session"])
-    def health(st: State) -> dict:
+    def health(st: State) -> dict[str, object]:
         f = st.session.latest()
         return {
             "status": "ok",
@@ -45,7 +47,7 @@ def api_router() -> APIRouter:
         }
 
     @r.get("/scene", response_model=s.Scene, tags=["session"])
-    def get_scene(st: State) -> dict:
+    def get_scene(st: State) -> dict[str, object]:
         c = st.session.config.scene
         return {
             "scene": c.scene,
@@ -55,7 +57,7 @@ def api_router() -> APIRouter:
         }
 
     @r.put("/scene", response_model=s.Scene, tags=["session"])
-    def put_scene(body: s.Scene, st: State) -> dict:
+    def put_scene(body: s.Scene, st: State) -> dict[str, object]:
         current = st.session.config.scene
         scene = replace(
             current,
@@ -69,17 +71,17 @@ def api_router() -> APIRouter:
         return get_scene(st)
 
     @r.post("/reset", response_model=s.Ok, tags=["session"])
-    def reset(st: State, body: s.ResetRequest | None = None) -> dict:
+    def reset(st: State, body: s.ResetRequest | None = None) -> dict[str, object]:
         st.session.reset(None if body is None else body.seed)
         return {"ok": True}
 
     # ---------------------------------------------------------------- demos
     @r.get("/demos", response_model=list[s.Demo], tags=["demos"])
-    def list_demos(st: State) -> list[dict]:
+    def list_demos(st: State) -> list[dict[str, object]]:
         return [d.to_json() for d in st.catalog.list_demos()]
 
     @r.get("/demos/{demo_id}", response_model=s.Demo, tags=["demos"])
-    def get_demo(demo_id: Id, st: State) -> dict:
+    def get_demo(demo_id: Id, st: State) -> dict[str, object]:
         return st.catalog.get_demo(demo_id).to_json()
 
     @r.get(
@@ -101,37 +103,37 @@ def api_router() -> APIRouter:
         )
 
     @r.delete("/demos/{demo_id}", response_model=s.Demo, tags=["demos"])
-    def delete_demo(demo_id: Id, st: State) -> dict:
+    def delete_demo(demo_id: Id, st: State) -> dict[str, object]:
         return st.catalog.delete_demo(demo_id).to_json()
 
     @r.patch("/demos/{demo_id}", response_model=s.Demo, tags=["demos"])
-    def patch_demo(demo_id: Id, body: s.DemoPatch, st: State) -> dict:
+    def patch_demo(demo_id: Id, body: s.DemoPatch, st: State) -> dict[str, object]:
         return mark_demo_success(st.catalog, demo_id, body.success).to_json()
 
     # ------------------------------------------------------------ recording
     @r.post("/recording/start", response_model=s.RecordingState, tags=["recording"])
-    def start_recording(st: State, body: s.RecordingStart | None = None) -> dict:
+    def start_recording(st: State, body: s.RecordingStart | None = None) -> dict[str, object]:
         session = st.session
         session.start_recording(None if body is None else body.operator)
         f = session.latest()
         return {"recording": True, "n_samples": f.n_samples, "rec_duration": f.rec_duration}
 
     @r.post("/recording/stop", response_model=s.Demo, tags=["recording"])
-    def stop_recording(st: State) -> dict:
+    def stop_recording(st: State) -> dict[str, object]:
         return st.session.stop_recording().to_json()
 
     @r.post("/recording/discard", response_model=s.Ok, tags=["recording"])
-    def discard_recording(st: State) -> dict:
+    def discard_recording(st: State) -> dict[str, object]:
         st.session.discard_recording()
         return {"ok": True}
 
     # --------------------------------------------------------------- models
     @r.get("/models", response_model=list[s.Model], tags=["models"])
-    def list_models(st: State) -> list[dict]:
+    def list_models(st: State) -> list[dict[str, object]]:
         return [m.to_json() for m in st.catalog.list_models()]
 
     @r.post("/models", response_model=s.JobRef, status_code=202, tags=["models"])
-    def train_model(body: s.TrainRequest, st: State) -> dict:
+    def train_model(body: s.TrainRequest, st: State) -> dict[str, object]:
         demo_ids = tuple(dict.fromkeys(body.demo_ids))
         for i in demo_ids:
             st.catalog.get_demo(i)  # 404 now rather than a failed job later
@@ -164,32 +166,32 @@ def api_router() -> APIRouter:
         return {"job_id": st.jobs.submit(job).id}
 
     @r.get("/jobs/{job_id}", response_model=s.JobState, tags=["models"])
-    def get_job(job_id: Id, st: State) -> dict:
+    def get_job(job_id: Id, st: State) -> dict[str, object]:
         return st.jobs.get(job_id).to_json()
 
     @r.delete("/models/{model_id}", response_model=s.Model, tags=["models"])
-    def delete_model(model_id: Id, st: State) -> dict:
+    def delete_model(model_id: Id, st: State) -> dict[str, object]:
         if st.session.run_model_id == model_id:
             st.stop_run()
         return st.catalog.delete_model(model_id).to_json()
 
     # ----------------------------------------------------------------- runs
     @r.post("/runs", response_model=s.Run, tags=["runs"])
-    def start_run(body: s.RunRequest, st: State) -> dict:
+    def start_run(body: s.RunRequest, st: State) -> dict[str, object]:
         return st.start_run(body.model_id).to_json()
 
     @r.post("/runs/stop", response_model=s.Run | None, tags=["runs"])
-    def stop_run(st: State) -> dict | None:
+    def stop_run(st: State) -> dict[str, object] | None:
         record = st.stop_run()
         return None if record is None else record.to_json()
 
     @r.get("/runs", response_model=list[s.Run], tags=["runs"])
-    def list_runs(st: State) -> list[dict]:
+    def list_runs(st: State) -> list[dict[str, object]]:
         return [x.to_json() for x in st.catalog.list_runs()]
 
     # ---------------------------------------------------------- disturbance
     @r.get("/disturbance", response_model=s.Disturbances, tags=["disturbance"])
-    def disturbances(st: State) -> dict:
+    def disturbances(st: State) -> dict[str, object]:
         session = st.session
         c = session.config
         return {  # the tighter of the session's limits and the request schema's
@@ -200,7 +202,7 @@ def api_router() -> APIRouter:
         }
 
     @r.post("/disturbance/push", response_model=s.Ok, tags=["disturbance"])
-    def push(body: s.PushRequest, st: State) -> dict:
+    def push(body: s.PushRequest, st: State) -> dict[str, object]:
         st.session.push(
             body.target,
             force_n=body.force_n,
@@ -210,7 +212,7 @@ def api_router() -> APIRouter:
         return {"ok": True}
 
     @r.post("/disturbance/obstruction", response_model=s.Ok, tags=["disturbance"])
-    def obstruction(body: s.ObstructionRequest, st: State) -> dict:
+    def obstruction(body: s.ObstructionRequest, st: State) -> dict[str, object]:
         st.session.set_obstruction(body.enabled)
         return {"ok": True}
 

@@ -123,7 +123,7 @@ class Run(BaseModel):
     final_phase: float | None = Field(default=None, description="last phase estimate")
 
 
-ReplaySpeed = Literal[0.25, 0.5, 1.0, 2.0, 4.0]
+ReplaySpeed = Literal[0.25, 0.5, 1.0, 2.0, 4.0]  # type: ignore[valid-type]  # pydantic checks float literals; typing allows none
 
 
 class ReplayLoad(_Strict):

@@ -8,7 +8,7 @@ from pathlib import Path
 from sim.vocabulary import SCENE_KINDS
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add ``serve`` to the ``bimanual`` parser."""
     p = sub.add_parser(
         "serve",
@@ -74,7 +74,8 @@ def _serve(args: argparse.Namespace) -> int:
     import uvicorn
 
     from server.app import create_app
-    from server.settings import ServerSettings, SettingsError
+    from server.errors import SettingsError
+    from server.settings import ServerSettings
 
     try:
         settings = ServerSettings(

@@ -36,7 +36,7 @@ from server.settings import SessionConfig
 from server.simloop import RealTimeClock
 from sim.planner import reset_world
 from sim.recorder import Recorder
-from sim.vocabulary import PushDirection
+from sim.vocabulary import PushDirection, PushTarget
 
 if TYPE_CHECKING:
     import mujoco
@@ -209,7 +209,7 @@ class Session(RecordingMixin, RunsMixin, SimLoop):
 
     def push(
         self,
-        target: str,
+        target: PushTarget,
         *,
         force_n: float = 5.0,
         duration_s: float = 1.0,

@@ -153,7 +153,7 @@ def merge(state: RawState, report: HidReport | None) -> RawState:
     t = report.translation if report.translation is not None else state.axes[:3]
     r = report.rotation if report.rotation is not None else state.axes[3:]
     buttons = state.buttons if report.buttons is None else report.buttons
-    return RawState(axes=(*t, *r), buttons=buttons)  # type: ignore[arg-type]
+    return RawState(axes=(*t, *r), buttons=buttons)
 
 
 def normalize(axes: Sequence[int], *, full_scale: float, dead_zone: float) -> np.ndarray:
@@ -206,7 +206,7 @@ OpenDevice = Callable[[], HidDevice]
 def open_first_device() -> HidDevice:
     """Open the first 3Dconnexion device found through hidapi (multi-axis interface first)."""
     try:
-        import hid  # type: ignore[import-not-found]
+        import hid
     except ImportError:
         raise SpaceMouseUnavailable(
             "the hid module is not installed (pip install 'bimanual[spacemouse]')"
@@ -230,7 +230,8 @@ def open_first_device() -> HidDevice:
             f"cannot open {name}: {exc} (on Linux: read access to /dev/hidraw*, a udev rule)"
         ) from None
     log.info("SpaceMouse opened: %s", name)
-    return dev
+    device: HidDevice = dev
+    return device
 
 
 @dataclass

@@ -61,8 +61,8 @@ def guarded_viser_port(secret: str) -> Iterator[None]:
         def serve(*args: Any, process_request: Callable[..., Any] | None = None, **kw: Any) -> Any:
             return original(*args, process_request=_checked(secret, process_request), **kw)
 
-        ws_server.serve = serve  # type: ignore[assignment]
+        ws_server.serve = serve  # type: ignore[misc, assignment]
         try:
             yield
         finally:
-            ws_server.serve = original  # type: ignore[assignment]
+            ws_server.serve = original  # type: ignore[misc]

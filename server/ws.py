@@ -198,6 +198,7 @@ def ws_router(hub_of: Callable[[HTTPConnection], Hub]) -> APIRouter:
                 if msg["type"] == "websocket.disconnect":
                     break
                 text = msg.get("text")
+                reply: str | None
                 if text is None:
                     reply = error_message("expected a text (JSON) message, got binary")
                 else:

@@ -165,3 +165,21 @@ def test_learning_models_import_no_mujoco() -> None:
         if b == "mujoco" or (pkg(b) == "sim" and b in EDGES and mujoco_behind(b))
     )
     assert wrong == []
+
+
+SEAMS = ("server.inputs", "server.frames", "server.app", "server.state", "learning.registry")
+"""Modules where packages meet: their signatures are typed, never ``Any`` (mypy checks them)."""
+
+
+@pytest.mark.parametrize("module", SEAMS)
+def test_the_seams_name_no_any(module: str) -> None:
+    path = our_modules()[module]
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    uses = [
+        node.lineno
+        for node in ast.walk(tree)
+        if (isinstance(node, ast.Name) and node.id == "Any")
+        or (isinstance(node, ast.Attribute) and node.attr == "Any")
+        or (isinstance(node, ast.alias) and node.name == "Any")
+    ]
+    assert uses == [], f"{module}: typing.Any at lines {uses}"

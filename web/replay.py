@@ -104,7 +104,7 @@ class ReplayPanel:
         key = f"{float(speed):g}"
         if key not in SPEEDS:
             raise ReplayError(f"speed must be one of {list(SPEEDS)}, got {speed!r}")
-        self._speed.value = key
+        self._speed.value = key  # type: ignore[misc]  # viser: setter typed apart
 
     def load(self, demo_id: int) -> None:
         """Fetch a demo's states and show its first sample (paused)."""
@@ -126,7 +126,7 @@ class ReplayPanel:
             self._playing = False
             self._active = True
         self._slider.max = max(self.duration, 0.01)
-        self._slider.value = 0.0
+        self._slider.value = 0.0  # type: ignore[misc]  # viser: setter typed apart
         self._slider.disabled = False
         self._play_button.disabled = False
         self._play_button.label = "Play"
@@ -141,7 +141,7 @@ class ReplayPanel:
         with self._lock:
             self._cursor = float(np.clip(t_s, 0.0, self.duration))
         if self._active:  # keep the panel's slider in step (its echo is ignored)
-            self._slider.value = round(self._cursor, 2)
+            self._slider.value = round(self._cursor, 2)  # type: ignore[misc]  # viser: setter typed apart
         self._show()
 
     def play(self) -> None:
@@ -198,7 +198,7 @@ class ReplayPanel:
             draw()
             return True
 
-    def _on_load_click(self, event: viser.GuiEvent) -> None:
+    def _on_load_click(self, event: viser.GuiEvent[viser.GuiButtonHandle]) -> None:
         demo_id = int(self._demo_number.value)
         try:
             self.load(demo_id)
@@ -208,7 +208,7 @@ class ReplayPanel:
                 "Cannot replay", f"demo {demo_id}: {exc}", color="red", auto_close_seconds=6
             )
 
-    def _on_slider(self, _: viser.GuiEvent) -> None:
+    def _on_slider(self, _: viser.GuiEvent[viser.GuiSliderHandle[float]]) -> None:
         # The playback thread writes the slider rounded to 0.01 s: ignore its own echo.
         if abs(float(self._slider.value) - self._cursor) > 0.006:
             self.seek(float(self._slider.value))
@@ -224,6 +224,6 @@ class ReplayPanel:
                 self._cursor = min(self._cursor + dt * float(self._speed.value), self.duration)
                 done = self._cursor >= self.duration
             self._show()
-            self._slider.value = round(self._cursor, 2)
+            self._slider.value = round(self._cursor, 2)  # type: ignore[misc]  # viser: setter typed apart
             if done:
                 self.pause()

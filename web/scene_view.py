@@ -91,8 +91,8 @@ class SceneView:
             center = np.mean(found, axis=0) if found else np.asarray(self._model.stat.center)
             look_at = center + np.array([0.0, 0.0, 0.1])
         position = look_at + np.asarray(self._config.camera_offset, dtype=float)
-        self._server.initial_camera.position = tuple(float(v) for v in position)
-        self._server.initial_camera.look_at = tuple(float(v) for v in look_at)
+        self._server.initial_camera.position = _xyz(position)
+        self._server.initial_camera.look_at = _xyz(look_at)
         self._server.initial_camera.up = (0.0, 0.0, 1.0)
 
     def show_bodies(self, xpos: np.ndarray, xquat: np.ndarray) -> None:
@@ -165,3 +165,8 @@ class SceneView:
                 for body_id, pos in zip(group.body_ids, positions, strict=False):
                     out[int(body_id)] = pos.copy()
         return out
+
+
+def _xyz(v: np.ndarray) -> tuple[float, float, float]:
+    """A 3-vector as the plain float triple viser's camera takes."""
+    return float(v[0]), float(v[1]), float(v[2])

@@ -13,6 +13,7 @@ import logging
 import threading
 import time
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 
 import mujoco
@@ -193,7 +194,7 @@ class UiHandle:
             if frame is None:
                 continue
             try:
-                if not self.replay.unless_active(lambda f=frame: self._draw(f)):
+                if not self.replay.unless_active(partial(self._draw, frame)):
                     continue
                 next_time = time.monotonic() + period
                 self._last_error = None

@@ -11,6 +11,7 @@ import copy
 import math
 import threading
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy import stats as sps
@@ -43,7 +44,7 @@ class MetricComparison:
     p_value: float
     """Two-sided p-value (nan when undefined: fewer than 2 pairs or all differences zero)."""
 
-    def to_json(self) -> dict:
+    def to_json(self) -> dict[str, Any]:
         """Plain JSON with nan as None."""
 
         def clean(x: float) -> float | None:
@@ -60,7 +61,7 @@ class MetricComparison:
         }
 
 
-def scored_tlx(store: StudyStore, study_id: int) -> list[dict]:
+def scored_tlx(store: StudyStore, study_id: int) -> list[dict[str, Any]]:
     """TLX rows with ``weighted``, ``raw`` and ``adjusted_<subscale>`` scores added."""
     out = []
     for row in tlx_rows(store, study_id):
@@ -77,11 +78,11 @@ def _mean(values: list[float]) -> float:
     return float(np.mean(values)) if values else math.nan
 
 
-def participant_condition_table(store: StudyStore, study_id: int) -> list[dict]:
+def participant_condition_table(store: StudyStore, study_id: int) -> list[dict[str, Any]]:
     """One row per participant × condition: TLX scores and demo-statistic means."""
     cfg = store.study(study_id)["config"]
     tlx_by = {(r["participant"], r["condition"]): r for r in scored_tlx(store, study_id)}
-    demos: dict[tuple[str, str], list[dict]] = {}
+    demos: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for d in demo_rows(store, study_id):
         demos.setdefault((d["participant"], d["condition"]), []).append(d)
     rows = []
@@ -91,7 +92,7 @@ def participant_condition_table(store: StudyStore, study_id: int) -> list[dict]:
             key = (p["code"], cond.label)
             t = tlx_by.get(key)
             ds = [d for d in demos.get(key, []) if d["duration_s"] is not None]
-            row: dict = {
+            row: dict[str, Any] = {
                 "participant": p["code"],
                 "condition": cond.label,
                 "method": cond.method,
@@ -111,7 +112,7 @@ def participant_condition_table(store: StudyStore, study_id: int) -> list[dict]:
     return rows
 
 
-def per_participant(table: list[dict], metric: str) -> dict[str, dict[str, float]]:
+def per_participant(table: list[dict[str, Any]], metric: str) -> dict[str, dict[str, float]]:
     """Per method, each participant's mean of ``metric`` over their conditions of that method."""
     per: dict[str, dict[str, list[float]]] = {m: {} for m in METHODS}
     for row in table:
@@ -122,7 +123,7 @@ def per_participant(table: list[dict], metric: str) -> dict[str, dict[str, float
     return {m: {p: float(np.mean(v)) for p, v in per[m].items()} for m in METHODS}
 
 
-def compare_methods(table: list[dict], metric: str) -> MetricComparison:
+def compare_methods(table: list[dict[str, Any]], metric: str) -> MetricComparison:
     """Per-participant method means of ``metric`` and the paired Wilcoxon test between methods."""
     means = per_participant(table, metric)
     pairs = [p for p in means[METHODS[0]] if p in means[METHODS[1]]]
@@ -146,11 +147,11 @@ def compare_methods(table: list[dict], metric: str) -> MetricComparison:
     )
 
 
-_CACHE: dict[tuple[str, int], tuple[tuple, dict]] = {}
+_CACHE: dict[tuple[str, int], tuple[tuple[object, ...], dict[str, Any]]] = {}
 _CACHE_LOCK = threading.Lock()
 
 
-def _fingerprint(store: StudyStore, study_id: int) -> tuple:
+def _fingerprint(store: StudyStore, study_id: int) -> tuple[object, ...]:
     """Changes whenever anything the summary depends on changes (TLX, demos, participants)."""
     with store.connect() as con:
         return tuple(
@@ -166,7 +167,7 @@ def _fingerprint(store: StudyStore, study_id: int) -> tuple:
         )
 
 
-def summary(store: StudyStore, study_id: int) -> dict:
+def summary(store: StudyStore, study_id: int) -> dict[str, Any]:
     """Everything the report shows: study info, participant count, per-metric comparisons.
 
     Cached per study until its data change (the exact Wilcoxon test is costly with ties).
@@ -183,7 +184,7 @@ def summary(store: StudyStore, study_id: int) -> dict:
     return copy.deepcopy(result)
 
 
-def _summary(store: StudyStore, study_id: int) -> dict:
+def _summary(store: StudyStore, study_id: int) -> dict[str, Any]:
     info = store.study(study_id)
     table = participant_condition_table(store, study_id)
     return {

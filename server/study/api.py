@@ -11,12 +11,13 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, TypeVar
 
 from fastapi import APIRouter, Depends, FastAPI, HTTPException, Request, Response
 from fastapi import Path as PathParam
 from fastapi.responses import FileResponse
 from pydantic import BaseModel, ConfigDict, Field
+from pydantic.config import JsonDict
 
 from server.schemas import ErrorBody
 from server.study import forms, tlx
@@ -34,12 +35,13 @@ STATIC_FILES = {
     "study.css": "text/css",
 }
 DemoStatsLoader = Callable[[int], DemoStats]
+T = TypeVar("T")
 
 
 def get_study_store(request: Request) -> StudyStore:
     """The app's ``StudyStore`` (``app.state.study_store``); override in tests if you like."""
     store = getattr(request.app.state, "study_store", None)
-    if store is None:
+    if not isinstance(store, StudyStore):
         raise HTTPException(
             500, "study store not configured: set app.state.study_store = StudyStore(db_path)"
         )
@@ -76,7 +78,7 @@ StudyId = Annotated[int, PathParam(ge=1, le=2**63 - 1, description="study id")]
 DemoId = Annotated[int, PathParam(ge=0, le=2**63 - 1, description="catalogue demo id")]
 
 # ---- request bodies ---------------------------------------------------------------------------
-_RATING_SCHEMA = {"minimum": 0, "maximum": 100, "multipleOf": 5}
+_RATING_SCHEMA: JsonDict = {"minimum": 0, "maximum": 100, "multipleOf": 5}
 
 
 class ConditionIn(BaseModel):
@@ -184,7 +186,7 @@ def _comparisons(items: list[ComparisonIn] | None) -> list[tlx.Comparison] | Non
     ]
 
 
-def _guard(fn: Callable[[], Any]) -> Any:
+def _guard(fn: Callable[[], T]) -> T:
     try:
         return fn()
     except StudyError as exc:
@@ -193,7 +195,7 @@ def _guard(fn: Callable[[], Any]) -> Any:
         raise HTTPException(422, str(exc)) from exc
 
 
-def _participant_json(store: StudyStore, study_id: int, code: str) -> dict:
+def _participant_json(store: StudyStore, study_id: int, code: str) -> dict[str, Any]:
     cfg = store.study(study_id)["config"]
     prog = store.progress(study_id, code)
     return {
@@ -210,7 +212,7 @@ def _participant_json(store: StudyStore, study_id: int, code: str) -> dict:
     }
 
 
-def _study_json(store: StudyStore, study_id: int) -> dict:
+def _study_json(store: StudyStore, study_id: int) -> dict[str, Any]:
     info = store.study(study_id)
     cfg = info["config"]
     return {
@@ -232,7 +234,7 @@ class StudyInvalidBody(BaseModel):
     detail: str | list[dict[str, Any]]
 
 
-_ERRORS: dict[int | str, dict] = {
+_ERRORS: dict[int | str, dict[str, Any]] = {
     404: {"model": ErrorBody, "description": "unknown study, participant or demo"},
     409: {"model": ErrorBody, "description": "the request does not fit the study's state"},
     422: {"model": StudyInvalidBody, "description": "invalid request or breaks a study rule"},
@@ -241,13 +243,13 @@ api = APIRouter(prefix="/api/studies", tags=["studies"], responses=_ERRORS)
 
 
 @api.get("")
-def list_studies(store: Store) -> list[dict]:
+def list_studies(store: Store) -> list[dict[str, Any]]:
     return store.list_studies()
 
 
 @api.post("", status_code=201)
-def create_study(body: StudyIn, store: Store) -> dict:
-    def run() -> dict:
+def create_study(body: StudyIn, store: Store) -> dict[str, Any]:
+    def run() -> dict[str, Any]:
         cfg = StudyConfig(
             conditions=tuple(
                 Condition(method=c.method, variant=c.variant) for c in body.conditions
@@ -265,13 +267,13 @@ def create_study(body: StudyIn, store: Store) -> dict:
 
 
 @api.get("/{study_id}")
-def get_study(study_id: StudyId, store: Store) -> dict:
+def get_study(study_id: StudyId, store: Store) -> dict[str, Any]:
     return _guard(lambda: _study_json(store, study_id))
 
 
 @api.post("/{study_id}/participants", status_code=201)
-def add_participant(study_id: StudyId, body: ParticipantIn, store: Store) -> dict:
-    def run() -> dict:
+def add_participant(study_id: StudyId, body: ParticipantIn, store: Store) -> dict[str, Any]:
+    def run() -> dict[str, Any]:
         store.add_participant(study_id, body.code)
         return _participant_json(store, study_id, body.code)
 
@@ -279,13 +281,13 @@ def add_participant(study_id: StudyId, body: ParticipantIn, store: Store) -> dic
 
 
 @api.get("/{study_id}/participants/{code}")
-def get_participant(study_id: StudyId, code: str, store: Store) -> dict:
+def get_participant(study_id: StudyId, code: str, store: Store) -> dict[str, Any]:
     return _guard(lambda: _participant_json(store, study_id, code))
 
 
 @api.post("/{study_id}/participants/{code}/blocks")
-def start_block(study_id: StudyId, code: str, body: BlockIn, store: Store) -> dict:
-    def run() -> dict:
+def start_block(study_id: StudyId, code: str, body: BlockIn, store: Store) -> dict[str, Any]:
+    def run() -> dict[str, Any]:
         store.start_next_block(study_id, code, new_session=body.new_session)
         return _participant_json(store, study_id, code)
 
@@ -293,8 +295,8 @@ def start_block(study_id: StudyId, code: str, body: BlockIn, store: Store) -> di
 
 
 @api.post("/{study_id}/participants/{code}/practice")
-def complete_practice(study_id: StudyId, code: str, store: Store) -> dict:
-    def run() -> dict:
+def complete_practice(study_id: StudyId, code: str, store: Store) -> dict[str, Any]:
+    def run() -> dict[str, Any]:
         store.complete_practice(study_id, code)
         return _participant_json(store, study_id, code)
 
@@ -309,14 +311,14 @@ def link_demo(
     store: Store,
     loader: Annotated[DemoStatsLoader | None, Depends(get_demo_stats_loader)],
     request: Request,
-) -> dict:
+) -> dict[str, Any]:
     exists = getattr(request.app.state, "study_demo_exists", None)  # set with a catalogue
     if exists is not None and not exists(body.demo_id):
         raise HTTPException(
             404, f"no demo with id {body.demo_id} in the catalogue (GET /api/demos lists them)"
         )
 
-    def run() -> dict:
+    def run() -> dict[str, Any]:
         stats, error = None, None
         if loader is not None:
             try:
@@ -330,8 +332,8 @@ def link_demo(
 
 
 @api.delete("/{study_id}/participants/{code}/demos/{demo_id}")
-def unlink_demo(study_id: StudyId, code: str, demo_id: DemoId, store: Store) -> dict:
-    def run() -> dict:
+def unlink_demo(study_id: StudyId, code: str, demo_id: DemoId, store: Store) -> dict[str, Any]:
+    def run() -> dict[str, Any]:
         store.unlink_demo(study_id, code, demo_id)
         return _participant_json(store, study_id, code)
 
@@ -339,13 +341,13 @@ def unlink_demo(study_id: StudyId, code: str, demo_id: DemoId, store: Store) -> 
 
 
 @api.get("/{study_id}/participants/{code}/view")
-def participant_view(study_id: StudyId, code: str, store: Store) -> dict:
+def participant_view(study_id: StudyId, code: str, store: Store) -> dict[str, Any]:
     return _guard(lambda: forms.participant_view(store, study_id, code))
 
 
 @api.post("/{study_id}/participants/{code}/weights")
-def submit_weights(study_id: StudyId, code: str, body: WeightsIn, store: Store) -> dict:
-    def run() -> dict:
+def submit_weights(study_id: StudyId, code: str, body: WeightsIn, store: Store) -> dict[str, Any]:
+    def run() -> dict[str, Any]:
         comps = _comparisons(body.comparisons) or []
         weights = forms.submit_weights(
             store, study_id, code, comps, started_at=_finite("started_at", body.started_at)
@@ -356,8 +358,8 @@ def submit_weights(study_id: StudyId, code: str, body: WeightsIn, store: Store) 
 
 
 @api.post("/{study_id}/participants/{code}/tlx")
-def submit_tlx(study_id: StudyId, code: str, body: TlxIn, store: Store) -> dict:
-    def run() -> dict:
+def submit_tlx(study_id: StudyId, code: str, body: TlxIn, store: Store) -> dict[str, Any]:
+    def run() -> dict[str, Any]:
         sc = forms.submit_tlx(
             store,
             study_id,
@@ -377,8 +379,8 @@ def submit_tlx(study_id: StudyId, code: str, body: TlxIn, store: Store) -> dict:
 
 
 @api.get("/{study_id}/summary")
-def get_summary(study_id: StudyId, store: Store) -> dict:
-    def run() -> dict:
+def get_summary(study_id: StudyId, store: Store) -> dict[str, Any]:
+    def run() -> dict[str, Any]:
         summ = summary(store, study_id)
         return summ | {"table": table_rows(summ)}
 

@@ -4,20 +4,26 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from server.data_layout import CATALOG_FILE
 
+if TYPE_CHECKING:
+    from server.study.store import StudyStore
+
 DEFAULT_DATA = Path("bimanual-data")
+Command = Callable[[argparse.Namespace], int]
 
 
-def _store(args: argparse.Namespace):
+def _store(args: argparse.Namespace) -> StudyStore:
     from server.study.store import StudyStore
 
     return StudyStore(Path(args.data) / CATALOG_FILE)
 
 
-def _run(fn):
+def _run(fn: Command) -> Command:
     """Wrap a command: study errors print one line to stderr and exit with code 2."""
 
     def wrapped(args: argparse.Namespace) -> int:
@@ -88,7 +94,7 @@ def _data_arg(p: argparse.ArgumentParser) -> None:
     )
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add this package's sub-commands to the ``bimanual`` parser."""
     study = sub.add_parser("study", help="user studies: synthetic study, export, report")
     cmds = study.add_subparsers(dest="study_command", required=True, metavar="STUDY_COMMAND")

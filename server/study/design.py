@@ -9,7 +9,7 @@ exactly once. For an odd number the square is followed by its mirror image (2n r
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 from server.study.tlx import PerformanceScale
 
@@ -84,7 +84,7 @@ class StudyConfig:
                 f"trials_per_condition must be 1–100, got {self.trials_per_condition}"
             )
 
-    def to_json(self) -> dict:
+    def to_json(self) -> dict[str, Any]:
         """Plain-JSON form (inverse of ``from_json``)."""
         return {
             "conditions": [{"method": c.method, "variant": c.variant} for c in self.conditions],
@@ -97,7 +97,7 @@ class StudyConfig:
         }
 
     @classmethod
-    def from_json(cls, data: dict) -> StudyConfig:
+    def from_json(cls, data: dict[str, Any]) -> StudyConfig:
         """Rebuild a configuration stored with ``to_json``."""
         d = dict(data)
         d["conditions"] = tuple(Condition(**c) for c in d["conditions"])

@@ -16,6 +16,7 @@ import csv
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 from server.study import tlx
 from server.study.analysis import TLX_METRICS, participant_condition_table, scored_tlx, summary
@@ -31,14 +32,14 @@ EXPORT_FILES = (
 )
 
 
-def _flat_tlx(row: dict) -> dict:
+def _flat_tlx(row: dict[str, Any]) -> dict[str, Any]:
     out = {k: v for k, v in row.items() if k not in ("ratings", "weights")}
     out |= {f"rating_{s}": row["ratings"][s] for s in tlx.SUBSCALES}
     out |= {f"weight_{s}": row["weights"][s] for s in tlx.SUBSCALES}
     return out
 
 
-def _write_csv(path: Path, rows: list[dict], columns: list[str]) -> None:
+def _write_csv(path: Path, rows: list[dict[str, Any]], columns: list[str]) -> None:
     with path.open("w", newline="", encoding="utf-8") as f:
         w = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
         w.writeheader()

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import sqlite3
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 from server.study import tlx
 from server.study.store import StudyStore
@@ -37,7 +38,8 @@ def _insert_weights(
             for c in comparisons
         ],
     )
-    return int(wid)
+    assert wid is not None  # set by every INSERT
+    return wid
 
 
 def submit_weights(
@@ -63,7 +65,7 @@ def submit_tlx(
     store: StudyStore,
     study_id: int,
     code: str,
-    ratings: dict[str, float | None],
+    ratings: Mapping[str, float | None],
     *,
     comparisons: Sequence[tlx.Comparison] | None = None,
     started_at: float | None = None,
@@ -144,7 +146,7 @@ def submit_tlx(
     return tlx.score(clean, tlx.tally(winners), performance_scale=cfg.performance_scale)
 
 
-def _subscale_spec(performance_scale: tlx.PerformanceScale) -> list[dict]:
+def _subscale_spec(performance_scale: tlx.PerformanceScale) -> list[dict[str, Any]]:
     out = []
     for s in tlx.SUBSCALES:
         left, right = tlx.endpoints(s, performance_scale)
@@ -160,7 +162,7 @@ def _subscale_spec(performance_scale: tlx.PerformanceScale) -> list[dict]:
     return out
 
 
-def participant_view(store: StudyStore, study_id: int, code: str) -> dict:
+def participant_view(store: StudyStore, study_id: int, code: str) -> dict[str, Any]:
     """What the participant page shows now: an instruction and, when due, the TLX form.
 
     Keys: ``step`` (waiting | practice | trial | weights | tlx | finished), ``instruction``,
@@ -170,7 +172,11 @@ def participant_view(store: StudyStore, study_id: int, code: str) -> dict:
     cfg = store.study(study_id)["config"]
     prog = store.progress(study_id, code)
     step = prog.current
-    view: dict = {"progress": [prog.steps_done, prog.steps_total], "subscales": [], "pairs": []}
+    view: dict[str, Any] = {
+        "progress": [prog.steps_done, prog.steps_total],
+        "subscales": [],
+        "pairs": [],
+    }
     if step is None:
         view |= {"step": "finished", "instruction": "All done. Thank you for taking part!"}
         return view

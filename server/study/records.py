@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import sqlite3
+from typing import Any
 
 from server.study import tlx
 from server.study.design import Condition
 from server.study.store import StudyStore
 
 
-def _row_head(r: sqlite3.Row, cond: Condition) -> dict:
+def _row_head(r: sqlite3.Row, cond: Condition) -> dict[str, Any]:
     """Columns that identify a row: participant, session, block (1-based) and condition."""
     return {
         "participant": r["code"],
@@ -25,7 +26,7 @@ def _conditions(store: StudyStore, study_id: int) -> list[Condition]:
     return list(store.study(study_id)["config"].conditions)
 
 
-def comparison_rows(store: StudyStore, study_id: int) -> list[dict]:
+def comparison_rows(store: StudyStore, study_id: int) -> list[dict[str, Any]]:
     """Every answered pair: participant, weight-set, block, condition, position, sides, winner."""
     conds = _conditions(store, study_id)
     with store.connect() as con:
@@ -57,7 +58,7 @@ def comparison_rows(store: StudyStore, study_id: int) -> list[dict]:
     ]
 
 
-def tlx_rows(store: StudyStore, study_id: int) -> list[dict]:
+def tlx_rows(store: StudyStore, study_id: int) -> list[dict[str, Any]]:
     """One row per TLX administration with its ratings and the tallies of its weight-set."""
     conds = _conditions(store, study_id)
     winners: dict[int, list[str]] = {}
@@ -97,7 +98,7 @@ def tlx_rows(store: StudyStore, study_id: int) -> list[dict]:
     return out
 
 
-def demo_rows(store: StudyStore, study_id: int) -> list[dict]:
+def demo_rows(store: StudyStore, study_id: int) -> list[dict[str, Any]]:
     """One row per linked demonstration with its statistics (None when not computed)."""
     conds = _conditions(store, study_id)
     with store.connect() as con:

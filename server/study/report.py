@@ -15,9 +15,10 @@ import io
 import json
 import math
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
@@ -40,7 +41,7 @@ ROWS: dict[str, tuple[str, str, float]] = {
 }
 
 
-def table_rows(summ: dict) -> list[dict]:
+def table_rows(summ: dict[str, Any]) -> list[dict[str, Any]]:
     """Display rows (metric, title, unit, per-method mean/sd, n, W, p) in display units."""
     out = []
     for metric, (title, unit, k) in ROWS.items():
@@ -69,7 +70,7 @@ def _fmt(v: float | None, digits: int = 2) -> str:
     return "–" if v is None else f"{v:.{digits}f}"
 
 
-def markdown_table(summ: dict) -> str:
+def markdown_table(summ: dict[str, Any]) -> str:
     """The summary as a Markdown table (one line per metric)."""
     head = (
         f"Study {summ['study']['name']!r}: {summ['n_participants']} participants.\n\n"
@@ -87,7 +88,7 @@ def markdown_table(summ: dict) -> str:
     return head + "\n".join(lines) + "\n"
 
 
-def _bar_ax(ax, labels: list[str], summ: dict, metrics: list[str]) -> None:
+def _bar_ax(ax: Axes, labels: list[str], summ: dict[str, Any], metrics: list[str]) -> None:
     x = np.arange(len(metrics))
     width = 0.38
     for i, method in enumerate(("kinesthetic", "space_mouse")):
@@ -109,7 +110,7 @@ def _bar_ax(ax, labels: list[str], summ: dict, metrics: list[str]) -> None:
     ax.grid(axis="y", alpha=0.3)
 
 
-def tlx_figure(summ: dict) -> Figure:
+def tlx_figure(summ: dict[str, Any]) -> Figure:
     """Bar chart of the weighted, normalised TLX subscales and overall workload per method."""
     fig = Figure(figsize=(9, 4.5), dpi=100)
     FigureCanvasAgg(fig)
@@ -129,7 +130,7 @@ def tlx_figure(summ: dict) -> Figure:
     return fig
 
 
-def demos_figure(summ: dict, table: list[dict]) -> Figure:
+def demos_figure(summ: dict[str, Any], table: list[dict[str, Any]]) -> Figure:
     """Three panels: smoothness, spread before insertion [cm], duration [s] per method."""
     fig = Figure(figsize=(10, 4), dpi=100)
     FigureCanvasAgg(fig)

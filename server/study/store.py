@@ -13,6 +13,7 @@ import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -48,7 +49,7 @@ class Progress:
     """Seed of the pairwise-comparison order for the current form."""
 
 
-def _stats_values(stats: DemoStats | None) -> tuple:
+def _stats_values(stats: DemoStats | None) -> tuple[object, ...]:
     """Column values (ldlj, spread_m, duration_s, insertion_index, n_samples) of a demo."""
     if stats is None:
         return (None,) * 5
@@ -106,9 +107,10 @@ class StudyStore:
                 "VALUES (?,?,?,?)",
                 (name, description, json.dumps(config.to_json()), time.time()),
             )
-            return int(cur.lastrowid)
+            assert cur.lastrowid is not None  # set by every INSERT
+            return cur.lastrowid
 
-    def list_studies(self) -> list[dict]:
+    def list_studies(self) -> list[dict[str, Any]]:
         """All studies: id, name, description, created_at, n_participants."""
         with self.connect() as con:
             rows = con.execute(
@@ -134,7 +136,7 @@ class StudyStore:
             raise StudyNotFoundError(f"no study with id or name {study!r}")
         return int(row["id"])
 
-    def study(self, study_id: int) -> dict:
+    def study(self, study_id: int) -> dict[str, Any]:
         """Study row with its parsed ``config`` (a ``StudyConfig``)."""
         with self.connect() as con:
             row = con.execute("SELECT * FROM study_studies WHERE id=?", (study_id,)).fetchone()
@@ -148,7 +150,7 @@ class StudyStore:
             "config": StudyConfig.from_json(json.loads(row["config"])),
         }
 
-    def add_participant(self, study_id: int, code: str) -> dict:
+    def add_participant(self, study_id: int, code: str) -> dict[str, Any]:
         """Enrol a participant; their condition order is the next Latin-square row.
 
         Only the pseudonymous code is stored (no free-text field that could hold a name).
@@ -171,7 +173,7 @@ class StudyStore:
             )
         return {"code": code, "position": n, "order": order}
 
-    def participants(self, study_id: int) -> list[dict]:
+    def participants(self, study_id: int) -> list[dict[str, Any]]:
         """Participants in enrolment order: code, position, order."""
         with self.connect() as con:
             rows = con.execute(
@@ -192,7 +194,8 @@ class StudyStore:
         ).fetchone()
         if row is None:
             raise StudyNotFoundError(f"no participant {code!r} in study {study_id}")
-        return row
+        found: sqlite3.Row = row
+        return found
 
     # ---- progress -----------------------------------------------------------------------------
     @staticmethod
@@ -287,10 +290,11 @@ class StudyStore:
         return prog, cfg, p
 
     def block_row(self, con: sqlite3.Connection, participant_id: int, position: int) -> sqlite3.Row:
-        return con.execute(
+        row: sqlite3.Row = con.execute(
             "SELECT * FROM study_blocks WHERE participant_id=? AND position=?",
             (participant_id, position),
         ).fetchone()
+        return row
 
     # ---- experimenter actions -----------------------------------------------------------------
     def start_next_block(self, study_id: int, code: str, *, new_session: bool = False) -> Progress:
@@ -342,7 +346,7 @@ class StudyStore:
 
     def link_demo(
         self, study_id: int, code: str, demo_id: int, *, stats: DemoStats | None = None
-    ) -> dict:
+    ) -> dict[str, Any]:
         """Link catalogue demo ``demo_id`` as the current trial; returns the link record."""
         if isinstance(demo_id, bool) or not isinstance(demo_id, int) or demo_id < 0:
             raise StudyInputError(f"demo_id must be a non-negative integer, got {demo_id!r}")

@@ -8,6 +8,7 @@ through the real ``StudyStore`` and form-validation code, so a synthetic study e
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,7 +59,8 @@ def _min_jerk(p0: np.ndarray, p1: np.ndarray, n: int) -> np.ndarray:
     """n samples (n, 3) of the minimum-jerk path from p0 to p1 (end point excluded)."""
     tau = np.arange(n) / n
     s = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
-    return p0 + s[:, None] * (p1 - p0)
+    path: np.ndarray = p0 + s[:, None] * (p1 - p0)
+    return path
 
 
 def synthetic_path(method: Method, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -101,7 +103,7 @@ def synthetic_path(method: Method, rng: np.random.Generator) -> tuple[np.ndarray
 
 
 def _ratings(method: Method, bias: float, rng: np.random.Generator) -> dict[str, int]:
-    out = {}
+    out: dict[str, int] = {}
     for s in tlx.SUBSCALES:
         v = _RATING_MEANS[method][s] + bias + rng.normal(0.0, 8.0)
         out[s] = int(np.clip(5 * round(v / 5), 0, 100))
@@ -109,7 +111,9 @@ def _ratings(method: Method, bias: float, rng: np.random.Generator) -> dict[str,
 
 
 def _answer(
-    pairs: list[list[str]], importance: dict[str, float], rng: np.random.Generator
+    pairs: list[list[tlx.Subscale]],
+    importance: Mapping[tlx.Subscale, float],
+    rng: np.random.Generator,
 ) -> list[tlx.Comparison]:
     out = []
     for left, right in pairs:

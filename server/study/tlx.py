@@ -111,7 +111,9 @@ def _fmt_pair(a: str, b: str) -> str:
     return f"({a}, {b})"
 
 
-def validate_ratings(ratings: Mapping[str, float | None]) -> dict[Subscale, int]:
+def validate_ratings(
+    ratings: Mapping[str, float | None] | Mapping[Subscale, float | None],
+) -> dict[Subscale, int]:
     """Check six ratings (0–100, multiples of 5) and return them as integers.
 
     Raises ``TlxValidationError`` listing unknown, missing, out-of-range and off-mark ratings.
@@ -191,17 +193,17 @@ def validate_comparisons(
     return list(comparisons)
 
 
-def tally(winners: Sequence[str]) -> dict[Subscale, int]:
+def tally(winners: Sequence[str]) -> dict[str, int]:
     """Weights from the 15 winners: how often each subscale was chosen (0–5, summing to 15)."""
     if len(winners) != N_PAIRS:
         raise TlxValidationError(f"expected {N_PAIRS} winners to tally, got {len(winners)}")
-    counts: dict[Subscale, int] = dict.fromkeys(SUBSCALES, 0)
+    counts: dict[str, int] = dict.fromkeys(SUBSCALES, 0)
     for w in winners:
         if w not in counts:
             raise TlxValidationError(
                 f"unknown subscale {w!r} (expected one of {', '.join(SUBSCALES)})"
             )
-        counts[w] += 1  # type: ignore[index]
+        counts[w] += 1
     if max(counts.values()) > len(SUBSCALES) - 1:
         raise TlxValidationError(
             f"a subscale can win at most 5 comparisons, got {max(counts.values())}"
@@ -228,7 +230,7 @@ class TlxScore:
 
 
 def score(
-    ratings: Mapping[str, float | None],
+    ratings: Mapping[str, float | None] | Mapping[Subscale, float | None],
     weights: Mapping[str, int],
     *,
     performance_scale: PerformanceScale = "good_to_poor",
