@@ -28,10 +28,8 @@ def limit_blas_threads() -> None:
     global _BLAS_LIMITED
     if _BLAS_LIMITED:
         return
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover - threadpoolctl ships with scikit-learn
-        return
+    from threadpoolctl import threadpool_limits  # a dependency (pyproject), always installed
+
     threadpool_limits(limits=1, user_api="blas")
     _BLAS_LIMITED = True
 

@@ -130,16 +130,18 @@ def _configure_study(app: FastAPI, catalog: Catalog) -> None:
         except NotFoundError as exc:
             raise KeyError(str(exc)) from None
 
-    app.state.study_store = StudyStore(catalog.file)
-    app.state.study_demo_stats = study_api.catalog_stats_loader(demo_path)
-
     def demo_exists(demo_id: int) -> bool:
         try:
             return catalog.get_demo(demo_id) is not None
         except NotFoundError:
             return False
 
-    app.state.study_demo_exists = demo_exists
+    wiring = study_api.StudyWiring(
+        store=StudyStore(catalog.file),
+        demo_stats=study_api.catalog_stats_loader(demo_path),
+        demo_exists=demo_exists,
+    )
+    study_api.install_study(app, wiring)
 
 
 def create_app(

@@ -1,15 +1,17 @@
 """HTTP API (``/api/studies``) and the experimenter / participant pages (``/study/``).
 
-Mount with ``mount_study(app, StudyStore(db_path))`` or, by hand, ``app.include_router(router)`` and
-``app.state.study_store = store`` (or override the ``get_study_store`` dependency). Optionally set
-``app.state.study_demo_stats`` to a callable ``demo_id -> DemoStats`` (see ``catalog_stats_loader``)
-so linked demos get their statistics computed at link time.
+Mount with ``mount_study(app, StudyStore(db_path))`` or, by hand, ``app.include_router(router)``
+and ``install_study(app, StudyWiring(store=...))`` (or override the ``get_study_store``
+dependency). ``StudyWiring.demo_stats`` (a callable ``demo_id -> DemoStats``, see
+``catalog_stats_loader``) computes linked demos' statistics at link time; ``demo_exists`` refuses
+links to demos the catalogue does not have.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal, TypeVar
 
@@ -38,19 +40,47 @@ DemoStatsLoader = Callable[[int], DemoStats]
 T = TypeVar("T")
 
 
+WIRING_ATTR = "study"
+"""The ``app.state`` attribute holding the ``StudyWiring`` (read only through ``study_wiring``)."""
+
+
+@dataclass
+class StudyWiring:
+    """What the study routes need from the app that hosts them."""
+
+    store: StudyStore
+    """The study tables (the catalogue's SQLite file in the app)."""
+    demo_stats: DemoStatsLoader | None = None
+    """``demo_id -> DemoStats`` of a linked demo; None: demos are linked without statistics."""
+    demo_exists: Callable[[int], bool] | None = None
+    """Whether a demo id is in the catalogue; None: any id may be linked."""
+
+
+def install_study(app: FastAPI, wiring: StudyWiring) -> None:
+    """Give ``app``'s study routes their store and demo lookups."""
+    setattr(app.state, WIRING_ATTR, wiring)
+
+
+def study_wiring(app: FastAPI) -> StudyWiring | None:
+    """The app's ``StudyWiring``; None before ``install_study``."""
+    wiring = getattr(app.state, WIRING_ATTR, None)
+    return wiring if isinstance(wiring, StudyWiring) else None
+
+
 def get_study_store(request: Request) -> StudyStore:
-    """The app's ``StudyStore`` (``app.state.study_store``); override in tests if you like."""
-    store = getattr(request.app.state, "study_store", None)
-    if not isinstance(store, StudyStore):
+    """The app's ``StudyStore``; override in tests if you like."""
+    wiring = study_wiring(request.app)
+    if wiring is None:
         raise HTTPException(
-            500, "study store not configured: set app.state.study_store = StudyStore(db_path)"
+            500, "study store not configured: install_study(app, StudyWiring(store=...))"
         )
-    return store
+    return wiring.store
 
 
 def get_demo_stats_loader(request: Request) -> DemoStatsLoader | None:
-    """Optional ``demo_id -> DemoStats`` callable (``app.state.study_demo_stats``)."""
-    return getattr(request.app.state, "study_demo_stats", None)
+    """Optional ``demo_id -> DemoStats`` callable (``StudyWiring.demo_stats``)."""
+    wiring = study_wiring(request.app)
+    return None if wiring is None else wiring.demo_stats
 
 
 def catalog_stats_loader(demo_path: Callable[[int], Path]) -> DemoStatsLoader:
@@ -67,9 +97,8 @@ def mount_study(
     app: FastAPI, store: StudyStore, *, demo_path: Callable[[int], Path] | None = None
 ) -> None:
     """Mount the router on ``app`` and configure its store (and demo-file lookup)."""
-    app.state.study_store = store
-    if demo_path is not None:
-        app.state.study_demo_stats = catalog_stats_loader(demo_path)
+    loader = None if demo_path is None else catalog_stats_loader(demo_path)
+    install_study(app, StudyWiring(store=store, demo_stats=loader))
     app.include_router(router)
 
 
@@ -312,7 +341,8 @@ def link_demo(
     loader: Annotated[DemoStatsLoader | None, Depends(get_demo_stats_loader)],
     request: Request,
 ) -> dict[str, Any]:
-    exists = getattr(request.app.state, "study_demo_exists", None)  # set with a catalogue
+    wiring = study_wiring(request.app)
+    exists = None if wiring is None else wiring.demo_exists  # set with a catalogue
     if exists is not None and not exists(body.demo_id):
         raise HTTPException(
             404, f"no demo with id {body.demo_id} in the catalogue (GET /api/demos lists them)"

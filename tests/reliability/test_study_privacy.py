@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from server.study.api import study_wiring
 from server.study.export import export_study
 from tests.reliability.conftest import make_client
 
@@ -42,7 +43,9 @@ def test_export_holds_codes_not_names(tmp_path: Path) -> None:
         assert c.post(f"{p}/blocks", json={}).status_code == 200
         r = c.post(f"{p}/demos", json={"demo_id": demo["id"]})
         assert r.status_code == 201, r.text
-        store = c.app.state.study_store
+        wiring = study_wiring(c.app)
+        assert wiring is not None
+        store = wiring.store
         files = export_study(store, sid, tmp_path / "export")
     text = "\n".join(f.read_text(encoding="utf-8") for f in files)
     assert "P01" in text and "pilot-2026" in text

@@ -10,7 +10,7 @@ from fastapi import FastAPI
 from fastapi.testclient import TestClient
 
 from server.study import tlx
-from server.study.api import get_study_store, router
+from server.study.api import StudyWiring, get_study_store, install_study, router
 from server.study.demo_stats import demo_stats
 from server.study.store import StudyStore
 from tests.study.conftest import make_app
@@ -121,7 +121,7 @@ def test_demo_stats_loader_and_report_endpoints(tmp_path: Path) -> None:
     app = make_app(store)
     t = np.linspace(0, 5, 251)
     path = np.column_stack([np.zeros_like(t), np.zeros_like(t), 0.3 - 0.04 * t])
-    app.state.study_demo_stats = lambda demo_id: demo_stats(path, t)
+    install_study(app, StudyWiring(store=store, demo_stats=lambda demo_id: demo_stats(path, t)))
     client = TestClient(app)
     sid = _create(client, conditions=[{"method": "kinesthetic"}], practice_per_method=False)["id"]
     p = f"{BASE}/{sid}/participants/P01"
@@ -160,7 +160,7 @@ def test_unconfigured_store_and_override(store: StudyStore) -> None:
     r = TestClient(app).get(BASE)
     assert r.status_code == 500
     assert r.json()["detail"] == (
-        "study store not configured: set app.state.study_store = StudyStore(db_path)"
+        "study store not configured: install_study(app, StudyWiring(store=...))"
     )
     app.dependency_overrides[get_study_store] = lambda: store
     assert TestClient(app).get(BASE).json() == []
