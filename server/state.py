@@ -37,19 +37,28 @@ STATE_ATTR = "bm"
 
 @dataclass
 class AppState:
-    """What the routes reach through ``request.app.state.bm``."""
+    """What the routes share; handlers receive it through :func:`app_state` (``st: State``)."""
 
     settings: ServerSettings
+    """What the server was started with."""
     catalog: Catalog
+    """Demos, models and runs in the data folder."""
     session: Session
+    """The world, its sim thread, driver seat, recording and runs."""
     jobs: JobRunner
+    """Background training jobs."""
     hub: Hub
+    """Websocket clients (telemetry viewers and control clients)."""
     reconciliation: Reconciliation
+    """What the start-up check of the data folder found and repaired."""
     ui: UiHandle | None = None
     """The running 3D view (``web.ui.start_ui``); None when it is off or failed to start."""
     ui_error: str | None = None
+    """Why the 3D view did not start, for ``/api/replay`` errors."""
     spacemouse: SpaceMouseService | None = None
-    view_secret: str = field(default_factory=new_secret)  # the /viser/ relay's upstream secret
+    """The hardware SpaceMouse bridge (``server.spacemouse_bridge``); None before start-up."""
+    view_secret: str = field(default_factory=new_secret)
+    """The ``/viser/`` relay's upstream secret (``server.viser_guard``)."""
     _ui_lock: threading.Lock = field(default_factory=threading.Lock)
 
     def spacemouse_status(self) -> dict[str, object]:
