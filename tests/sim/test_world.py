@@ -35,6 +35,22 @@ def test_reset_picks_up_the_bracket_quickly(world: World) -> None:
     assert "reset (seed=3" in (world.last_reset_reason or "")
 
 
+def test_the_caller_drives_the_pick_up(single: World) -> None:
+    calls: list[tuple[float, bool]] = []
+    heard: list[tuple[str, int]] = []
+    single.on_reset.append(lambda reason: heard.append((reason, len(calls))))
+    try:
+        single.reset(seed=1)  # the world alone plans nothing: bracket on the table, released
+        assert not single.grasped and single.bracket_pose()[2] < 0.01
+        single.reset(seed=1, pick_up=lambda w: calls.append((w.time, w.grasped)))
+        assert calls == [(0.0, False)]  # after the state reset, before the listeners
+        assert heard == [("reset (seed=1, pick_up=False)", 0), ("reset (seed=1, pick_up=True)", 1)]
+        with pytest.raises(WorldError, match=r"reset_world\(world, seed, pick_up=True\)"):
+            single.reset(seed=1, pick_up=True)  # type: ignore[arg-type]  # the old flag
+    finally:
+        single.on_reset.pop()
+
+
 def test_start_pose_is_randomised_within_margin_and_seeded() -> None:
     w = World(SceneConfig(scene="single", start_margin_m=0.03))
     starts = []
