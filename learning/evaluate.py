@@ -114,10 +114,8 @@ class EvalConfig:
                 f"{self.push_end_s}"
             )
         if self.push_direction not in LAYOUT_PUSH_DIRECTIONS:
-            raise ConfigError(
-                f"push direction: expected one of {LAYOUT_PUSH_DIRECTIONS},"
-                f" got {self.push_direction!r}"
-            )
+            names = " or ".join(map(repr, LAYOUT_PUSH_DIRECTIONS))
+            raise ConfigError(f"push direction: expected {names}, got {self.push_direction!r}")
 
 
 def push_magnitudes(config: EvalConfig) -> np.ndarray:
