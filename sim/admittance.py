@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from sim.batched import CONJ, SIGN_ROT, PoseSpace
 from sim.errors import SimError
 from sim.ik import pose_error, pose_inv, pose_mul, quat_exp, quat_mul, quat_to_mat
 
@@ -181,8 +182,16 @@ class AdmittanceController:
         D = np.stack([p.D for p in self.params])
         K = np.stack([p.K for p in self.params])
         A_inv = np.linalg.inv(M + dt * D + dt * dt * K)
-        # ṗₙ₊₁ = [A⁻¹M | dt A⁻¹ | −dt A⁻¹K] · [ṗₙ; f_ext; p̃ₙ]  (backward Euler of eq. 9)
-        self._G = np.concatenate((A_inv @ M, dt * A_inv, -dt * A_inv @ K), axis=2)
+        # ṗₙ₊₁ = [A⁻¹M | dt A⁻¹ | −dt A⁻¹K] · [ṗₙ; f_ext; p̃ₙ]  (backward Euler of eq. 9), all
+        # arms in one block matrix (6n, 18n) acting on the stacked [ṗ (6n); f (6n); p̃' (6n)].
+        # The pose errors come from ``PoseSpace.difference`` with the rotation part negated
+        # (p̃' = S p̃, S = diag(1, 1, 1, −1, −1, −1)); the columns acting on p̃' carry S.
+        blocks = (A_inv @ M, dt * A_inv, -dt * A_inv @ K * SIGN_ROT)
+        self._G = np.zeros((6 * n, 18 * n))
+        for i in range(n):
+            for j, B in enumerate(blocks):
+                self._G[6 * i : 6 * i + 6, 6 * (j * n + i) : 6 * (j * n + i) + 6] = B[i]
+        self._space = PoseSpace(n)
         self.pose = np.zeros((n, 7))
         self.pose[:, 3] = 1.0
         self.ref = self.pose.copy()
@@ -191,28 +200,19 @@ class AdmittanceController:
         ``set_target_velocity`` (0, the default, is the paper's static target)."""
         self._ref_vel_prev = np.zeros((n, 6))
         self._moving_ref = False  # skip the feed-forward arithmetic while ṗ_d stays 0
-        # In-place work buffers and views, created once: per-tick code then needs few calls.
-        self._stack = np.zeros((n, 18, 1))  # [ṗₙ; f_ext; p̃ₙ] per arm
-        self._vel_col = np.zeros((n, 6, 1))
-        self.vel = self._vel_col[..., 0]  # view: the matmul writes the new velocity here
-        self._s_vel = self._stack[:, :6]
-        self._s_f = self._stack[:, 6:12, 0]
-        self._s_ep = self._stack[:, 12:15, 0]
-        self._pose_p, self._ref_p, self._vel_p = self.pose[:, :3], self.ref[:, :3], self.vel[:, :3]
-        self._dp = np.zeros((n, 3))
-        self._wtmp = np.zeros((n, 3))
-        self._dq = np.zeros((n, 4))
-        self._rows = [
-            (
-                self.pose[i, 3:],
-                self.ref[i, 3:],
-                self._wtmp[i],
-                self._dq[i],
-                self._stack[i, 15:, 0],
-                self.vel[i, 3:],
-            )
-            for i in range(n)
-        ]
+        # In-place work buffers and views, created once: per-tick code then makes few calls.
+        self._stack = np.zeros(18 * n)  # [ṗₙ; f_ext; p̃'ₙ], arms stacked in each part
+        self._s_vel = self._stack[: 6 * n].reshape(n, 6)
+        self._s_f = self._stack[6 * n : 12 * n].reshape(n, 6)
+        self._s_err = self._stack[12 * n :]
+        self._vel_flat = np.zeros(6 * n)
+        self.vel = self._vel_flat.reshape(n, 6)  # view: the product writes the new velocity here
+        self._vel_s = np.zeros(6 * n)  # [v, −ω]: the velocity as ``PoseSpace.integrate`` takes it
+        self._pose_c = (self.pose * CONJ).ravel()  # commanded poses, conjugate form (the state)
+        self._ref_c = np.zeros(7 * n)
+        self._tmp = np.zeros(6 * n)
+        self._pose_c7, self._ref_c7 = self._pose_c.reshape(n, 7), self._ref_c.reshape(n, 7)
+        self._tmp6, self._vel_s6 = self._tmp.reshape(n, 6), self._vel_s.reshape(n, 6)
 
     @property
     def n_arms(self) -> int:
@@ -226,6 +226,7 @@ class AdmittanceController:
             raise AdmittanceError(f"expected poses of shape ({self.n_arms}, 7), got {pose.shape}")
         self.pose[:] = pose
         self.ref[:] = pose
+        np.multiply(pose, CONJ, out=self._pose_c7)
         self.vel[:] = 0.0
         self.ref_vel[:] = 0.0
         self._ref_vel_prev[:] = 0.0
@@ -249,30 +250,26 @@ class AdmittanceController:
         Returns the commanded poses p, shape (n, 7) (the array is the controller's own state;
         ``pose``, ``vel`` and ``ref`` are updated in place).
         """
-        self._s_vel[:] = self._vel_col
+        s = self._space
+        self._s_vel[:] = self.vel
         moving = self._moving_ref
         if moving:
-            self._s_vel[..., 0] -= self._ref_vel_prev  # error velocity p̃' = ṗ − ṗ_d
+            self._s_vel -= self._ref_vel_prev  # error velocity p̃' = ṗ − ṗ_d
         self._s_f[:] = f_ext
-        np.subtract(self._pose_p, self._ref_p, out=self._s_ep)
-        for q, q_d, tmp, _, e_rot, _ in self._rows:
-            mujoco.mju_subQuat(tmp, q, q_d)  # q_d exp(w_local) = q
-            mujoco.mju_rotVecQuat(e_rot, tmp, q_d)  # world frame: log(q q_d⁻¹)
+        np.multiply(self.ref, CONJ, out=self._ref_c7)  # p_d as set from outside this tick
+        s.difference(self._s_err, self._ref_c, self._pose_c)  # S (p − p_d)
         if moving:  # p̃ₙ against p_d at the start of the tick (p_d already moved by ṗ_d dt)
-            self._stack[:, 12:, 0] += self.dt * self.ref_vel
-        np.matmul(self._G, self._stack, out=self._vel_col)  # backward Euler of eq. 9
+            np.multiply(self.ref_vel, SIGN_ROT, out=self._tmp6)
+            self._tmp *= self.dt
+            self._s_err += self._tmp
+        np.dot(self._G, self._stack, out=self._vel_flat)  # backward Euler of eq. 9
         if moving:
             self.vel += self.ref_vel  # ṗ = ṗ_d + p̃'
             self._ref_vel_prev[:] = self.ref_vel
             self._moving_ref = bool(self.ref_vel.any())
-        dt = self.dt
-        np.multiply(self._vel_p, dt, out=self._dp)
-        self._pose_p += self._dp
-        self._dq[:] = (1.0, 0.0, 0.0, 0.0)
-        for q, _, _, dq, _, w in self._rows:
-            mujoco.mju_quatIntegrate(dq, w, dt)  # exp(dt ω)
-            mujoco.mju_mulQuat(q, dq, q)  # world-frame ω: q ← exp(dt ω) q
-            mujoco.mju_normalize4(q)
+        np.multiply(self.vel, SIGN_ROT, out=self._vel_s6)
+        s.integrate(self._pose_c, self._vel_s, self.dt)  # p ⊕ dt ṗ
+        np.multiply(self._pose_c7, CONJ, out=self.pose)
         return self.pose
 
 
