@@ -26,16 +26,22 @@ SIGN_ROT = np.array([1.0, 1.0, 1.0, -1.0, -1.0, -1.0])
 """Multiplier flipping the rotational half of a twist [v, ω] → [v, −ω], shape (6,)."""
 
 
-def index_view(a: np.ndarray, index: np.ndarray) -> np.ndarray | None:
-    """A view of ``a`` (1-D, or 2-D indexed along rows) equal to ``a[index]``, or None.
+class IndexLayoutError(ValueError):
+    """An index set is not an affine grid, so no strided view can stand for it."""
 
-    ``index`` shape (n,) or (n, k) must be an affine grid (constant steps along each axis, e.g.
-    each arm's six contiguous joints with the arms a fixed distance apart); otherwise None and
-    the caller falls back to ``np.take``. Writes through the view reach ``a``.
+
+def index_view(a: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """A view of ``a`` (indexed along its first axis) equal to ``a[index]``.
+
+    ``index`` shape (n,) or (n, k) must be an affine grid of valid indices (non-negative
+    constant steps along each axis, e.g. each arm's six contiguous joints with the arms a fixed
+    distance apart, as ``sim.scene`` builds them), else ``IndexLayoutError``. Writes through the
+    view reach ``a``.
     """
     idx = np.asarray(index, dtype=np.intp)
+    bad = IndexLayoutError(f"expected an affine grid of indices below {a.shape[0]}, got {idx}")
     if idx.ndim not in (1, 2) or idx.size == 0 or idx.min() < 0 or idx.max() >= a.shape[0]:
-        return None
+        raise bad
     grid = idx.reshape(idx.shape[0], -1)
     step_i = int(grid[1, 0] - grid[0, 0]) if grid.shape[0] > 1 else 0
     step_j = int(grid[0, 1] - grid[0, 0]) if grid.shape[1] > 1 else 0
@@ -43,7 +49,7 @@ def index_view(a: np.ndarray, index: np.ndarray) -> np.ndarray | None:
         grid[0, 0] + step_i * np.arange(grid.shape[0])[:, None] + step_j * np.arange(grid.shape[1])
     )
     if step_i < 0 or step_j < 0 or not np.array_equal(affine, grid):
-        return None
+        raise bad
     row = a.strides[0]
     steps = (step_i, step_j)[: idx.ndim]
     return np.lib.stride_tricks.as_strided(

@@ -17,6 +17,7 @@ from typing import Literal
 import mujoco
 import numpy as np
 
+from sim.batched import index_view
 from sim.robots import FLANGE_BODY, Q_FLANGE, T_FLANGE_POS, ArmKind
 
 GripperKind = Literal["parallel", "three_finger"]
@@ -238,8 +239,12 @@ class WristSensors:
         self._S = np.tile(np.eye(6), (n, 1, 1))
         for i in range(n):
             self._S[i, 3:, :3] = _skew(-r_s[i])
-        self._sensordata = data.sensordata  # cached buffer views: property access is not free
         self._site_xmat = data.site_xmat
+        # Strided views of this world's buffers (no fancy-index copies in ``read``).
+        self._reading = index_view(data.sensordata, self._adr.reshape(n, 6))
+        R9 = index_view(data.site_xmat, self.ft_site)  # (n, 9) rows of R_ws
+        self._r2_col = R9[:, 6:9, None]  # third rows of R_ws: gravity is −9.81 r₂ in the sensor
+        self._R_t = R9.reshape(n, 3, 3).transpose(0, 2, 1)  # R_wsᵀ
         self.wrench_s = np.zeros((n, 6))
         """External wrench on each tool, sensor frame about the site, shape (n, 6) [N, N m]."""
         self._ft23 = np.zeros((n, 2, 3))
@@ -280,12 +285,10 @@ class WristSensors:
 
     def read(self) -> None:
         """Update ``wrench_s`` and ``f_tcp_w`` from the current sensor data (hot path)."""
-        R9 = self._site_xmat[self.ft_site]
-        n = R9.shape[0]
-        np.matmul(self._P, R9[:, 6:9, None], out=self._pay_col)  # payload reading
-        np.subtract(self._pay, self._sensordata[self._adr].reshape(n, 6), out=self.wrench_s)
+        np.matmul(self._P, self._r2_col, out=self._pay_col)  # payload reading
+        np.subtract(self._pay, self._reading, out=self.wrench_s)
         np.matmul(self._S, self._ws_col, out=self._wt_col)  # about the TCP, sensor frame
-        np.matmul(self._wt23, R9.reshape(n, 3, 3).transpose(0, 2, 1), out=self._ft23)  # R f, R τ
+        np.matmul(self._wt23, self._R_t, out=self._ft23)  # R f, R τ
 
     def wrench_w(self) -> np.ndarray:
         """``wrench_s`` rotated to the world frame (about the sensor site), shape (n, 6)."""

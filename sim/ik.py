@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from sim.batched import CONJ, SIGN_ROT, PoseSpace, index_view
 from sim.errors import SimError
 
 
@@ -147,52 +148,54 @@ class DifferentialIK:
         nj = self.qpos_adr.shape[1]
         if not np.all(np.diff(self.dof_adr, axis=1) == 1):
             raise IKError(f"expected each arm's dofs to be contiguous, got {self.dof_adr.tolist()}")
-        self._jac = np.zeros((n, 6, model.nv))
-        self._J = np.zeros((n, 6, nj))
-        self._lam2I = self.params.damping**2 * np.eye(6)
-        self._e = np.zeros((n, 6))
-        self._quat = np.zeros((n, 4))
-        self._tmp = np.zeros((n, 3))
-        self._qa_flat = self.qpos_adr.ravel()
-        self._qpos = self.data.qpos  # cached buffer views: property access is not free
-        # Fancy index picking each arm's 6 dof columns out of the full Jacobians: (n, 6, nj).
-        self._ix = (
-            np.arange(n)[:, None, None],
-            np.arange(6)[None, :, None],
-            self.dof_adr[:, None, :],
+        nv = model.nv
+        self._jac = np.zeros((n, 6, nv))
+        # Each arm's 6 dof columns of its full Jacobian, as one strided view (n, 6, nj): the
+        # arms' dofs are a fixed distance apart, so column offset and arm block stride add up.
+        step = int(self.dof_adr[1, 0] - self.dof_adr[0, 0]) if n > 1 else 0
+        self._J = np.lib.stride_tricks.as_strided(
+            self._jac[:, :, self.dof_adr[0, 0] :],
+            shape=(n, 6, nj),
+            strides=(self._jac.strides[0] + step * 8, nv * 8, 8),
         )
-        # If the site is not rotated in its body, the body's xquat is the site quaternion.
-        site_xpos, site_xmat, xquat = self.data.site_xpos, self.data.site_xmat, self.data.xquat
-        self._rows = []
-        for i in range(n):
-            sid = int(self.site_ids[i])
-            same = bool(np.allclose(model.site_quat[sid], [1, 0, 0, 0]))
-            self._rows.append(
-                (
-                    sid,
-                    self._jac[i, :3],
-                    self._jac[i, 3:],
-                    site_xpos[sid],
-                    site_xmat[sid],
-                    xquat[model.site_bodyid[sid]] if same else None,
-                    self._quat[i],
-                    self._tmp[i],
-                    self._e[i, :3],
-                    self._e[i, 3:],
-                )
-            )
-        self._e_col = self._e[..., None]
-        self.J_pinv = np.zeros((n, nj, 6))
-        """DLS pseudo-inverse from the last full step, shape (n, 6, 6) (``rate_step`` uses it)."""
-        self._target: np.ndarray | None = None
-        self._target_rows: list[tuple[np.ndarray, np.ndarray]] = []
+        arm, row = np.arange(n)[:, None, None], np.arange(6)[:, None]
+        picked = self._jac[arm, row, self.dof_adr[:, None]]
+        if not np.array_equal(self._J, picked):
+            raise IKError(f"expected arms' dofs evenly spaced, got {self.dof_adr.tolist()}")
+        self._jacp_jacr = [
+            (self._jac[i, :3], self._jac[i, 3:], int(sid)) for i, sid in enumerate(self.site_ids)
+        ]
+        self._lam2I = self.params.damping**2 * np.eye(6)
+        self._A = np.zeros((n, 6, 6))
+        self._e = np.zeros(6 * n)  # S e: [p_t − p, −log(q_t q⁻¹)] per arm (``PoseSpace``)
+        self._e_col = self._e.reshape(n, 6, 1)
+        self._space = PoseSpace(n)
+        self._T_c = np.zeros(7 * n)  # site poses, conjugate form
+        self._Tt_c = np.zeros(7 * n)  # target poses, conjugate form
+        self._T_c7, self._Tt_c7 = self._T_c.reshape(n, 7), self._Tt_c.reshape(n, 7)
+        self._dq = np.zeros((n, nj))
+        self._dq_col = self._dq[..., None]
+        self._abs = np.zeros((n, nj))
+        self._tmp = np.zeros(n * nj)
+        d = self.data
+        self._q_view = index_view(d.qpos, self.qpos_adr)
+        self._xpos = index_view(d.site_xpos, self.site_ids)
+        # The site quaternion is its body's when no site is rotated in its body (the arms' TCPs);
+        # otherwise it comes from the site frame matrix per arm.
+        unrotated = np.allclose(model.site_quat[self.site_ids], [1.0, 0.0, 0.0, 0.0])
+        self._xquat = index_view(d.xquat, model.site_bodyid[self.site_ids]) if unrotated else None
+        self._J_blk = np.zeros((n * nj, 6 * n))
+        self.J_pinv = np.lib.stride_tricks.as_strided(
+            self._J_blk, shape=(n, nj, 6), strides=((nj * 6 * n + 6) * 8, 6 * n * 8, 8)
+        )
+        """DLS pseudo-inverse from the last full step, shape (n, 6, 6) (``rate_step`` uses it): a
+        view of the block diagonal of ``J_blk``, the (6n, 6n) matrix of all arms."""
+        self._JS = np.zeros((n, nj, 6))  # J⁺ S: acts on the S e that ``PoseSpace`` gives
 
     def reset(self) -> None:
         """Forget all state of earlier calls (scratch kinematics, cached J⁺ and target views)."""
         mujoco.mj_resetData(self.model, self.data)
-        self.J_pinv[:] = 0.0
-        self._target = None
-        self._target_rows = []
+        self._J_blk[:] = 0.0
 
     @property
     def n_arms(self) -> int:
@@ -229,9 +232,8 @@ class DifferentialIK:
         return self._J.copy()
 
     def _fill_jacobian(self) -> None:
-        for sid, jacp, jacr, *_ in self._rows:
+        for jacp, jacr, sid in self._jacp_jacr:
             mujoco.mj_jacSite(self.model, self.data, jacp, jacr, sid)
-        self._J[:] = self._jac[self._ix]
 
     def step(self, q: np.ndarray, T_target: np.ndarray) -> np.ndarray:
         """One DLS step from ``q`` (n_arms, 6) toward site poses ``T_target`` (n_arms, 7).
@@ -250,53 +252,56 @@ class DifferentialIK:
         )
         return q_cmd
 
-    def step_unchecked(self, q: np.ndarray, T_target: np.ndarray) -> np.ndarray:
+    def step_unchecked(
+        self, q: np.ndarray, T_target: np.ndarray, *, out: np.ndarray | None = None
+    ) -> np.ndarray:
         """``step`` without input checks or joint-limit clamping (the per-tick hot path).
 
         The UR joint ranges (±2π, elbow ±π) are far from the task's configurations and MuJoCo
-        enforces them physically; same shapes as ``step``.
+        enforces them physically; same shapes as ``step``. ``out`` (n_arms, 6) receives the
+        result (may be ``q`` itself); None allocates it.
         """
         m, d = self.model, self.data
-        self._qpos[self._qa_flat] = q.ravel()
+        self._q_view[:] = q
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
-        if T_target is not self._target:  # per-arm target views, made once per array
-            self._target = T_target
-            self._target_rows = [(T_target[i, :3], T_target[i, 3:]) for i in range(self.n_arms)]
-        for (sid, jacp, jacr, xpos, xmat, xquat, quat, tmp, e_pos, e_rot), (p_t, q_t) in zip(
-            self._rows, self._target_rows, strict=True
-        ):
-            mujoco.mj_jacSite(m, d, jacp, jacr, sid)
-            mujoco.mju_sub3(e_pos, p_t, xpos)
-            if xquat is None:
-                mujoco.mju_mat2Quat(quat, xmat)
-                xquat = quat
-            mujoco.mju_subQuat(tmp, q_t, xquat)  # q exp(w_local) = q_t
-            mujoco.mju_mulMatVec3(e_rot, xmat, tmp)  # world frame: log(q_t q⁻¹)
-        J = self._jac[self._ix]  # (n, 6, 6), contiguous
+        self._fill_jacobian()
+        T_c = self._T_c7
+        T_c[:, :3] = self._xpos
+        if self._xquat is not None:
+            np.multiply(self._xquat, CONJ[3:], out=T_c[:, 3:])
+        else:
+            for i, sid in enumerate(self.site_ids):
+                mujoco.mju_mat2Quat(T_c[i, 3:], d.site_xmat[sid])
+            T_c[:, 3:] *= CONJ[3:]
+        np.multiply(T_target, CONJ, out=self._Tt_c7)
+        self._space.difference(self._e, self._T_c, self._Tt_c)  # S [p_t − p, log(q_t q⁻¹)]
+        J = self._J
         Jt = J.transpose(0, 2, 1)
-        A = np.matmul(J, Jt)
+        A = np.matmul(J, Jt, out=self._A)
         A += self._lam2I
-        self.J_pinv = np.matmul(Jt, np.linalg.inv(A))  # DLS pseudo-inverse Jᵀ (J Jᵀ + λ² I)⁻¹
-        dq: np.ndarray = np.matmul(self.J_pinv, self._e_col).reshape(self.qpos_adr.shape)
+        np.matmul(Jt, np.linalg.inv(A), out=self.J_pinv)  # DLS pseudo-inverse Jᵀ (J Jᵀ + λ² I)⁻¹
+        np.multiply(self.J_pinv, SIGN_ROT, out=self._JS)
+        dq = np.matmul(self._JS, self._e_col, out=self._dq_col)[..., 0]
         p = self.params
-        step = float(np.abs(dq).max())
+        step = float(np.abs(dq, out=self._abs).max())
         if step > p.max_step_rad:  # scale the whole step down, keeping its direction
             dq *= p.max_step_rad / step
-        dq += q
-        return dq
+        return np.add(dq, q, out=out)
 
-    def rate_step(self, q: np.ndarray, twist_w: np.ndarray, dt: float) -> np.ndarray:
+    def rate_step(
+        self, q: np.ndarray, twist_w: np.ndarray, dt: float, *, out: np.ndarray | None = None
+    ) -> np.ndarray:
         """Resolved-rate step Δq = J⁺ [v; ω] dt with the pseudo-inverse of the last full step.
 
         ``q`` (n_arms, 6) [rad], ``twist_w`` world-frame target twists (n_arms, 6) [m/s, rad/s],
-        ``dt`` [s]. First-order exact between the full DLS steps that refresh J⁺ and remove the
-        drift (every ``refresh_every`` ticks in the world); returns shape (n_arms, 6) [rad].
+        C-contiguous, ``dt`` [s]. First-order exact between the full DLS steps that refresh J⁺
+        and remove the drift (every ``refresh_every`` ticks in the world); returns shape
+        (n_arms, 6) [rad], written to ``out`` if given (may be ``q`` itself).
         """
-        dq: np.ndarray = np.matmul(self.J_pinv, twist_w[..., None]).reshape(q.shape)
+        dq = np.dot(self._J_blk, twist_w.reshape(-1), out=self._tmp)  # all arms: one product
         dq *= dt
-        dq += q
-        return dq
+        return np.add(q, dq.reshape(q.shape), out=out)
 
     def solve(
         self,

@@ -28,6 +28,7 @@ from sim.admittance import (
     deadband_wrench,
     default_params,
 )
+from sim.batched import index_view
 from sim.bracket import (
     ExternalForces,
     Push,
@@ -149,11 +150,14 @@ class World:
             self.data.warning[int(w)]
             for w in (W.mjWARN_BADQACC, W.mjWARN_BADQVEL, W.mjWARN_BADQPOS)
         ]
-        self._servo_lead = -self.model.actuator_biasprm[self._act, 2] / np.maximum(
-            self.model.actuator_gainprm[self._act, 0], 1e-9
-        )  # kv/kp per arm joint [s]
-        self._ctrl = self.data.ctrl  # cached buffer views: property access is not free
+        kp = np.maximum(self.model.actuator_gainprm[self._act, 0], 1e-9)
+        self._servo_lead = (-self.model.actuator_biasprm[self._act, 2] / kp).reshape(n, 6)
+        """kv/kp per arm joint, shape (n, 6) [s]."""
+        # Strided views of the buffers the tick touches (no fancy-index copies per tick).
+        self._ctrl_arm = index_view(self.data.ctrl, s.act_ids)  # (n, 6) arm servo targets
         self._qvel = self.data.qvel
+        self._qd_ff = np.zeros((n, 6, 1))  # J⁺ ṗ_d per arm (servo feed-forward)
+        self._ff = np.zeros((n, 6))
         self._t_before = 0.0
         self._reset_state(self.seed)
 
@@ -196,7 +200,7 @@ class World:
             else obstruction_hidden_pos(s.layout)
         )
         mujoco.mj_forward(m, d)
-        self._q_cmd = q.copy()
+        self._q_cmd[:] = q
         self._ik_countdown = 0
         self.sensors.set_payload(np.zeros(len(self.arms)), np.zeros((len(self.arms), 3)))
         self.admittance.reset(self.tcp_poses())
@@ -368,20 +372,23 @@ class World:
         f_tcp = self.sensors.f_tcp_w
         if mode == "kinesthetic":  # p_d = p: no spring; drop the compensation's residue
             f_tcp = deadband_wrench(f_tcp, *KINESTHETIC_DEADBAND)
-        T_cmd = self.admittance.update(f_tcp)
+        adm = self.admittance
+        T_cmd = adm.update(f_tcp)
+        q_cmd = self._q_cmd
         self._ik_countdown -= 1
         if self._ik_countdown <= 0:  # full DLS step: fresh Jacobian, drift removed
             self._ik_countdown = self.ik.params.refresh_every
-            self._q_cmd = self.ik.step_unchecked(self._q_cmd, T_cmd)
+            self.ik.step_unchecked(q_cmd, T_cmd, out=q_cmd)
         else:  # resolved rate with the cached pseudo-inverse: the pose moved by dt ṗ
-            self._q_cmd = self.ik.rate_step(self._q_cmd, self.admittance.vel, self.control_dt)
-        if self.admittance._moving_ref:
+            self.ik.rate_step(q_cmd, adm.vel, self.control_dt, out=q_cmd)
+        if adm._moving_ref:
             # Servo velocity feed-forward of ṗ_d: a position servo kp (q_t − q) − kv q̇ tracks
             # a joint ramp q̇_d with lag (kv/kp) q̇_d; the target q_t + (kv/kp) q̇_d removes it.
-            qd_ff = np.matmul(self.ik.J_pinv, self.admittance.ref_vel[..., None])
-            self._ctrl[self._act] = self._q_cmd.ravel() + self._servo_lead * qd_ff.ravel()
+            np.matmul(self.ik.J_pinv, adm.ref_vel[..., None], out=self._qd_ff)
+            np.multiply(self._servo_lead, self._qd_ff[..., 0], out=self._ff)
+            np.add(q_cmd, self._ff, out=self._ctrl_arm)
         else:
-            self._ctrl[self._act] = self._q_cmd.ravel()
+            self._ctrl_arm[:] = q_cmd
         self._t_before = self.data.time
         for _ in range(self.n_substeps):
             mujoco.mj_step(self.model, self.data)
@@ -397,6 +404,8 @@ class World:
                     return f"diverged: NaN/inf in {name} at t={self._t_before:.3f} s"
             return f"diverged: simulator reset itself at t={self._t_before:.3f} s"
         qvel = self._qvel
+        if mujoco.mju_norm(qvel) < MAX_QVEL:  # (false for NaN/inf) then every |qvel_i| is below
+            return None
         if not (qvel.max() < MAX_QVEL and qvel.min() > -MAX_QVEL):
             vmax = float(np.abs(qvel).max())
             what = "NaN in qvel" if math.isnan(vmax) else f"|qvel| {vmax:.3g} > {MAX_QVEL:g}"

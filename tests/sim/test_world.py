@@ -223,7 +223,7 @@ def test_velocity_blowup_and_internal_errors_never_escape(world: World) -> None:
     assert "|qvel|" in (world.last_reset_reason or "")
     reset_world(world, seed=0)
 
-    def broken(*_: object) -> None:
+    def broken(*_: object, **__: object) -> None:
         raise RuntimeError("boom")
 
     world.ik.step_unchecked = broken  # type: ignore[method-assign]
