@@ -292,11 +292,18 @@ class BracketReference:
             (ref[i, :3], ref[i, 3:], self.T_bt[i, :3], self.T_bt[i, 3:]) for i in range(n)
         ]
         self._wb = (self.T_wb[:3], self.T_wb[3:])
+        # While q_wb stays the same (a scripted path moves the level bracket), T_wb · T_bt is
+        # [p_wb + R_wb p_bt, q_wb q_bt] with the bracketed parts unchanged: they are kept from the
+        # last full write (``mju_mulPose`` forms p the same way, so the result is bit-identical).
+        self._q_key: list[float] | None = None  # q_wb of the cache, None: no cache
+        self._Rp: np.ndarray | None = None  # R_wb p_bt per arm (n, 3), made on the first reuse
+        self._q_ref = np.zeros((n, 4))  # q_wb q_bt per arm
 
     def set_grasp(self, T_wb: np.ndarray, T_wt: np.ndarray) -> None:
         """Fix the grasp transforms from a bracket pose (7,) and TCP poses (n, 7)."""
         self.T_bt[:] = pose_mul(pose_inv(np.broadcast_to(T_wb, T_wt.shape)), T_wt)
         self.T_wb[:] = T_wb
+        self._q_key = None
 
     def set(self, T_wb: np.ndarray) -> None:
         """New bracket reference (7,) (unit quaternion); writes the arm references."""
@@ -306,8 +313,19 @@ class BracketReference:
     def write(self) -> None:
         """Write the arm references T_wb · T_bt into ``ref`` in place."""
         p_wb, q_wb = self._wb
+        key = q_wb.tolist()
+        if key == self._q_key:
+            if self._Rp is None:
+                self._Rp = np.zeros((len(self._rows), 3))
+                for Rp, (_, _, p_bt, _) in zip(self._Rp, self._rows, strict=True):
+                    mujoco.mju_rotVecQuat(Rp, p_bt, q_wb)
+            self.ref[:, 3:] = self._q_ref
+            np.add(self._Rp, p_wb, out=self.ref[:, :3])
+            return
         for p, q, p_bt, q_bt in self._rows:
             mujoco.mju_mulPose(p, q, p_wb, q_wb, p_bt, q_bt)
+        self._q_key, self._Rp = key, None
+        self._q_ref[:] = self.ref[:, 3:]
 
     def implied_by_ref(self) -> np.ndarray:
         """Bracket pose implied by the first arm's current reference, shape (7,)."""

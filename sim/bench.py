@@ -39,6 +39,11 @@ class BenchResult:
     """Control ticks with the bracket in contact."""
     ticks: int
     """All control ticks measured."""
+    physics_us: float
+    """Bare physics per in-contact tick [µs CPU]: ``mj_step`` alone, replayed from the same
+    model, state and inputs in the same run as the loop time."""
+    loop_over_physics: float
+    """Full loop time over bare physics per in-contact tick (issue 15's target: ≤ 2) [-]."""
     us_per_tick: dict[str, float]
     """Mean CPU cost per in-contact tick [µs]: physics, admittance, ik, recorder, other, total
     (instrumented run; its total is a little above the plain run's)."""
@@ -89,7 +94,7 @@ def _run_insertion(
     res: dict[str, Any] = {"ticks": 0, "contact_ticks": 0, "cpu": 0.0, "wall": 0.0}
     res["contact_cpu"] = 0.0
     res["dt"] = world.control_dt
-    res |= {"contact_wall": 0.0, "parts": dict(acc)}
+    res |= {"contact_wall": 0.0, "parts": dict(acc), "bare": 0.0}
     recorder = Recorder(world, rate_hz=rate_hz)
     original = world_module.mujoco  # type: ignore[attr-defined]
     if instrument:
@@ -98,6 +103,28 @@ def _run_insertion(
         world.ik.step_unchecked = _Timed(world.ik.step_unchecked, acc, "ik")  # type: ignore[method-assign, assignment]
         world.ik.rate_step = _Timed(world.ik.rate_step, acc, "ik")  # type: ignore[method-assign, assignment]
     last = [0.0, 0.0]
+    spec_all = mujoco.mjtState.mjSTATE_INTEGRATION  # physics, warm start and all inputs
+    spec_in = mujoco.mjtState.mjSTATE_USER  # inputs: ctrl, applied forces, eq_active, mocap
+    before, after = (np.empty(mujoco.mj_stateSize(m, spec_all)) for _ in range(2))
+    inputs = np.empty(mujoco.mj_stateSize(m, spec_in))
+    d = world.data
+    mujoco.mj_getState(m, d, before, spec_all)
+
+    def bare_physics() -> float:
+        """CPU time [s] of this tick's ``mj_step`` replayed from the state before it."""
+        mujoco.mj_getState(m, d, after, spec_all)
+        mujoco.mj_getState(m, d, inputs, spec_in)
+        qpos = d.qpos.copy()
+        mujoco.mj_setState(m, d, before, spec_all)
+        mujoco.mj_setState(m, d, inputs, spec_in)
+        t0 = _clock()
+        for _ in range(world.n_substeps):
+            mujoco.mj_step(m, d)
+        dt_cpu = _clock() - t0
+        if not np.array_equal(d.qpos, qpos):
+            raise RuntimeError("bench replay of mj_step did not reproduce the tick's state")
+        mujoco.mj_setState(m, d, after, spec_all)  # derived quantities are the tick's own too
+        return dt_cpu
 
     def on_tick(w: World) -> None:
         t0 = _clock()
@@ -119,6 +146,10 @@ def _run_insertion(
             res["contact_wall"] += d_wall
             for k in _PARTS:
                 res["parts"][k] += acc[k] - seen[k]
+            if not instrument:
+                res["bare"] += bare_physics()
+        if not instrument:
+            mujoco.mj_getState(m, d, before, spec_all)
         seen.update(acc)
         last[:] = _clock(), time.perf_counter()
 
@@ -181,6 +212,8 @@ def bench_insertion(
         rtf_contact=sim_contact / max(plain["contact_cpu"], 1e-12),
         rtf=plain["ticks"] * dt / max(plain["cpu"], 1e-12),
         rtf_contact_wall=sim_contact / max(plain["contact_wall"], 1e-12),
+        physics_us=1e6 * plain["bare"] / max(1, plain["contact_ticks"]),
+        loop_over_physics=plain["contact_cpu"] / max(plain["bare"], 1e-12),
         sim_s=plain["ticks"] * dt,
         contact_ticks=plain["contact_ticks"],
         ticks=plain["ticks"],
@@ -191,6 +224,8 @@ def bench_insertion(
 def format_bench(result: BenchResult) -> str:
     """Human-readable report of a `BenchResult`."""
     lines = [
+        f"loop / bare physics, bracket in contact: {result.loop_over_physics:.2f}"
+        f" (bare mj_step {result.physics_us:.1f} µs CPU per tick, same run)",
         f"real-time factor, bracket in contact: {result.rtf_contact:.2f}x CPU time"
         f" ({result.rtf_contact_wall:.2f}x wall), {result.contact_ticks} of {result.ticks} ticks",
         f"real-time factor, whole insertion ({result.sim_s:.2f} s sim): {result.rtf:.2f}x",

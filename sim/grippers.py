@@ -293,9 +293,7 @@ class WristSensors:
     def wrench_w(self) -> np.ndarray:
         """``wrench_s`` rotated to the world frame (about the sensor site), shape (n, 6)."""
         n = len(self.ft_site)
-        R = self._site_xmat[self.ft_site].reshape(n, 3, 3)
-        w = self.wrench_s.reshape(n, 2, 3)
-        wrench_w: np.ndarray = np.matmul(w, R.transpose(0, 2, 1)).reshape(n, 6)
+        wrench_w: np.ndarray = np.matmul(self.wrench_s.reshape(n, 2, 3), self._R_t).reshape(n, 6)
         return wrench_w
 
     def clear(self) -> None:

@@ -48,15 +48,15 @@ class RecordableWorld(Protocol):
 
 def observation_row(obs: Observation, t_start: float) -> dict[str, np.ndarray]:
     """One sample of every obs key, each a flat float vector (arms concatenated)."""
-    return {
-        "joint_pos": np.ravel(obs.q),
-        "joint_vel": np.ravel(obs.dq),
-        "ft": np.ravel(obs.wrench),
-        "tcp_pose": np.ravel(obs.tcp),
-        "bracket_pose": np.ravel(obs.bracket),
-        "ref_pose": np.ravel(obs.ref),
-        "twist_cmd": np.ravel(obs.twist_cmd),
-        "user_wrench": np.ravel(obs.user_wrench),
+    return {  # the observation's arrays are its own copies: flat views of them suffice
+        "joint_pos": obs.q.reshape(-1),
+        "joint_vel": obs.dq.reshape(-1),
+        "ft": obs.wrench.reshape(-1),
+        "tcp_pose": obs.tcp.reshape(-1),
+        "bracket_pose": obs.bracket.reshape(-1),
+        "ref_pose": obs.ref.reshape(-1),
+        "twist_cmd": obs.twist_cmd.reshape(-1),
+        "user_wrench": obs.user_wrench.reshape(-1),
         "phase": np.array([obs.phase_gt]),
         "time": np.array([obs.t - t_start]),
         "grasped": np.array([float(obs.grasped)]),

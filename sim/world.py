@@ -156,6 +156,11 @@ class World:
         # Strided views of the buffers the tick touches (no fancy-index copies per tick).
         self._ctrl_arm = index_view(self.data.ctrl, s.act_ids)  # (n, 6) arm servo targets
         self._qvel = self.data.qvel
+        self._q_arm = index_view(self.data.qpos, s.qpos_adr)  # (n, 6) [rad]
+        self._dq_arm = index_view(self.data.qvel, s.dof_adr)  # (n, 6) [rad/s]
+        self._tcp_pos = index_view(self.data.site_xpos, s.tcp_site)  # (n, 3) [m]
+        self._tcp_mat = [self.data.site_xmat[i] for i in s.tcp_site]  # (9,) views per arm
+        self._b_pose = self.data.qpos[self._b_q : self._b_q + 7]  # view of the bracket's pose
         self._qd_ff = np.zeros((n, 6, 1))  # J⁺ ṗ_d per arm (servo feed-forward)
         self._ff = np.zeros((n, 6))
         self._t_before = 0.0
@@ -246,11 +251,10 @@ class World:
     # ------------------------------------------------------------------ measurements
     def tcp_poses(self) -> np.ndarray:
         """Measured TCP poses, shape (n_arms, 7)."""
-        s, d = self.scene, self.data
         T = np.empty((len(self.arms), 7))
-        T[:, :3] = d.site_xpos[s.tcp_site]
-        for i, sid in enumerate(s.tcp_site):
-            mujoco.mju_mat2Quat(T[i, 3:], d.site_xmat[sid])
+        T[:, :3] = self._tcp_pos
+        for T_i, R in zip(T, self._tcp_mat, strict=True):
+            mujoco.mju_mat2Quat(T_i[3:], R)  # (its sign convention: recorded demos keep it)
         return T
 
     def joint_targets(self) -> np.ndarray:
@@ -259,7 +263,7 @@ class World:
 
     def bracket_pose(self) -> np.ndarray:
         """Bracket pose, shape (7,)."""
-        pose: np.ndarray = self.data.qpos[self._b_q : self._b_q + 7].copy()
+        pose: np.ndarray = self._b_pose.copy()
         return pose
 
     # ------------------------------------------------------------------ commands
@@ -434,14 +438,12 @@ class World:
     # ------------------------------------------------------------------ observation
     def observe(self) -> Observation:
         """Snapshot of the current state (copies)."""
-        d = self.data
-        n = len(self.arms)
         return Observation(
-            t=float(d.time),
+            t=float(self.data.time),
             mode=self.mode,
             grasped=self.grippers.grasped,
-            q=d.qpos[self._qa].reshape(n, 6).copy(),
-            dq=d.qvel[self._da].reshape(n, 6).copy(),
+            q=self._q_arm.copy(),
+            dq=self._dq_arm.copy(),
             wrench=self.sensors.wrench_s.copy(),
             tcp=self.tcp_poses(),
             ref=self.admittance.ref.copy(),

@@ -27,9 +27,16 @@ ATOL = {
     "q_cmd": 1e-6,
     "f_tcp": 1e-3,  # [N, N m]
     "demo_joint_pos": 1e-5,  # float32 storage
+    "demo_joint_vel": 1e-4,
     "demo_ft": 1e-3,
+    "demo_tcp_pose": 1e-5,  # also catches a changed quaternion sign convention
     "demo_bracket_pose": 1e-5,
+    "demo_ref_pose": 1e-5,
+    "demo_twist_cmd": 0,
+    "demo_user_wrench": 0,
+    "demo_phase": 1e-6,
     "demo_time": 1e-6,
+    "demo_grasped": 0,
     "success": 0,
 }
 """Absolute tolerance per recorded array (units of the array)."""

@@ -21,6 +21,9 @@ FIXTURE = Path(__file__).parent / "data" / "reference_trajectory.npz"
 EVERY = 10
 """Control ticks between two samples."""
 
+DEMO_EVERY = 4
+"""Recorded demo rows (100 Hz) between two kept rows."""
+
 EPISODES = ("bimanual_scripted", "single_scripted_ff", "bimanual_teleop")
 """Episode names, each a key prefix in the fixture."""
 
@@ -71,7 +74,7 @@ def record(name: str) -> dict[str, np.ndarray]:
 
         ok = scripted_insertion(world, np.random.default_rng(3), duration_s=6.0, on_tick=tick)
         demo = rec.stop()
-        extra = {f"demo_{k}": demo.obs[k] for k in ("joint_pos", "ft", "bracket_pose", "time")}
+        extra = {f"demo_{k}": v[::DEMO_EVERY] for k, v in demo.obs.items()}
         extra["success"] = np.array(ok)
     elif name == "single_scripted_ff":
         world = World(SceneConfig(scene="single"), reference_feedforward=True)
