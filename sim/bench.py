@@ -17,7 +17,7 @@ from sim.vocabulary import SceneKind
 if TYPE_CHECKING:
     from sim.world import World
 
-_PARTS = ("physics", "admittance", "ik", "recorder", "other")
+_PARTS = ("physics", "sensors", "admittance", "ik", "recorder", "other")
 _clock = time.thread_time
 """CPU time of this thread [s]: the figure stays meaningful on a machine shared with others."""
 
@@ -45,7 +45,8 @@ class BenchResult:
     loop_over_physics: float
     """Full loop time over bare physics per in-contact tick (issue 15's target: ≤ 2) [-]."""
     us_per_tick: dict[str, float]
-    """Mean CPU cost per in-contact tick [µs]: physics, admittance, ik, recorder, other, total
+    """Mean CPU cost per in-contact tick [µs]: physics, sensors (wrist F/T to the admittance
+    input), admittance, ik, recorder, other, total
     (instrumented run; its total is a little above the plain run's)."""
 
 
@@ -99,6 +100,7 @@ def _run_insertion(
     original = world_module.mujoco  # type: ignore[attr-defined]
     if instrument:
         world_module.mujoco = _MujocoProxy(original, acc)  # type: ignore[attr-defined]
+        world.sensors.read = _Timed(world.sensors.read, acc, "sensors")  # type: ignore[method-assign, assignment]
         world.admittance.update = _Timed(world.admittance.update, acc, "admittance")  # type: ignore[method-assign, assignment]
         world.ik.step_unchecked = _Timed(world.ik.step_unchecked, acc, "ik")  # type: ignore[method-assign, assignment]
         world.ik.rate_step = _Timed(world.ik.rate_step, acc, "ik")  # type: ignore[method-assign, assignment]
@@ -163,6 +165,7 @@ def _run_insertion(
     finally:
         world_module.mujoco = original  # type: ignore[attr-defined]
         timed = (
+            (world.sensors, "read"),
             (world.admittance, "update"),
             (world.ik, "step_unchecked"),
             (world.ik, "rate_step"),
@@ -197,7 +200,7 @@ def bench_insertion(
     timed = min((run(True) for _ in range(repeat)), key=lambda r: r["contact_cpu"])
     unseen = [
         k
-        for k in ("physics", "admittance", "ik")
+        for k in ("physics", "sensors", "admittance", "ik")
         if timed["contact_ticks"] and not timed["parts"][k]
     ]
     if unseen:
