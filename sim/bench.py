@@ -1,6 +1,10 @@
 """Speed of the full insertion loop (``bimanual sim bench``, ``bench/sim_speed.py``).
 
 Physics + admittance controllers + IK + recording, headless, timed in CPU time of one thread.
+The headline ratio (issue 15) is the loop's CPU time per in-contact tick over the bare physics:
+each in-contact tick's ``mj_step`` is replayed, in the same run, from the state and inputs it
+started from (``mj_getState``/``mj_setState`` of ``mjSTATE_INTEGRATION``; the replay must
+reproduce the tick's ``qpos`` exactly), so the ratio holds on a loaded or different machine.
 """
 
 from __future__ import annotations

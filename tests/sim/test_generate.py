@@ -128,7 +128,8 @@ def test_bench_json_breakdown_adds_up(capsys: pytest.CaptureFixture[str]) -> Non
     assert main(args) == 0
     result = json.loads(capsys.readouterr().out)
     us = result["us_per_tick"]
-    parts = ("physics", "admittance", "ik", "recorder", "other")
+    parts = ("physics", "sensors", "admittance", "ik", "recorder", "other")
+    assert sorted(us) == sorted((*parts, "total"))
     assert sum(us[k] for k in parts) == pytest.approx(us["total"])
     assert all(us[k] > 0 for k in parts if k != "other")
     assert result["ticks"] == 1500 and result["sim_s"] == pytest.approx(3.0)
@@ -136,6 +137,11 @@ def test_bench_json_breakdown_adds_up(capsys: pytest.CaptureFixture[str]) -> Non
     assert result["rtf_contact"] > 0 and result["rtf"] > 0
     # CPU-time figure vs the instrumented total: same tick cost within instrumentation overhead
     assert 2e-3 / result["rtf_contact"] * 1e6 == pytest.approx(us["total"], rel=0.8)
+    # the ratio is the plain run's loop time per contact tick over its replayed bare mj_step
+    loop_us = 2e-3 / result["rtf_contact"] * 1e6
+    assert result["physics_us"] > 0
+    assert result["loop_over_physics"] == pytest.approx(loop_us / result["physics_us"])
+    assert result["loop_over_physics"] > 1.0  # the loop contains the physics
 
 
 def test_bad_arguments(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
