@@ -42,9 +42,10 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     load0 = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="eval_throughput_") as tmp:
-        cmd = ["eval", "--scene", args.scene, "--models", args.model, "--trials",
-               str(args.trials), "--seed", str(args.seed), "--train", args.train, "--workers",
-               str(args.workers), "--tolerance", args.tolerance, "--no-progress", "--out", tmp]  # fmt: skip
+        opts = {"--scene": args.scene, "--models": args.model, "--trials": args.trials,
+                "--seed": args.seed, "--train": args.train, "--workers": args.workers,
+                "--tolerance": args.tolerance, "--out": tmp}  # fmt: skip
+        cmd = ["eval", "--no-progress", *(str(x) for kv in opts.items() for x in kv)]
         if args.push:
             cmd += ["--disturbance", "push"]
         cpu0, self0, t0 = _children_cpu_s(), time.process_time(), time.perf_counter()
