@@ -93,9 +93,12 @@ def textbook_filter(model: EnBIP, observed: list[str], s: Settings, seed: int) -
 
 
 def run(step: StepFn, Yo: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Filter one demo's observed columns (T, m): (per-step wall times [s], phase estimates)."""
+    """Filter one demo's observed columns (T, m): (per-step CPU times [s], phase estimates).
+
+    CPU time of this thread (BLAS runs single-threaded, ``limit_blas_threads``): a step's cost
+    without the time other jobs on a shared machine hold the core."""
     times, phases = np.empty(len(Yo)), np.empty(len(Yo))
-    clock = time.perf_counter
+    clock = time.thread_time
     for k in range(len(Yo)):
         t0 = clock()
         phases[k] = step(Yo[k])
@@ -175,7 +178,7 @@ def main(argv: list[str] | None = None) -> int:
     R, H = args.repeats, args.held_out
     obs = ["y[0]", "y[1]"]
     default, rt = Settings(E=20), runtime_settings()
-    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (wall-clock ms/step)")
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (ms/step: CPU time)")
 
     for label, speed in (("(a) same pace", 1.0), ("(b) 1.5x faster", 1.5), ("(c) 0.6x", 0.6)):
         task, train, tests, truths = standard_task(speed, H)

@@ -170,13 +170,6 @@ class PhaseEnKF:
         self._Phi = np.empty((E, B))
         self._HX = np.empty((E, self.m))
         self._Dy = np.empty((E, self.m))
-        # Preallocated outputs of the update's products (no per-step temporaries; the largest,
-        # (E, S), is past glibc's mmap threshold at the bimanual size).
-        self._idx = np.empty(E, dtype=np.intp)
-        self._HA = np.empty((E, self.m))
-        self._Wp = np.empty((self.m, self.m))
-        self._GX = np.empty((self.m, S))
-        self._TX = np.empty((E, S))
         self._C = np.eye(E) - 1.0 / E  # centring: C @ M subtracts the ensemble mean of M
         self._mean_w = np.full(E, 1.0 / E)
 
@@ -261,13 +254,11 @@ class PhaseEnKF:
             # (Φ read from the cached table, cell k holds Φ((k + ½) / resolution − PAD)).
             t = np.add(X[:, 0], self._PAD, out=self._tmp)
             t *= self._res
-            self._idx[:] = t  # truncation, as astype(intp): t > 0
-            Phi = np.take(self._table, self._idx, axis=0, out=self._Phi, mode="clip")
+            Phi = np.take(self._table, t.astype(np.intp), axis=0, out=self._Phi, mode="clip")
             HX = np.einsum("emb,eb->em", self._views[self._cur], Phi, out=self._HX)
-            # paper eq. 4: deviations from the ensemble mean of h
-            HA = np.matmul(self._C, HX, out=self._HA)
+            HA = self._C @ HX  # paper eq. 4: deviations from the ensemble mean of h
             # Paper eq. 5, W = 1/(E−1) HA (HA)ᵀ + R, kept as W' = (E−1) W = HAᵀHA + (E−1) R.
-            Wp = np.matmul(HA.T, HA, out=self._Wp)
+            Wp = HA.T @ HA
             # Innovation against perturbed observations y + ε_j, ε_j ~ N(0, R) (std √R).
             Dy = np.subtract(y, HX, out=self._Dy)
             if held:  # R / s²: perturbations of std √R / s
@@ -286,8 +277,7 @@ class PhaseEnKF:
                     f"innovation covariance: expected positive definite, got LAPACK info={info}"
                 )
             self._cur ^= 1
-            GX = np.matmul(G, X, out=self._GX)
-            X = np.add(X, np.matmul(Dy, GX, out=self._TX), out=self._bufs[self._cur])
+            X = np.add(X, Dy @ (G @ X), out=self._bufs[self._cur])
         p = X[:, 0]
         if self.clip_phase:
             np.maximum(p, 0.0, out=p)

@@ -1,9 +1,9 @@
-"""The EnKF step's outputs are unchanged by the issue-15 speed-up (fixture from main's code).
+"""The EnKF step's outputs stay those of main at efe6e25 (fixture ``enkf_reference.py``).
 
-The restructured step performs the same floating-point operations in the same order (only
-preallocated outputs replace temporaries), so the outputs must agree exactly; a tolerance of a
-few ulps (rtol 1e-12) is allowed for BLAS kernels that pick a different blocking for an
-output array they did not allocate themselves.
+A guard for speed work on the step (issue 15): a rewrite that performs the same floating-point
+operations in the same order reproduces the outputs exactly; rtol 1e-12 leaves room only for
+BLAS kernels blocking differently (a few ulps), not for reordered sums (einsum → matmul already
+differs bitwise) whose differences the filter's noise draws would not hide for long.
 """
 
 from __future__ import annotations
