@@ -287,7 +287,8 @@ class DifferentialIK:
         step = float(np.abs(dq, out=self._abs).max())
         if step > p.max_step_rad:  # scale the whole step down, keeping its direction
             dq *= p.max_step_rad / step
-        return np.add(dq, q, out=out)
+        q_next: np.ndarray = np.add(dq, q, out=out)
+        return q_next
 
     def rate_step(
         self, q: np.ndarray, twist_w: np.ndarray, dt: float, *, out: np.ndarray | None = None
@@ -301,7 +302,8 @@ class DifferentialIK:
         """
         dq = np.dot(self._J_blk, twist_w.reshape(-1), out=self._tmp)  # all arms: one product
         dq *= dt
-        return np.add(q, dq.reshape(q.shape), out=out)
+        q_next: np.ndarray = np.add(q, dq.reshape(q.shape), out=out)
+        return q_next
 
     def solve(
         self,

@@ -2,7 +2,8 @@
 
 ``record_all()`` runs a few short scripted and teleoperated episodes and samples the world every
 ``EVERY`` control ticks; ``tests/sim/data/reference_trajectory.npz`` holds what the control loop
-as it was before the issue-15 speed-up (main at efe6e25) produced, written by::
+as it was before the issue-15 speed-up (main at efe6e25; main at 7236165 writes the same
+arrays bit for bit) produced, written by::
 
     PYTHONPATH=. python -m tests.sim.trajectory_reference
 
@@ -53,7 +54,7 @@ def _empty() -> dict[str, list[np.ndarray]]:
 
 def record(name: str) -> dict[str, np.ndarray]:
     """Run episode ``name`` (one of ``EPISODES``) and return its sampled arrays, each (T, ...)."""
-    from sim.planner import scripted_insertion
+    from sim.planner import reset_world, scripted_insertion
     from sim.recorder import Recorder
     from sim.scene import SceneConfig
     from sim.world import World
@@ -63,7 +64,7 @@ def record(name: str) -> dict[str, np.ndarray]:
     extra: dict[str, np.ndarray] = {}
     if name == "bimanual_scripted":
         world = World(SceneConfig(scene="bimanual"))
-        world.reset(3, pick_up=True)
+        reset_world(world, 3, pick_up=True)
         world.add_push("bracket", np.array([0.0, 1.5, 0.0]), world.time + 2.0, world.time + 2.4)
         rec = Recorder(world, rate_hz=100.0)
         rec.start(operator="ref")
@@ -78,13 +79,13 @@ def record(name: str) -> dict[str, np.ndarray]:
         extra["success"] = np.array(ok)
     elif name == "single_scripted_ff":
         world = World(SceneConfig(scene="single"), reference_feedforward=True)
-        world.reset(5, pick_up=True)
+        reset_world(world, 5, pick_up=True)
         world.add_push("ur5_gripper", np.array([1.75, 0.0, 0.0]), world.time + 1.5, world.time + 2)
         ok = scripted_insertion(world, np.random.default_rng(5), duration_s=5.0, on_tick=on_tick)
         extra["success"] = np.array(ok)
     elif name == "bimanual_teleop":
         world = World(SceneConfig(scene="bimanual"))
-        world.reset(7, pick_up=True)
+        reset_world(world, 7, pick_up=True)
         world.set_mode("space_mouse")
         for k in range(300):
             twist = np.array([0.05, -0.03, 0.0, 0.0, 0.0, 0.3 if k < 150 else -0.2])
