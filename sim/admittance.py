@@ -193,6 +193,8 @@ class AdmittanceController:
                 self._G[6 * i : 6 * i + 6, 6 * (j * n + i) : 6 * (j * n + i) + 6] = B[i]
         self._space = PoseSpace(n)
         self.pose = np.zeros((n, 7))
+        """Commanded poses p (n, 7): an output, rewritten by each ``update`` from the integrated
+        state (set it with ``reset``; writing it in place has no effect on the next tick)."""
         self.pose[:, 3] = 1.0
         self.ref = self.pose.copy()
         self.ref_vel = np.zeros((n, 6))
