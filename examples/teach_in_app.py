@@ -368,7 +368,7 @@ def main() -> int:
         layout = world.scene.layout
     if args.trace_out is not None:
         save_trace(args.trace_out, trace)
-    from sim.bracket import backwards_xy
+    from sim.disturbance import backwards_xy
 
     marks = [("push", w) for w in windows(trace, "pushing")]
     marks += [("obstruction", w) for w in windows(trace, "obstruction")]

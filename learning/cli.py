@@ -10,6 +10,7 @@ import argparse
 import sys
 from collections.abc import Callable
 
+from learning.episode import EpisodeSettings
 from learning.kinds import MODEL_KINDS, OBSERVE_GROUP_NAMES
 from sim.vocabulary import LAYOUT_PUSH_DIRECTIONS, SCENE_KINDS
 
@@ -75,8 +76,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
             push_direction=args.push_direction,
             varied_start=args.varied_start, observe=args.observe, train_path=args.train,
             n_demos=args.n_demos, n_basis=args.n_basis, workers=args.workers,
-            policy_hz=args.policy_hz, timeout_s=args.timeout, policy_overrides=overrides,
-            reference_feedforward=args.feedforward,
+            policy_hz=args.policy_hz, policy_overrides=overrides,
+            episode=EpisodeSettings(timeout_s=args.timeout, reference_feedforward=args.feedforward),
         )  # fmt: skip
         if args.push_sweep is not None:
             from learning.sweep import parse_starts, push_sweep
@@ -139,7 +140,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--n-basis", type=int, default=10, help=_BASIS_HELP)
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     p.add_argument("--policy-hz", type=float, default=100.0, help="policy query rate [Hz]")
-    p.add_argument("--timeout", type=float, default=25.0, help="per-trial timeout [s]")
+    timeout_help = "per-trial timeout [s], raised to 2.5 × the longest training demo"
+    p.add_argument("--timeout", type=float, default=EpisodeSettings.timeout_s, help=timeout_help)
     p.add_argument("--lookahead", type=float, default=None, help="control lookahead [s]")
     p.add_argument("--noise-scale", type=float, default=None, help="multiplier of R")
     pn_help = "EnBIP: multiplier of the phase process noise q fitted from the demos"

@@ -15,24 +15,6 @@ from scipy.linalg.lapack import dposv
 from learning.basis import BasisSpec
 from learning.errors import ConfigError, LearningError, ShapeError
 
-_BLAS_LIMITED = False
-
-
-def limit_blas_threads() -> None:
-    """Run BLAS single-threaded in this process (idempotent).
-
-    The filter's products are small (≤ 60 × 400); multi-threaded OpenBLAS spends more time waking
-    and spinning threads than computing, and on a loaded 2-core machine a single step then took
-    ~70 ms instead of ~0.2 ms (measured). Process-wide by nature (threadpoolctl).
-    """
-    global _BLAS_LIMITED
-    if _BLAS_LIMITED:
-        return
-    from threadpoolctl import threadpool_limits  # a dependency (pyproject), always installed
-
-    threadpool_limits(limits=1, user_api="blas")
-    _BLAS_LIMITED = True
-
 
 class FilterDivergedError(LearningError, RuntimeError):
     """The innovation covariance stopped being positive definite (non-finite ensemble)."""
@@ -155,7 +137,6 @@ class PhaseEnKF:
         self._reversion_maps: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self._noise = np.empty((0, E, 2 + self.m))
         self._block = max(8, 20_000 // (E * (2 + self.m)))  # steps per refill
-        limit_blas_threads()
         self._k = 0
         self._first = True  # the first step corrects X0 without predicting (see step)
         # Cached basis table at phases k / resolution − PAD (nearest-cell lookup).

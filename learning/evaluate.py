@@ -11,6 +11,7 @@ constant horizontal force between 4.5 and 7.5 s whose magnitude is drawn from N(
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import math
 import os
@@ -21,14 +22,16 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
+from learning.episode import EpisodeSettings, demos_teleoperated
 from learning.errors import ConfigError
 from learning.kinds import MODEL_KINDS, ModelKind
-from learning.registry import load_model, train
-from learning.rollout import PushSpec, RolloutConfig, run_policy, run_timeout
+from learning.registry import TrainedModel, load_model, train
+from learning.rollout import RolloutConfig, run_model
+from sim.disturbance import DisturbanceError, PushSpec
 from sim.vocabulary import (
     LAYOUT_PUSH_DIRECTIONS,
     TOLERANCE_MM,
@@ -36,6 +39,9 @@ from sim.vocabulary import (
     PushTarget,
     SceneKind,
 )
+
+if TYPE_CHECKING:
+    from sim.world import World
 
 Disturbance = Literal["none", "push"]
 
@@ -84,15 +90,9 @@ class EvalConfig:
     """Worker processes (None → all cores)."""
     policy_hz: float = 100.0
     """Policy rate [Hz]."""
-    timeout_s: float = 25.0
-    """Per-trial timeout [s], raised to 2.5 × the longest training demo (as in the app)."""
-    reference_feedforward: bool | None = None
-    """Feed the policy references' velocity forward to the admittance controllers, as the app's
-    sessions do (``sim.reference_ff``); False: the paper's static targets; None: as the training
-    demos were tracked — on for demos made through the page's inputs (mode space_mouse or
-    kinesthetic: the twist is fed forward, the hand leads), off for scripted ones (static
-    targets). A policy that tracks its references better or worse than its demos did reads the
-    difference as progress (docs/phase_robustness.md)."""
+    episode: EpisodeSettings = field(default_factory=EpisodeSettings)
+    """Timeout, release phase, settle time and feed-forward of every trial (the app's rules:
+    ``learning.episode``)."""
     policy_overrides: dict[str, Any] = field(default_factory=dict)
     """Extra :class:`learning.registry.PolicySettings` fields (e.g. lookahead)."""
 
@@ -108,14 +108,20 @@ class EvalConfig:
             raise ConfigError(f"tolerance: expected in {TOLERANCE_MM}, got {self.tolerance_mm}")
         if self.push_var_n2 < 0:
             raise ConfigError(f"push variance: expected >= 0 N², got {self.push_var_n2}")
-        if not 0 <= self.push_start_s < self.push_end_s:
-            raise ConfigError(
-                f"push window: expected 0 <= start < end [s], got {self.push_start_s}, "
-                f"{self.push_end_s}"
-            )
         if self.push_direction not in LAYOUT_PUSH_DIRECTIONS:
             names = " or ".join(map(repr, LAYOUT_PUSH_DIRECTIONS))
             raise ConfigError(f"push direction: expected {names}, got {self.push_direction!r}")
+        try:
+            self.push_spec(self.push_mean_n)
+        except DisturbanceError as exc:
+            raise ConfigError(str(exc)) from exc
+
+    def push_spec(self, magnitude_n: float) -> PushSpec:
+        """The push of a trial with ``magnitude_n`` [N]."""
+        return PushSpec(
+            target=self.push_target, magnitude_n=max(0.0, float(magnitude_n)),
+            t_start=self.push_start_s, t_end=self.push_end_s, direction=self.push_direction,
+        )  # fmt: skip
 
 
 def push_magnitudes(config: EvalConfig) -> np.ndarray:
@@ -131,46 +137,45 @@ def trial_seed(config: EvalConfig, i: int) -> int:
 
 
 # --- worker side -----------------------------------------------------------------------------
-_WORLD: dict[tuple[object, ...], Any] = {}
-_MODELS: dict[str, Any] = {}
+_MODELS: dict[tuple[str, str], TrainedModel] = {}
 
 
-def _world(scene: SceneKind, tolerance_mm: float | None, margin: float, ff: bool = False) -> Any:
+def cached_model(path: str | Path) -> TrainedModel:
+    """The model saved at ``path``, loaded once per file content (path, SHA-256): a model saved
+    again into the same folder is read anew, even within the file system's timestamp grain."""
+    data = Path(path).read_bytes()
+    key = (os.path.abspath(path), hashlib.sha256(data).hexdigest())
+    if key not in _MODELS:
+        for old in [k for k in _MODELS if k[0] == key[0]]:
+            del _MODELS[old]
+        _MODELS[key] = load_model(path)
+    return _MODELS[key]
+
+
+def _world(scene: SceneKind, tolerance_mm: float | None, margin: float) -> World:
+    """A freshly built world for one trial (≈0.1 s): a trial's outcome then cannot depend on
+    which trials the worker ran before."""
     from sim.scene import SceneConfig
     from sim.world import World
 
-    key = (scene, tolerance_mm, margin, ff)
-    if key not in _WORLD:
-        _WORLD.clear()
-        _WORLD[key] = World(
-            SceneConfig(scene=scene, tolerance_mm=tolerance_mm, start_margin_m=margin),
-            reference_feedforward=ff,
-        )
-    return _WORLD[key]
+    return World(SceneConfig(scene=scene, tolerance_mm=tolerance_mm, start_margin_m=margin))
 
 
 def run_trial(task: dict[str, Any]) -> dict[str, Any]:
-    """Run one trial (in a worker process); returns a JSON-ready record."""
-    from learning.enkf import limit_blas_threads
+    """Run one trial (in a worker process or in-process); returns a JSON-ready record."""
+    from sim.disturbance import Disturbances
 
-    limit_blas_threads()
-    path = task["model_path"]
-    if path not in _MODELS:
-        _MODELS[path] = load_model(path)
-    tm = _MODELS[path]
-    world = _world(task["scene"], task["tolerance_mm"], task["margin"], task["feedforward"])
-    push = None
-    if task["push_n"] is not None:
-        push = PushSpec(
-            target=task["push_target"], magnitude_n=task["push_n"], t_start=task["push_start_s"],
-            t_end=task["push_end_s"], direction=task["push_direction"],
-        )  # fmt: skip
-    timeout_s = run_timeout(task["timeout_s"], tm.demo_durations)
-    cfg = RolloutConfig(policy_hz=task["policy_hz"], timeout_s=timeout_s, push=push)
-    policy = tm.make_policy(seed=task["seed"], **task["overrides"])
+    tm = cached_model(task["model_path"])
+    world = _world(task["scene"], task["tolerance_mm"], task["margin"])
+    config: EvalConfig = task["config"]
+    pushes = () if task["push_n"] is None else (config.push_spec(task["push_n"]),)
+    cfg = RolloutConfig(
+        policy_hz=config.policy_hz, episode=config.episode,
+        disturbances=Disturbances(pushes=pushes),
+    )  # fmt: skip
     t0 = time.perf_counter()
-    r = run_policy(world, policy, seed=task["seed"], config=cfg)
-    keep = slice(None, None, max(1, round(task["policy_hz"] / 20)))  # traces at ~20 Hz
+    r = run_model(world, tm, seed=task["seed"], config=cfg, overrides=config.policy_overrides)
+    keep = slice(None, None, max(1, round(config.policy_hz / 20)))  # traces at ~20 Hz
     return {
         "model": task["model"],
         "trial": task["trial"],
@@ -179,9 +184,9 @@ def run_trial(task: dict[str, Any]) -> dict[str, Any]:
         "success": r.success,
         "inserted": r.inserted,
         "duration_s": r.duration_s,
-        "release_t": None if math.isnan(r.release_t) else r.release_t,
+        "release_t": r.release_t,
         "push_n": task["push_n"],
-        "error": r.error,
+        "error": r.detail,
         "wall_s": time.perf_counter() - t0,
         "t": r.t[keep].round(3).tolist(),
         "phase_mean": [None if math.isnan(v) else round(v, 4) for v in r.phase_mean[keep]],
@@ -216,16 +221,6 @@ def training_demos(config: EvalConfig, out: Path, workers: int) -> list[Any]:
     demos, _ = generate_demos(gen, workers=workers)
     save_demos(cache, demos, env_kwargs={"scene": gen.scene, "tolerance_mm": gen.tolerance_mm})
     return [d for d in demos if bool(d.attrs["success"])]
-
-
-TELEOP_MODES = ("space_mouse", "kinesthetic")
-"""Demo modes recorded through the page's inputs (the reference led by the operator's command)."""
-
-
-def demos_teleoperated(demos: Sequence[Any]) -> bool:
-    """Whether most training demos were made through the page's inputs (``attrs["mode"]``)."""
-    n = sum(str(getattr(d, "attrs", {}).get("mode", "")) in TELEOP_MODES for d in demos)
-    return 2 * n > len(demos)
 
 
 def summarise(
@@ -313,9 +308,9 @@ def evaluate(config: EvalConfig, out: str | Path, *, progress: bool = True) -> d
         tm = train(kind, demos, observe=config.observe, seed=config.seed, n_basis=config.n_basis)
         t_train[kind] = time.perf_counter() - t0
         paths[kind] = str(tm.save(model_dir / f"{kind}.npz"))
-    feedforward = config.reference_feedforward
-    if feedforward is None:
-        feedforward = demos_teleoperated(demos)
+    feedforward = config.episode.for_model(
+        demo_durations=None, teleoperated=demos_teleoperated(demos)
+    ).reference_feedforward  # what each trial's ``run_model`` resolves for these demos
     pushes = push_magnitudes(config) if config.disturbance == "push" else None
     margin = 0.03 if config.varied_start else 0.01
     tasks = [
@@ -328,14 +323,7 @@ def evaluate(config: EvalConfig, out: str | Path, *, progress: bool = True) -> d
             "tolerance_mm": config.tolerance_mm,
             "margin": margin,
             "push_n": None if pushes is None else float(pushes[i]),
-            "push_target": config.push_target,
-            "push_start_s": config.push_start_s,
-            "push_end_s": config.push_end_s,
-            "push_direction": config.push_direction,
-            "policy_hz": config.policy_hz,
-            "timeout_s": config.timeout_s,
-            "feedforward": feedforward,
-            "overrides": dict(config.policy_overrides),
+            "config": config,
         }
         for i in range(config.trials)
         for kind in config.models

@@ -17,6 +17,7 @@ import numpy as np
 from learning.bc import BCModel, BCPolicy
 from learning.dtw import DTWClock
 from learning.enbip import EnBIP
+from learning.episode import demos_teleoperated
 from learning.errors import (
     ConfigError,
     DimensionNameError,
@@ -91,6 +92,10 @@ class TrainedModel:
     settings: PolicySettings = field(default_factory=PolicySettings)
     tracking: TrackingModel | None = None
     """The demos' tracking-deviation statistics (EnBIP; None for files written before them)."""
+    teleoperated: bool | None = None
+    """Whether most training demos were made through the page's inputs
+    (``learning.episode.demos_teleoperated``; the episode's feed-forward rule reads it; None for
+    files written before it)."""
 
     @property
     def demo_durations(self) -> np.ndarray | None:
@@ -131,6 +136,7 @@ class TrainedModel:
             }  # fmt: skip
         s = self.settings
         meta |= {
+            "teleoperated": self.teleoperated,
             "observed": list(self.observed),
             "controls": list(self.controls),
             "settings": {"ensemble_size": s.ensemble_size, "lookahead": s.lookahead,
@@ -296,6 +302,7 @@ def train(
     return TrainedModel(
         kind=kind, observed=observed, controls=controls, model=model,
         settings=settings or PolicySettings(), tracking=tracking,
+        teleoperated=demos_teleoperated(demos),
     )  # fmt: skip
 
 
@@ -329,6 +336,11 @@ def load_model(path: str | Path) -> TrainedModel:
     else:
         model = BCModel.from_file_contents(path, header, arrays)
     observed, controls = tuple(header["observed"]), tuple(header["controls"])
+    teleoperated = header.get("teleoperated")
+    if teleoperated is not None and not isinstance(teleoperated, bool):
+        raise ModelFileError(
+            f"{path}: expected teleoperated true, false or null, got {teleoperated!r}"
+        )
     tracking = None
     if "tracking_mu" in arrays and "tracking_sigma" in arrays:
         try:
@@ -344,5 +356,5 @@ def load_model(path: str | Path) -> TrainedModel:
             raise ModelFileError(f"{path}: observed names do not match the model ({exc})") from exc
     return TrainedModel(
         kind=kind, observed=observed, controls=controls, model=model, settings=settings,
-        tracking=tracking,
+        tracking=tracking, teleoperated=teleoperated,
     )  # fmt: skip

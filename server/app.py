@@ -13,6 +13,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 
+from learning.episode import EpisodeSettings
 from learning.errors import LearningError
 from server.catalog import Catalog
 from server.docs import install_docs
@@ -23,7 +24,6 @@ from server.proxy import viser_proxy_router
 from server.recovery import import_orphans
 from server.replay_routes import replay_router
 from server.routes import api_router
-from server.runs import RunSettings
 from server.security import install_security
 from server.session import Session, SessionConfig
 from server.settings import ServerSettings
@@ -72,7 +72,7 @@ def _session_config(settings: ServerSettings) -> SessionConfig:
         policy_hz=settings.policy_hz,
         record_hz=settings.record_hz,
         pick_up=settings.pick_up,
-        run=RunSettings(timeout_s=settings.run_timeout_s),
+        run=EpisodeSettings(timeout_s=settings.run_timeout_s),
         max_recording_s=settings.max_recording_s,
     )
 

@@ -1,6 +1,6 @@
 """The session's recording: start, stop (save), discard, and the stops that happen by themselves
-(``server.autostop``: the driver left, the maximum length). ``RecordingMixin`` is a mixin of
-``server.session.Session`` and uses its world, lock, recorder, seat and catalogue.
+(``server.autostop``: the driver left, the maximum length). ``RecordingService`` samples the
+``SimHost``'s world through its chunk hooks and follows the driver seat.
 """
 
 from __future__ import annotations
@@ -9,54 +9,83 @@ import logging
 import threading
 from typing import TYPE_CHECKING
 
+from server.autostop import RecordingGuard
 from server.frames import SessionStateError
 from server.recording import demo_states, scene_attrs, store_demo
 from server.storage import StorageFullError
+from sim.recorder import Recorder
 
 if TYPE_CHECKING:
-    import mujoco
     import numpy as np
 
-    from server.autostop import RecordingGuard
     from server.catalog import Catalog, DemoRecord
     from server.driver import DriverSeat
-    from server.settings import SessionConfig
+    from server.sim_host import SimHost
     from sim.dataset import Demo
-    from sim.recorder import Recorder
+    from sim.world import World
 
 log = logging.getLogger("server.session")
 
 
-class RecordingMixin:
-    """Recording commands; the attributes below are set by ``Session.__init__``."""
+class RecordingService:
+    """Demo recording on ``host``, stored in ``catalog``; stops when ``seat`` changes hands."""
 
-    config: SessionConfig
-    catalog: Catalog | None
-    lock: threading.Lock
-    seat: DriverSeat
-    model: mujoco.MjModel
-    _recorder: Recorder
-    _rec_ticks: int
-    _guard: RecordingGuard
-    _unsaved: Demo | None
-    _save_lock: threading.Lock
+    def __init__(self, host: SimHost, *, seat: DriverSeat, catalog: Catalog | None) -> None:
+        self.host = host
+        self.seat = seat
+        self.catalog = catalog
+        self.lock = host.lock
+        self.recorder = Recorder(host.world, rate_hz=host.config.record_hz)
+        self.guard = RecordingGuard(host.config.max_recording_s)
+        self._rec_ticks = 0
+        self._unsaved: Demo | None = None  # a stopped recording whose save failed (kept)
+        self._save_lock = threading.Lock()
+        seat.on_change.append(self._on_seat_change)
+        host.hooks.before_chunk.append(self._before_chunk)
+        host.hooks.after_chunk.append(self._after_chunk)
+        host.hooks.on_reset.append(self._discard_for_reset)
+        host.hooks.on_world_replaced.append(self._on_world_replaced)
+
+    def _before_chunk(self, w: World, ticks: int) -> int | None:
+        """Cap the chunk at the next recording sample."""
+        if not self.recorder.recording:
+            return None
+        every = max(1, round(self.host.config.control_hz / self.host.config.record_hz))
+        return every - self._rec_ticks % every
+
+    def _after_chunk(self, w: World, n: int) -> None:
+        rec = self.recorder
+        if not rec.recording:
+            return
+        self._rec_ticks += n
+        rec.tick()
+        too_long = self.guard.too_long(rec.duration)
+        if too_long is not None:
+            self._auto_stop_locked(too_long)
+
+    def _discard_for_reset(self) -> None:
+        self.recorder.discard()
+
+    def _on_world_replaced(self, world: World) -> None:
+        self.recorder.close()
+        self.recorder = Recorder(world, rate_hz=self.host.config.record_hz)
 
     def start_recording(self, operator: str | None = None) -> None:
         """Start sampling the world at ``record_hz``."""
         with self.lock:
-            if self._recorder.recording:
+            if self.recorder.recording:
                 raise SessionStateError("already recording; stop or discard first")
             if self._unsaved is not None:
                 raise SessionStateError(self._unsaved_message())
-            self._recorder.start(operator=operator or "", **scene_attrs(self.config.scene))
+            self.recorder.start(operator=operator or "", **scene_attrs(self.host.config.scene))
             self._rec_ticks = 0
-            self._guard.started(self.seat.holder)
-            self._guard.notice = None
+            self.guard.started(self.seat.holder)
+            self.guard.notice = None
 
     def discard_recording(self) -> None:
         """Drop the current recording (or the stopped one that could not be saved)."""
         with self.lock:
-            if self._recorder.discard():
+            if self.recorder.discard():
                 return
             if self._unsaved is not None:
                 self._unsaved = None
@@ -71,7 +100,7 @@ class RecordingMixin:
         )
 
     def _not_recording(self) -> str:
-        why, notice = self._recorder.last_discard_reason, self._guard.notice
+        why, notice = self.recorder.last_discard_reason, self.guard.notice
         if notice:
             return f"not recording ({notice})"
         return "not recording" + (f" (last recording discarded: {why})" if why else "")
@@ -79,9 +108,9 @@ class RecordingMixin:
     def _on_seat_change(self, holder: str | None) -> None:
         """A recording whose driver leaves stops and is saved (``server.autostop``)."""
         with self.lock:
-            if not self._recorder.recording:
+            if not self.recorder.recording:
                 return
-            reason = self._guard.driver_changed(holder)
+            reason = self.guard.driver_changed(holder)
             if reason is not None:
                 self._auto_stop_locked(reason)
 
@@ -96,14 +125,14 @@ class RecordingMixin:
         with self._save_lock:
             with self.lock:
                 if self._unsaved is None:
-                    if not self._recorder.recording:
+                    if not self.recorder.recording:
                         raise SessionStateError(self._not_recording())
-                    if self._recorder.n_samples < 2:
-                        self._recorder.discard()
+                    if self.recorder.n_samples < 2:
+                        self.recorder.discard()
                         raise SessionStateError(
                             "recording too short to store (< 2 samples); discarded"
                         )
-                    self._unsaved = self._recorder.stop()
+                    self._unsaved = self.recorder.stop()
                 demo = self._unsaved
             try:
                 record = store_demo(self.catalog, demo)
@@ -122,18 +151,18 @@ class RecordingMixin:
         if self.catalog is None:
             raise SessionStateError("this session has no catalogue")
         record = self.catalog.get_demo(demo_id)
-        return demo_states(self.catalog.path_of(record.file), self.model)
+        return demo_states(self.catalog.path_of(record.file), self.host.model)
 
     def _auto_stop_locked(self, reason: str) -> None:
         """Stop the recording (under the lock) because of ``reason``; a thread saves it."""
-        rec = self._recorder
+        rec = self.recorder
         if rec.n_samples < 2 or self.catalog is None:
             rec.discard()
             rec.last_discard_reason = reason
-            self._guard.notice = f"recording discarded: {reason}"
+            self.guard.notice = f"recording discarded: {reason}"
             return
         demo = rec.stop()
-        self._guard.notice = f"recording stopped: {reason}; saving it"
+        self.guard.notice = f"recording stopped: {reason}; saving it"
         log.info("recording stopped: %s", reason)
         threading.Thread(
             target=self._store_stopped, args=(demo, reason), name="bimanual-save", daemon=True
@@ -145,6 +174,6 @@ class RecordingMixin:
             record = store_demo(self.catalog, demo)
         except Exception as exc:
             log.exception("saving a stopped recording failed")
-            self._guard.notice = f"recording stopped: {reason}; saving it failed: {exc}"
+            self.guard.notice = f"recording stopped: {reason}; saving it failed: {exc}"
             return
-        self._guard.notice = f"recording stopped: {reason}; saved as demo {record.id}"
+        self.guard.notice = f"recording stopped: {reason}; saved as demo {record.id}"

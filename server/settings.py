@@ -7,9 +7,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
+from learning.episode import EpisodeSettings
 from server.bind import check_bind
 from server.errors import SettingsError
-from server.runs import RunSettings
 from sim.teleop import (
     DRAG_MAX,
     DRAG_STIFFNESS,
@@ -59,7 +59,7 @@ class ServerSettings:
     """Internal viser port; 0 → an ephemeral port chosen by the OS."""
     client_queue: int = 8
     """Frames buffered per telemetry client before the oldest is dropped."""
-    run_timeout_s: float = 25.0
+    run_timeout_s: float = EpisodeSettings.timeout_s
     """A policy run that has not ended by itself after this much sim time stops [s]; at least
     2.5 × the model's longest training demo (``learning.rollout.RUN_TIMEOUT_PER_DEMO``)."""
     max_recording_s: float = 300.0
@@ -118,11 +118,6 @@ class SessionConfig:
     """Scene of the world the session owns."""
     control_hz: float = 500.0
     """World control tick rate [Hz]."""
-    reference_feedforward: bool = True
-    """Feed policy references' velocity forward to the admittance (``sim/reference_ff.py``), as
-    the space-mouse mode feeds its twist: a policy taught in the app then tracks its references
-    with the lag of its demos (off: it lagged ≈8 mm more and ran at ≈0.6× the demos' pace,
-    docs/results.md). ``bimanual eval`` and scripted demos keep the paper's ṗ_d = 0."""
     publish_hz: float = 60.0
     """Frame publish rate [Hz]."""
     policy_hz: float = 50.0
@@ -147,7 +142,8 @@ class SessionConfig:
     """Longest accepted push [s]."""
     seed: int = 0
     """Seed of push directions."""
-    run: RunSettings = field(default_factory=RunSettings)
-    """When a policy run ends by itself (release phase, settle time, timeout)."""
+    run: EpisodeSettings = field(default_factory=EpisodeSettings)
+    """Policy runs' episode rules (timeout, release phase, settle time, feed-forward), the same
+    as ``bimanual eval``'s; resolved per model when a run starts (``EpisodeSettings.for_model``)."""
     max_recording_s: float = 300.0
     """A recording stops and is saved at this length [s of sim time] (``server.autostop``)."""

@@ -108,22 +108,23 @@ class AppState:
         if self.session.run_id is not None:
             raise SessionStateError(f"run {self.session.run_id} is active; stop it first")
         from learning.registry import load_model
-        from learning.rollout import run_timeout
 
         trained = load_model(self.catalog.path_of(record.file))
-        policy = trained.make_policy()
-        # a model of slow demos gets time to finish
-        timeout_s = run_timeout(self.session.config.run.timeout_s, trained.demo_durations)
+        seed = self.session.config.seed
+        policy = trained.make_policy(seed=seed)
+        # the model's episode rules: slow demos get time to finish, feed-forward as they were made
+        settings = self.session.config.run.for_model(
+            demo_durations=trained.demo_durations, teleoperated=trained.teleoperated
+        )
         with self.session.lock:
             self.session.check_ready_to_run()  # before a run row exists
         run = self.catalog.add_run(model_id)
         try:
             self.session.start_run(
-                policy, run_id=run.id, model_id=model_id, observed=tuple(policy.inputs),
-                timeout_s=timeout_s,
-            )  # fmt: skip
-        except Exception as exc:
-            self.catalog.finish_run(run.id, f"error: {exc}")
+                policy, run_id=run.id, model_id=model_id, settings=settings, seed=seed
+            )
+        except Exception:
+            self.catalog.finish_run(run.id, "policy_error")
             raise
         return self.catalog.get_run(run.id)
 

@@ -308,25 +308,6 @@ def start_pose(layout: BracketLayout, margin_m: float, seed: int) -> np.ndarray:
     return np.array([xy[0], xy[1], PLATE_THICKNESS_M / 2, 1.0, 0.0, 0.0, 0.0])
 
 
-BACKWARDS_MIN_DIST_M = 0.02
-"""Closer than this to the fixture centre (plan view), "backwards" is the layout's direction [m]."""
-
-
-def backwards_xy(layout: BracketLayout, bracket_xy: np.ndarray) -> np.ndarray:
-    """Unit direction (2,) "backwards along the approach" for a bracket at ``bracket_xy`` [m].
-
-    From the peg fixture towards the bracket, i.e. against the remaining approach (the paper's
-    push makes the robot look as if at an earlier phase). Over the pegs (within
-    ``BACKWARDS_MIN_DIST_M``), where that is undefined, it is the layout's fixture → start
-    direction, the one ``learning.rollout.push_force`` uses.
-    """
-    d = np.asarray(bracket_xy, dtype=float)[:2] - np.asarray(layout.fixture_xy, dtype=float)
-    if not np.hypot(*d) >= BACKWARDS_MIN_DIST_M:
-        d = np.asarray(layout.start_xy, dtype=float) - np.asarray(layout.fixture_xy, dtype=float)
-    direction: np.ndarray = d / np.hypot(*d)
-    return direction
-
-
 @dataclass(frozen=True, kw_only=True)
 class Push:
     """A constant world-frame force on one body during [t_start, t_end)."""

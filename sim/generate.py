@@ -68,8 +68,9 @@ class GenerateConfig:
 
 
 def _world(scene: SceneKind, tolerance_mm: float, start_margin_m: float = 0.01) -> World:
-    """A freshly built world (≈0.1 s): ``World.reset(seed)`` alone is not history-free (the IK
-    seed of the pre-grasp pose carries over), and demos must not depend on generation order."""
+    """A freshly built world (≈0.1 s) per demo, so demos cannot depend on generation order
+    (``World.reset`` warm-starts the pre-grasp IK from a fixed pose and is history-free as far
+    as ``tests/learning/test_eval_parity.py`` checks; a fresh world needs no such argument)."""
     from sim.scene import SceneConfig
     from sim.world import World
 

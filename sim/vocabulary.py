@@ -33,7 +33,7 @@ PUSH_TARGETS: tuple[PushTarget, ...] = get_args(PushTarget)
 
 LayoutPushDirection = Literal["backwards", "sideways"]
 """Push directions fixed by the layout: ``backwards`` from the peg fixture towards the bracket,
-``sideways`` that turned +90° about world z (``sim.bracket.backwards_xy``)."""
+``sideways`` that turned +90° about world z (``sim.disturbance.backwards_xy``)."""
 LAYOUT_PUSH_DIRECTIONS: tuple[LayoutPushDirection, ...] = get_args(LayoutPushDirection)
 PushDirection = Literal[LayoutPushDirection, "random"]
 """A layout direction or ``random``: a seeded horizontal direction (the app's sessions)."""

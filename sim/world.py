@@ -282,6 +282,17 @@ class World:
             self.forces.active = True
         self.mode = mode
 
+    @property
+    def reference_feedforward(self) -> bool:
+        """Whether policy/scripted references' velocity is fed forward (``sim/reference_ff.py``)."""
+        return self._ref_ff is not None
+
+    def set_reference_feedforward(self, enabled: bool) -> None:
+        """Turn the reference feed-forward on (fresh estimate) or off (the paper's ṗ_d = 0)."""
+        if bool(enabled) != self.reference_feedforward:
+            self._ref_ff = ReferenceFeedForward(len(self.arms)) if enabled else None
+            self.admittance.set_target_velocity(None)
+
     def command_twist(self, twist_b: np.ndarray) -> None:
         """Space-mouse twist on the bracket frame, shape (6,) [m/s, rad/s]."""
         self._twist_b = _finite(twist_b, (6,), "twist").copy()

@@ -8,9 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from learning.episode import EpisodeSettings
 from learning.evaluate import EvalConfig, evaluate, push_magnitudes
 from learning.registry import TrainedModel, train
-from learning.rollout import ObstructionSpec, RolloutConfig, push_force, run_policy
+from learning.rollout import RolloutConfig, run_model
+from sim.disturbance import Disturbances, ObstructionSpec, PushSpec, push_force_w
+from sim.planner import reset_world
+from tests.learning.conftest import scripted_demo_file
 
 pytestmark = pytest.mark.slow
 
@@ -18,14 +22,7 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def demo_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Five short scripted single-arm demos on the 1 mm bracket (as the paper trains)."""
-    from sim.cli import GenerateConfig, generate_demos
-    from sim.dataset import save_demos
-
-    demos, _ = generate_demos(
-        GenerateConfig(scene="single", tolerance_mm=1.0, n=5, seed=0, duration_s=7.0)
-    )
-    assert all(d.attrs["success"] for d in demos)
-    return save_demos(tmp_path_factory.mktemp("demos") / "demos.hdf5", demos)
+    return scripted_demo_file(tmp_path_factory, n=5, duration_s=7.0)
 
 
 @pytest.fixture(scope="module")
@@ -44,8 +41,9 @@ def world():
 
 
 def test_enbip_inserts_the_bracket_in_closed_loop(enbip: TrainedModel, world) -> None:
-    r = run_policy(world, enbip.make_policy(seed=7), seed=7)
-    assert r.outcome == "success" and r.success and world.success()
+    r = run_model(world, enbip, seed=7)
+    assert r.outcome == "success" and r.success and world.success() and r.inserted
+    assert not world.reference_feedforward  # scripted demos: static targets, restored at the end
     assert r.phase_mean[-1] >= 0.98
     # the phase tracks the demonstrations' speed
     T = float(np.mean(enbip.model.durations))
@@ -55,8 +53,10 @@ def test_enbip_inserts_the_bracket_in_closed_loop(enbip: TrainedModel, world) ->
 
 def test_phase_holds_while_obstructed_and_moves_on_once_free(enbip: TrainedModel, world) -> None:
     t_off = 9.0
-    cfg = RolloutConfig(obstruction=ObstructionSpec(t_on=0.0, t_off=t_off))
-    r = run_policy(world, enbip.make_policy(seed=3), seed=3, config=cfg)
+    cfg = RolloutConfig(
+        disturbances=Disturbances(obstruction=ObstructionSpec(t_on=0.0, t_off=t_off))
+    )
+    r = run_model(world, enbip, seed=3, config=cfg)
     z = r.bracket[:, 2]
     before = r.t < t_off
     # stuck: the bracket stops on the block well above the seat, while the obstruction is there
@@ -69,24 +69,25 @@ def test_phase_holds_while_obstructed_and_moves_on_once_free(enbip: TrainedModel
     assert held.max() < held[0] + 0.03
     assert held.min() > held[0] - 0.05 and held.max() < 0.95  # held, far from the release
     assert r.outcome == "success" and r.release_t > t_off
+    assert not world.obstruction
 
 
 def test_push_is_backwards_and_its_magnitude_has_the_papers_distribution(world) -> None:
-    from learning.rollout import PushSpec
-
-    f = push_force(world, PushSpec(magnitude_n=2.0))
+    reset_world(world, 0)
+    f = push_force_w(world, 2.0, "backwards")
     L = world.scene.layout
-    back = np.subtract(L.start_xy, L.fixture_xy)
+    back = np.subtract(world.bracket_pose()[:2], L.fixture_xy)
     assert np.linalg.norm(f) == pytest.approx(2.0) and f[2] == 0.0
-    assert np.dot(f[:2], back) > 0.99 * 2.0 * np.linalg.norm(back)
+    assert np.dot(f[:2], back) > 0.999 * 2.0 * np.linalg.norm(back)
     m = push_magnitudes(EvalConfig(trials=20_000, seed=1, disturbance="push"))
     assert m.mean() == pytest.approx(1.75, abs=0.02)
     assert m.var() == pytest.approx(0.5, rel=0.05)  # 0.5 is the variance [N²], not the std
 
 
 def test_evaluation_harness_writes_results_table_and_figures(demo_file: Path, tmp_path) -> None:
+    episode = EpisodeSettings(timeout_s=15.0)
     cfg = EvalConfig(scene="single", models=("enbip", "promp"), trials=1, seed=0, workers=1,
-                     train_path=str(demo_file), timeout_s=15.0)  # fmt: skip
+                     train_path=str(demo_file), episode=episode)  # fmt: skip
     res = evaluate(cfg, tmp_path, progress=False)
     saved = json.loads((tmp_path / "results.json").read_text())
     assert saved["summary"] == res["summary"]
@@ -104,14 +105,13 @@ def test_push_holds_enbip_phase_back_while_a_clock_runs_on(
     """A backwards push over the end of the approach (φ ≈ 0.55, as the paper's 4.5–7.5 s is in
     9 s demos; these demos take 5.5 s): EnBIP's phase holds and the run inserts, ProMP's clock
     runs on and it descends displaced."""
-    from learning.rollout import PushSpec
     from sim.dataset import load_demos
 
     promp = train("promp", list(load_demos(demo_file)), observe=["joints", "ft"])
-    cfg = RolloutConfig(push=PushSpec(magnitude_n=2.5, t_start=3.0, t_end=6.0))
+    push = PushSpec(magnitude_n=2.5, t_start=3.0, t_end=6.0)
+    cfg = RolloutConfig(disturbances=Disturbances(pushes=(push,)))
     seed = 1
-    rs = {m.kind: run_policy(world, m.make_policy(seed=seed), seed=seed, config=cfg)
-          for m in (enbip, promp)}  # fmt: skip
+    rs = {m.kind: run_model(world, m, seed=seed, config=cfg) for m in (enbip, promp)}
     gain = {k: np.subtract(*np.interp([6.0, 3.0], r.t, r.phase_mean)) for k, r in rs.items()}
     assert gain["promp"] > 0.35  # the fixed clock: 3 s of a 5.5 s task
     # held back while displaced: 0.12 against 0.49 undisturbed in the same 3 s (without the
@@ -126,7 +126,6 @@ def test_tracking_hold_keeps_a_push_in_a_dwell_from_reading_as_progress(world) -
     there) and a push in that dwell: the paper's filter reads the displaced arm and its F/T as
     progress, descends displaced and jams; holding the phase while the tool is further from its
     reference than the demos ever were keeps it back, and the run inserts once the push ends."""
-    from learning.rollout import PushSpec
     from sim.cli import GenerateConfig, generate_demos
 
     demos, _ = generate_demos(
@@ -134,8 +133,9 @@ def test_tracking_hold_keeps_a_push_in_a_dwell_from_reading_as_progress(world) -
                        approach_end=0.7, descent_start=0.7)
     )  # fmt: skip
     tm = train("enbip", demos, observe=["joints", "ft"])
-    cfg = RolloutConfig(push=PushSpec(magnitude_n=1.75, t_start=4.0, t_end=6.0))
-    rs = {hold: run_policy(world, tm.make_policy(seed=1, tracking_hold=hold), seed=1, config=cfg)
+    push = PushSpec(magnitude_n=1.75, t_start=4.0, t_end=6.0)
+    cfg = RolloutConfig(disturbances=Disturbances(pushes=(push,)))
+    rs = {hold: run_model(world, tm, seed=1, config=cfg, overrides={"tracking_hold": hold})
           for hold in (True, False)}  # fmt: skip
     gain = {k: np.subtract(*np.interp([6.0, 4.0], r.t, r.phase_mean)) for k, r in rs.items()}
     assert rs[True].outcome == "success" and gain[True] < 0.06

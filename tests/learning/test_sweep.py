@@ -41,7 +41,7 @@ def test_format_sweep_has_one_row_per_window_and_a_column_per_model() -> None:
 def test_feedforward_follows_how_the_training_demos_were_made() -> None:
     from types import SimpleNamespace
 
-    from learning.evaluate import demos_teleoperated
+    from learning.episode import demos_teleoperated
 
     def demos(*modes: str) -> list[SimpleNamespace]:
         return [SimpleNamespace(attrs={"mode": m}) for m in modes]

@@ -15,7 +15,7 @@ from fastapi.testclient import TestClient
 from server.frames import InvalidCommandError
 from server.session import Session
 from server.settings import SessionConfig
-from sim.bracket import backwards_xy
+from sim.disturbance import backwards_xy
 from sim.scene import SceneConfig
 from tests.server.conftest import wait_for
 
@@ -29,7 +29,7 @@ def session() -> Iterator[Session]:
 
 def _frame(s: Session):
     with s.lock:
-        return s._publish_locked()
+        return s.publish_locked()
 
 
 def _push_displacement(s: Session, direction: str, *, force_n: float = 40.0) -> np.ndarray:
@@ -37,7 +37,7 @@ def _push_displacement(s: Session, direction: str, *, force_n: float = 40.0) -> 
     s.reset(seed=0)
     tcp0 = _frame(s).tcp[0, :3].copy()
     s.push("ur5_gripper", force_n=force_n, duration_s=0.6, direction=direction)
-    s._advance(250)  # 0.5 s at 500 Hz; the queued push starts at the first tick
+    s.advance(250)  # 0.5 s at 500 Hz; the queued push starts at the first tick
     f = _frame(s)
     assert f.pushing
     return f.tcp[0, :3] - tcp0
@@ -58,7 +58,7 @@ def test_sideways_push_is_perpendicular_and_pushes_end(session) -> None:
     d = _push_displacement(session, "sideways")
     # Backwards turned +90°: −x, along the bracket, so both arms resist (stiffer than along y).
     assert d[0] < -0.01 and abs(d[1]) < 0.3 * abs(d[0])
-    session._advance(100)  # the push (0.6 s) is over
+    session.advance(100)  # the push (0.6 s) is over
     assert not _frame(session).pushing
 
 
@@ -66,7 +66,7 @@ def test_random_push_direction_is_seeded() -> None:
     def first_force(seed: int) -> np.ndarray:
         s = Session(SessionConfig(scene=SceneConfig(scene="single"), pick_up=False, seed=seed))
         s.push("bracket", force_n=10.0, duration_s=0.5, direction="random")
-        s._advance(1)
+        s.advance(1)
         return s.world.forces.pushes[-1].force_w
 
     a, b, c = first_force(3), first_force(3), first_force(4)
@@ -87,10 +87,10 @@ def test_push_validation_names_the_limits(session) -> None:
 
 def test_obstruction_flag_is_in_the_frame(session) -> None:
     session.set_obstruction(True)
-    session._advance(1)
+    session.advance(1)
     assert _frame(session).obstruction and _frame(session).to_json()["obstruction"] is True
     session.set_obstruction(False)
-    session._advance(1)
+    session.advance(1)
     assert not _frame(session).obstruction
 
 

@@ -2,95 +2,69 @@
 
 from __future__ import annotations
 
-import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
+from learning.episode import EpisodeSettings
+from learning.policy import PolicyOutput
 from server.catalog import Catalog
-from server.runs import PolicyRun, RunSettings, RunSettingsError
+from server.frames import SessionStateError
+from server.runs import PolicyRun
 from tests.server.conftest import wait_for
 from tests.server.test_models import _record_demo
 
 
-@dataclass
-class _World:
-    time: float = 10.0
-    seated: bool = False
-    released: bool = False
-    releases: list[float] = field(default_factory=list)
+class _CountingPolicy:
+    """Holds the given references; phase = 0.1 per query; records the world time of each query."""
 
-    def success(self) -> bool:
-        return self.seated and self.released
+    inputs = ("ft[0]",)
 
-    def release(self) -> None:
-        self.released = True
-        self.releases.append(self.time)
+    def __init__(self, world) -> None:
+        self.world, self.refs, self.times = world, world.observe().ref, []
 
+    def reset(self, *, seed: int) -> None:
+        self.times = []
 
-def _run(**settings: float) -> PolicyRun:
-    return PolicyRun(
-        run_id=1,
-        model_id=1,
-        policy=None,
-        observed=(),
-        t_start=10.0,
-        settings=RunSettings(**settings),
-    )  # type: ignore[arg-type]
+    def act(self, y: np.ndarray, dt: float) -> PolicyOutput:
+        self.times.append(self.world.time)
+        return PolicyOutput(control=self.refs.ravel(), phase_mean=0.1 * len(self.times),
+                            phase_var=0.0)  # fmt: skip
 
 
-def test_end_phase_releases_then_reads_the_outcome() -> None:
-    w, run = _World(seated=True), _run(release_phase=0.9, settle_s=0.5)
-    run.phase_mean = 0.5
-    assert run.check_end(w) is None and not w.released
-    run.phase_mean, w.time = 0.95, 12.0
-    assert run.check_end(w) is None  # releases now, outcome after settle_s
-    assert w.releases == [12.0] and run.release_t == pytest.approx(2.0)
-    w.seated = False  # (a world that is not seated after the release)
-    w.time = 12.4
-    assert run.check_end(w) is None
-    w.time = 12.5
-    end = run.check_end(w)
-    assert end is not None and (end.outcome, end.success) == ("released_not_seated", False)
-    assert end.duration_s == pytest.approx(2.5) and end.final_phase == 0.95
+def test_ticks_to_step_counts_from_the_run_start() -> None:
+    run = PolicyRun(run_id=1, model_id=1, episode=None, tick0=7, every=10)  # type: ignore[arg-type]
+    assert [run.ticks_to_step(k) for k in (7, 8, 16, 17, 27)] == [0, 9, 1, 0, 0]
 
 
-def test_world_success_ends_the_run_at_once() -> None:
-    w, run = _World(seated=True, released=True, time=13.0), _run()
-    run.phase_mean = 0.7
-    end = run.check_end(w)
-    assert end is not None and (end.outcome, end.success, end.duration_s) == ("success", True, 3.0)
+def test_session_hosts_the_episode_from_the_run_start_and_stores_its_result() -> None:
+    from server.session import Session
+    from server.settings import SessionConfig
+    from sim.scene import SceneConfig
 
-
-def test_timeout_and_phase_less_models() -> None:
-    w, run = _World(), _run(timeout_s=4.0)
-    w.time = 13.9
-    assert run.check_end(w) is None
-    w.time = 14.0
-    end = run.check_end(w)
-    assert end is not None and end.outcome == "timeout" and end.final_phase is None
-    assert not w.released  # no phase: never released
-
-
-def test_held_references_after_release() -> None:
-    class Boom:
-        def act(self, y: np.ndarray, dt: float) -> None:
-            raise AssertionError("queried after the release")
-
-    run = _run()
-    run.policy, run.release_t = Boom(), 1.0  # type: ignore[assignment]
-    run.tick(_World(), 0.02)  # does not query the policy
-
-
-@pytest.mark.parametrize(
-    "bad", [{"timeout_s": 0.0}, {"settle_s": math.nan}, {"release_phase": 1.5}]
-)
-def test_run_settings_are_checked(bad: dict) -> None:
-    with pytest.raises(RunSettingsError):
-        RunSettings(**bad)
+    s = Session(SessionConfig(scene=SceneConfig(scene="single"), policy_hz=50.0))
+    ended = []
+    s.on_run_end.append(lambda run_id, result: ended.append((run_id, result)))
+    s.advance(3)  # the clock is not at a multiple of the policy step
+    policy = _CountingPolicy(s.world)
+    t0 = s.world.time
+    settings = EpisodeSettings(release_phase=0.5, settle_s=0.1, reference_feedforward=True)
+    s.start_run(policy, run_id=4, model_id=2, settings=settings)
+    assert s.world.mode == "policy" and s.world.reference_feedforward
+    for _ in range(40):
+        s.advance(7)  # chunks that do not divide the 10-tick policy step
+        s.recover()
+    assert np.diff(policy.times) == pytest.approx(0.02) and policy.times[0] == pytest.approx(t0)
+    ((run_id, r),) = ended
+    # phase 0.5 at the 5th query (t = 0.08 s): released, outcome read 0.1 s later
+    assert run_id == 4 and r.release_t == pytest.approx(0.08) and len(policy.times) == 5
+    assert r.outcome == "released_not_seated" and r.duration_s == pytest.approx(0.18)
+    assert s.run_id is None and s.world.mode == "idle" and not s.world.reference_feedforward
+    with pytest.raises(SessionStateError, match="not held"):  # released: Reset first
+        s.start_run(_CountingPolicy(s.world), run_id=5, model_id=2)
 
 
 def test_old_catalogue_gets_outcome_columns(tmp_path) -> None:
@@ -127,7 +101,7 @@ def test_trained_policy_run_ends_by_itself(client: TestClient) -> None:
     assert job["status"] == "done", job
     session = client.app.state.bm.session
     config = session.config
-    session.config = replace(config, run=RunSettings(timeout_s=1.5, settle_s=0.3))
+    session.config = replace(config, run=EpisodeSettings(timeout_s=1.5, settle_s=0.3))
     try:
         client.post("/api/reset", json={"seed": 0})
         t0 = time.monotonic()

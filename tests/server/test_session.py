@@ -77,6 +77,7 @@ class ExplodingPolicy:
 
     def __init__(self, refs: np.ndarray) -> None:
         self.observed = ("ft[0]",)
+        self.inputs = self.observed
         self.refs = refs
         self.calls = 0
 
@@ -96,13 +97,34 @@ def test_failing_policy_ends_run_not_sim(client: TestClient) -> None:
     client.post("/api/reset", json={"seed": 0})
     run = st.catalog.add_run(model_id=0)
     policy = ExplodingPolicy(session.world.observe().ref)
-    session.start_run(policy, run_id=run.id, model_id=0, observed=policy.observed)
+    session.start_run(policy, run_id=run.id, model_id=0)
     wait_for(lambda: session.run_id is None, timeout_s=5)
     frame = session.latest()
     wait_for(lambda: session.latest().last_error is not None)
-    assert "non-finite" in session.latest().last_error
-    assert st.catalog.get_run(run.id).outcome.startswith("error: policy produced non-finite")
+    assert "finite references" in session.latest().last_error
+    assert st.catalog.get_run(run.id).outcome == "policy_error"
     wait_for(lambda: session.latest().mode == "idle")
     t0 = session.latest().t
     time.sleep(0.1)
     assert session.latest().t > t0 and frame is not None
+
+
+def test_the_sim_host_is_small_and_imports_no_service() -> None:
+    """The host (world, lock, thread, clock, queue, subscribers) has at most 15 public names,
+    and the services hook into it: it imports none of them."""
+    import ast
+    import inspect
+
+    import server.sim_host as host_module
+    from server.sim_host import SimHost
+
+    public = [n for n in vars(SimHost) if not n.startswith("_")]
+    assert len(public) <= 15, public
+    tree = ast.parse(inspect.getsource(host_module))
+    imported = {
+        node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom) and node.module
+    }
+    services = {"server.session", "server.session_runs", "server.session_teleop",
+                "server.session_recording", "server.runs", "server.inputs",
+                "server.driver"}  # fmt: skip
+    assert not imported & services, imported & services

@@ -9,14 +9,13 @@ import numpy as np
 import pytest
 
 from sim.bracket import (
-    BACKWARDS_MIN_DIST_M,
     OBSTRUCTION_ABOVE_PEGS_M,
     OBSTRUCTION_GAP_M,
     PLATE_THICKNESS_M,
-    backwards_xy,
     bracket_layout,
     obstruction_half_size,
 )
+from sim.disturbance import BACKWARDS_MIN_DIST_M, backwards_xy
 from sim.planner import reset_world, scripted_insertion
 from sim.scene import SceneConfig
 from sim.world import World
