@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from sim.errors import SimError
 from sim.vocabulary import PUSH_DIRECTIONS, PushDirection, PushTarget
 
 if TYPE_CHECKING:
@@ -25,7 +26,7 @@ BACKWARDS_MIN_DIST_M = 0.02
 """Closer than this to the fixture centre (plan view), "backwards" is the layout's direction [m]."""
 
 
-class DisturbanceError(ValueError):
+class DisturbanceError(SimError, ValueError):
     """A disturbance was specified with an unknown direction, a bad window or magnitude."""
 
 

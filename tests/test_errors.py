@@ -16,9 +16,6 @@ from learning.errors import LearningError
 from server.errors import HTTP_STATUS, ServerError
 from sim.errors import SimError
 
-NOT_YET = {"server.runs.RunSettingsError"}
-"""Left to the episode-engine change (server/runs.py moves there); subclasses ValueError."""
-
 
 def named_errors(package: object, *, skip: tuple[str, ...] = ()) -> list[type[BaseException]]:
     found = []
@@ -42,11 +39,7 @@ def test_every_named_error_has_the_package_root(
 ) -> None:
     errors = named_errors(package, skip=skip)
     assert len(errors) >= 3  # the walk found the package's errors
-    wrong = sorted(
-        f"{e.__module__}.{e.__qualname__}"
-        for e in errors
-        if not issubclass(e, root) and f"{e.__module__}.{e.__qualname__}" not in NOT_YET
-    )
+    wrong = sorted(f"{e.__module__}.{e.__qualname__}" for e in errors if not issubclass(e, root))
     assert wrong == []
 
 
