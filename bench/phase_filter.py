@@ -95,14 +95,21 @@ def textbook_filter(model: EnBIP, observed: list[str], s: Settings, seed: int) -
 def run(step: StepFn, Yo: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Filter one demo's observed columns (T, m): (per-step CPU times [s], phase estimates).
 
-    CPU time of this thread (BLAS runs single-threaded, ``limit_blas_threads``): a step's cost
-    without the time other jobs on a shared machine hold the core."""
+    CPU time of this thread, BLAS single-threaded as during an episode
+    (``learning.episode.single_thread_blas``): a step's cost without the time other jobs on a
+    shared machine hold the core."""
+    from learning.episode import single_thread_blas
+
     times, phases = np.empty(len(Yo)), np.empty(len(Yo))
     clock = time.thread_time
-    for k in range(len(Yo)):
-        t0 = clock()
-        phases[k] = step(Yo[k])
-        times[k] = clock() - t0
+    limiter = single_thread_blas()
+    try:
+        for k in range(len(Yo)):
+            t0 = clock()
+            phases[k] = step(Yo[k])
+            times[k] = clock() - t0
+    finally:
+        limiter.restore_original_limits()
     return times, phases
 
 
