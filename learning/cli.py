@@ -10,7 +10,7 @@ import argparse
 import sys
 from collections.abc import Callable
 
-from learning.episode import EpisodeSettings
+from learning.episode import POLICY_HZ, EpisodeSettings
 from learning.kinds import MODEL_KINDS, OBSERVE_GROUP_NAMES
 from sim.vocabulary import LAYOUT_PUSH_DIRECTIONS, SCENE_KINDS
 
@@ -139,7 +139,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--n-demos", type=int, default=30, help="scripted demos without --train")
     p.add_argument("--n-basis", type=int, default=10, help=_BASIS_HELP)
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
-    p.add_argument("--policy-hz", type=float, default=100.0, help="policy query rate [Hz]")
+    p.add_argument("--policy-hz", type=float, default=POLICY_HZ, help="policy query rate [Hz]")
     timeout_help = "per-trial timeout [s], raised to 2.5 × the longest training demo"
     p.add_argument("--timeout", type=float, default=EpisodeSettings.timeout_s, help=timeout_help)
     p.add_argument("--lookahead", type=float, default=None, help="control lookahead [s]")

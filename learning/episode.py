@@ -46,6 +46,9 @@ RUN_TIMEOUT_PER_DEMO = 2.5
 
 TELEOP_MODES = ("space_mouse", "kinesthetic")
 """Demo modes recorded through the page's inputs (the reference led by the operator's command)."""
+POLICY_HZ = 100.0
+"""Rate at which a running policy is queried, in `bimanual eval` and the app alike [Hz]
+(its control is held between queries; every published figure was measured at it)."""
 
 
 class EpisodeSettingsError(ConfigError):

@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
-from learning.episode import EpisodeSettings, demos_teleoperated
+from learning.episode import POLICY_HZ, EpisodeSettings, demos_teleoperated
 from learning.errors import ConfigError
 from learning.kinds import MODEL_KINDS, ModelKind
 from learning.registry import TrainedModel, load_model, train
@@ -88,7 +88,7 @@ class EvalConfig:
     """Basis functions per dimension."""
     workers: int | None = None
     """Worker processes (None → all cores)."""
-    policy_hz: float = 100.0
+    policy_hz: float = POLICY_HZ
     """Policy rate [Hz]."""
     episode: EpisodeSettings = field(default_factory=EpisodeSettings)
     """Timeout, release phase, settle time and feed-forward of every trial (the app's rules:

@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from learning.episode import Episode, EpisodeResult, EpisodeSettings
+from learning.episode import POLICY_HZ, Episode, EpisodeResult, EpisodeSettings
 from learning.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -29,7 +29,7 @@ RolloutResult = EpisodeResult
 class RolloutConfig:
     """How a headless policy run is executed."""
 
-    policy_hz: float = 100.0
+    policy_hz: float = POLICY_HZ
     """Policy rate [Hz]; the world's control ticks between policy steps hold the references."""
     episode: EpisodeSettings = field(default_factory=EpisodeSettings)
     """End conditions and feed-forward (``run_policy`` needs the feed-forward resolved)."""

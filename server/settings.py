@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
-from learning.episode import EpisodeSettings
+from learning.episode import POLICY_HZ, EpisodeSettings
 from server.bind import check_bind
 from server.errors import SettingsError
 from sim.teleop import (
@@ -47,7 +47,7 @@ class ServerSettings:
     """Control tick rate of the world [Hz]."""
     publish_hz: float = 60.0
     """Telemetry frame rate published by the sim thread [Hz]; >= 50 by requirement."""
-    policy_hz: float = 50.0
+    policy_hz: float = POLICY_HZ
     """Rate at which a running policy is queried [Hz] (its output is held between queries)."""
     record_hz: float = 50.0
     """Sampling rate of demonstrations [Hz]."""
@@ -120,7 +120,7 @@ class SessionConfig:
     """World control tick rate [Hz]."""
     publish_hz: float = 60.0
     """Frame publish rate [Hz]."""
-    policy_hz: float = 50.0
+    policy_hz: float = POLICY_HZ
     """Policy query rate [Hz]."""
     record_hz: float = 50.0
     """Recording sample rate [Hz]."""

@@ -19,6 +19,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from sim.errors import SimError
+
 CONJ = np.array([1.0, 1.0, 1.0, 1.0, -1.0, -1.0, -1.0])
 """Multiplier from a pose [p, q] to its conjugate form [p, q*] and back, shape (7,)."""
 
@@ -26,7 +28,7 @@ SIGN_ROT = np.array([1.0, 1.0, 1.0, -1.0, -1.0, -1.0])
 """Multiplier flipping the rotational half of a twist [v, ω] → [v, −ω], shape (6,)."""
 
 
-class IndexLayoutError(ValueError):
+class IndexLayoutError(SimError, ValueError):
     """An index set is not an affine grid, so no strided view can stand for it."""
 
 

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from learning.episode import POLICY_HZ
 from learning.evaluate import EvalConfig, evaluate
 from learning.registry import load_model
 from learning.rollout import RolloutConfig, run_model
@@ -20,9 +21,8 @@ from tests.learning.conftest import scripted_demo_file
 
 pytestmark = pytest.mark.slow
 
-POLICY_HZ = 50.0
-"""The app's default policy rate; eval keeps every 2nd step in its traces (~20 Hz)."""
-KEEP = 2
+KEEP = max(1, round(POLICY_HZ / 20))
+"""Eval keeps every KEEP-th policy step in its traces (~20 Hz); the app keeps them all."""
 PHASE_TOL = 1e-4
 """results.json rounds phases to 4 decimals; the runs themselves are expected bit-identical."""
 
