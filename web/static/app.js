@@ -67,7 +67,9 @@ function renderDriver() {
   if (!state.you) hint.textContent = "Claim the driver seat to move the bracket.";
   else if (mode === "policy" || mode === "scripted") hint.textContent = `A ${mode} drives; stop it to take over.`;
   else if (mode !== "space_mouse") hint.textContent = "Touching a pad or a key switches to Space-mouse.";
-  hint.hidden = state.you && mode === "space_mouse";
+  // Hidden but still taking its space: the pads must not move under a pointer that just
+  // switched the mode to Space-mouse (a drag started from Idle would turn into a slanted one).
+  hint.classList.toggle("quiet", state.you && mode === "space_mouse");
 }
 
 $("claim").addEventListener("click", () => {

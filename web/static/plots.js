@@ -36,16 +36,21 @@ function timeScale(cols, paused, view) {
 
 const SHADE = { push: "#f0a23c55", obstruct: "#d6454533" };
 
-/** Shade the x-intervals [t0, t1] of `spans` (kind → list) behind the series. */
+/** Shade the x-intervals [t0, t1] of `spans` (kind → list) behind the series, clipped to the
+ * plotting area: a span still open after the phase trace ended (a run stopped with the
+ * obstruction in place) reaches past the last sample and must not paint over the axes. */
 function shadeSpans(u, spans) {
-  const { top, height } = u.bbox;
+  const { left, top, width, height } = u.bbox;
   const ctx = u.ctx;
   ctx.save();
+  ctx.beginPath();
+  ctx.rect(left, top, width, height);
+  ctx.clip();
   for (const [kind, list] of Object.entries(spans)) {
     ctx.fillStyle = SHADE[kind];
     for (const [t0, t1] of list) {
-      const x0 = u.valToPos(t0, "x", true);
-      const x1 = u.valToPos(t1, "x", true);
+      const x0 = Math.max(u.valToPos(t0, "x", true), left);
+      const x1 = Math.min(u.valToPos(t1, "x", true), left + width);
       if (x1 > x0) ctx.fillRect(x0, top, x1 - x0, height);
     }
   }
