@@ -130,16 +130,16 @@ def _configure_study(app: FastAPI, catalog: Catalog) -> None:
         except NotFoundError as exc:
             raise KeyError(str(exc)) from None
 
-    def demo_exists(demo_id: int) -> bool:
+    def demo_mode(demo_id: int) -> str | None:
         try:
-            return catalog.get_demo(demo_id) is not None
+            return catalog.get_demo(demo_id).mode
         except NotFoundError:
-            return False
+            return None
 
     wiring = study_api.StudyWiring(
         store=StudyStore(catalog.file),
         demo_stats=study_api.catalog_stats_loader(demo_path),
-        demo_exists=demo_exists,
+        demo_mode=demo_mode,
     )
     study_api.install_study(app, wiring)
 

@@ -3,8 +3,8 @@
 Mount with ``mount_study(app, StudyStore(db_path))`` or, by hand, ``app.include_router(router)``
 and ``install_study(app, StudyWiring(store=...))`` (or override the ``get_study_store``
 dependency). ``StudyWiring.demo_stats`` (a callable ``demo_id -> DemoStats``, see
-``catalog_stats_loader``) computes linked demos' statistics at link time; ``demo_exists`` refuses
-links to demos the catalogue does not have.
+``catalog_stats_loader``) computes linked demos' statistics at link time; ``demo_mode`` refuses
+links to demos the catalogue does not have, or that were not recorded with the trial's method.
 """
 
 from __future__ import annotations
@@ -25,7 +25,14 @@ from server.schemas import ErrorBody
 from server.study import forms, tlx
 from server.study.analysis import summary
 from server.study.demo_stats import DemoStats, DemoStatsError, demo_stats, load_bracket_path
-from server.study.design import Condition, Method, StudyConfig, StudyDesignError, Variant
+from server.study.design import (
+    METHOD_TITLES,
+    Condition,
+    Method,
+    StudyConfig,
+    StudyDesignError,
+    Variant,
+)
 from server.study.errors import StudyError
 from server.study.report import FigureName, render_png, table_rows
 from server.study.store import StudyStore
@@ -52,8 +59,9 @@ class StudyWiring:
     """The study tables (the catalogue's SQLite file in the app)."""
     demo_stats: DemoStatsLoader | None = None
     """``demo_id -> DemoStats`` of a linked demo; None: demos are linked without statistics."""
-    demo_exists: Callable[[int], bool] | None = None
-    """Whether a demo id is in the catalogue; None: any id may be linked."""
+    demo_mode: Callable[[int], str | None] | None = None
+    """The input mode a catalogue demo was recorded in (None: no such demo); None: any id may
+    be linked, unchecked."""
 
 
 def install_study(app: FastAPI, wiring: StudyWiring) -> None:
@@ -100,6 +108,27 @@ def mount_study(
     loader = None if demo_path is None else catalog_stats_loader(demo_path)
     install_study(app, StudyWiring(store=store, demo_stats=loader))
     app.include_router(router)
+
+
+def _check_demo_method(
+    store: StudyStore, study_id: int, code: str, demo_id: int, mode: str
+) -> None:
+    """422 unless a demo recorded in ``mode`` fits the participant's current trial's method."""
+    prog = _guard(lambda: store.progress(study_id, code))
+    if prog.current is None or prog.current.kind != "trial":
+        return  # the store says what the next step is instead
+    cond = store.study(study_id)["config"].conditions[prog.current.condition]
+    if mode != cond.method:
+        shown = METHOD_TITLES.get(mode, MODE_TITLES.get(mode, mode))  # type: ignore[arg-type]
+        raise HTTPException(
+            422,
+            f"demo {demo_id} was recorded in {shown} mode, but this trial is {cond.title}:"
+            f" link a demo recorded with {METHOD_TITLES[cond.method]}",
+        )
+
+
+MODE_TITLES = {"idle": "Idle", "policy": "Policy", "scripted": "Scripted"}
+"""Page names of the demo modes that are no teaching method (see ``METHOD_TITLES``)."""
 
 
 Store = Annotated[StudyStore, Depends(get_study_store)]
@@ -227,16 +256,19 @@ def _guard(fn: Callable[[], T]) -> T:
 def _participant_json(store: StudyStore, study_id: int, code: str) -> dict[str, Any]:
     cfg = store.study(study_id)["config"]
     prog = store.progress(study_id, code)
+    step = prog.current
     return {
         "code": code,
         "order": prog.order,
         "order_labels": [cfg.conditions[i].label for i in prog.order],
+        "order_titles": [cfg.conditions[i].title for i in prog.order],
+        "next_method": None if step is None else cfg.conditions[step.condition].method,
         "steps_done": prog.steps_done,
         "steps_total": prog.steps_total,
-        "next": store.describe(cfg, prog.current),
-        "next_kind": None if prog.current is None else prog.current.kind,
+        "next": store.describe(cfg, step),
+        "next_kind": None if step is None else step.kind,
         "block_started": prog.block_started,
-        "can_start_block": prog.current is not None and not prog.block_started,
+        "can_start_block": step is not None and not prog.block_started,
         "participant_page": f"/study/{study_id}/participant/{code}",
     }
 
@@ -342,11 +374,14 @@ def link_demo(
     request: Request,
 ) -> dict[str, Any]:
     wiring = study_wiring(request.app)
-    exists = None if wiring is None else wiring.demo_exists  # set with a catalogue
-    if exists is not None and not exists(body.demo_id):
-        raise HTTPException(
-            404, f"no demo with id {body.demo_id} in the catalogue (GET /api/demos lists them)"
-        )
+    mode_of = None if wiring is None else wiring.demo_mode  # set with a catalogue
+    if mode_of is not None:
+        mode = mode_of(body.demo_id)
+        if mode is None:
+            raise HTTPException(
+                404, f"no demo with id {body.demo_id} in the catalogue (the Record tab lists them)"
+            )
+        _check_demo_method(store, study_id, code, body.demo_id, mode)
 
     def run() -> dict[str, Any]:
         stats, error = None, None
@@ -425,6 +460,34 @@ def get_summary(study_id: StudyId, store: Store) -> dict[str, Any]:
 def get_figure(study_id: StudyId, figure: FigureName, store: Store) -> Response:
     png = _guard(lambda: render_png(store, study_id, figure))
     return Response(png, media_type="image/png", headers={"Cache-Control": "no-store"})
+
+
+@api.get(
+    "/{study_id}/export/{name}",
+    response_class=Response,
+    responses={200: {"content": {"text/csv": {}}}},
+)
+def export_csv(study_id: StudyId, name: str, store: Store) -> Response:
+    """One CSV of the study export (the same files as ``bimanual study export``)."""
+    import tempfile
+
+    from server.study.export import CSV_FILES, export_study
+
+    if name not in CSV_FILES:
+        raise HTTPException(404, f"no export file {name!r}; the files are {list(CSV_FILES)}")
+
+    def run() -> bytes:
+        with tempfile.TemporaryDirectory(prefix="study-export-") as tmp:
+            export_study(store, study_id, Path(tmp))
+            return (Path(tmp) / name).read_bytes()
+
+    data = _guard(run)
+    slug = "".join(c if c.isalnum() else "_" for c in store.study(study_id)["name"])[:40]
+    return Response(
+        data,
+        media_type="text/csv",
+        headers={"Content-Disposition": f'attachment; filename="study{study_id}_{slug}_{name}"'},
+    )
 
 
 # ---- pages ------------------------------------------------------------------------------------

@@ -170,7 +170,7 @@ def describe_step(cfg: StudyConfig, step: Step | None) -> str:
     """One-line description of a step for messages and the experimenter view."""
     if step is None:
         return "finished"
-    cond = cfg.conditions[step.condition].label
+    cond = cfg.conditions[step.condition].title
     text = {
         "practice": f"practice run ({cond})",
         "trial": f"trial {step.trial} of {cfg.trials_per_condition} ({cond})",

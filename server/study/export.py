@@ -23,13 +23,9 @@ from server.study.analysis import TLX_METRICS, participant_condition_table, scor
 from server.study.records import comparison_rows, demo_rows
 from server.study.store import StudyStore
 
-EXPORT_FILES = (
-    "tlx.csv",
-    "comparisons.csv",
-    "demos.csv",
-    "participant_condition.csv",
-    "study.json",
-)
+CSV_FILES = ("tlx.csv", "comparisons.csv", "demos.csv", "participant_condition.csv")
+"""The export's CSV files (the experimenter page offers each for download)."""
+EXPORT_FILES = (*CSV_FILES, "study.json")
 
 
 def _flat_tlx(row: dict[str, Any]) -> dict[str, Any]:

@@ -12,6 +12,9 @@ BASE = "/api/studies"
 
 def test_trial_links_need_a_catalogued_demo(tmp_path: Path) -> None:
     with make_client(tmp_path) as c:
+        session = c.app.state.bm.session
+        session.claim_driver("experimenter")
+        session.set_mode("experimenter", "space_mouse")  # the trial's method (checked)
         assert c.post("/api/recording/start").status_code == 200
         time.sleep(0.12)
         demo_id = c.post("/api/recording/stop").json()["id"]

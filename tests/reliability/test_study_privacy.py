@@ -28,6 +28,9 @@ def test_participant_codes_must_be_pseudonyms(tmp_path: Path, code: str) -> None
 
 def test_export_holds_codes_not_names(tmp_path: Path) -> None:
     with make_client(tmp_path / "data") as c:
+        session = c.app.state.bm.session
+        session.claim_driver("experimenter")
+        session.set_mode("experimenter", "kinesthetic")  # the trial's method (checked)
         c.post("/api/recording/start", json={"operator": OPERATOR})
         time.sleep(0.3)
         demo = c.post("/api/recording/stop").json()

@@ -69,7 +69,7 @@ def test_block_flow_and_tlx_validation(client: TestClient) -> None:
         "experimenter to start block 1"
     )
     assert client.post(f"{p}/blocks", json={}).json()["next"] == (
-        "practice run (space_mouse/standard), block 1"
+        "practice run (Space-Mouse, standard start), block 1"
     )
     view = client.get(f"{p}/view").json()
     assert view["step"] == "practice" and "not recorded" in view["instruction"]
@@ -77,7 +77,7 @@ def test_block_flow_and_tlx_validation(client: TestClient) -> None:
     r = client.post(f"{p}/demos", json={"demo_id": 3})
     assert r.status_code == 201 and r.json()["trial"] == 1 and r.json()["stats_computed"] is False
     assert client.delete(f"{p}/demos/3").json()["next"] == (
-        "trial 1 of 1 (space_mouse/standard), block 1"
+        "trial 1 of 1 (Space-Mouse, standard start), block 1"
     )
     assert client.delete(f"{p}/demos/3").status_code == 404
     assert client.post(f"{p}/demos", json={"demo_id": 4}).json()["trial"] == 1

@@ -152,10 +152,10 @@ def test_experimenter_creates_study_and_starts_block(
         page.click("#participant-form button[type=submit]")
         page.wait_for_selector(f'tr[data-code="{code}"]')
     row = page.locator('tr[data-code="P02"]')
-    assert "kinesthetic/standard → space_mouse/standard" in row.inner_text()
+    assert "kinesthetic, standard start → Space-Mouse, standard start" in row.inner_text()
     row.locator('[data-action="start"]').click()
     page.wait_for_selector('tr[data-code="P02"] [data-action="practice"]')
-    assert "practice run (kinesthetic/standard), block 1" in (
+    assert "practice run (kinesthetic, standard start), block 1" in (
         page.locator('tr[data-code="P02"]').inner_text()
     )
     sid = store.resolve("browser-exp")

@@ -85,13 +85,13 @@ def test_full_flow_and_wrong_steps(store: StudyStore, two_method_config: StudyCo
         store.link_demo(sid, "P01", 1)
     assert str(exc.value) == (
         "cannot link a demonstration for participant 'P01': next step is practice run "
-        "(space_mouse/standard), block 1"
+        "(Space-Mouse, standard start), block 1"
     )
     with pytest.raises(StudyConflictError) as exc:
         store.start_next_block(sid, "P01")
     assert str(exc.value) == (
         "cannot start a block for participant 'P01': next step is practice run "
-        "(space_mouse/standard), block 1"
+        "(Space-Mouse, standard start), block 1"
     )
     store.complete_practice(sid, "P01")
     with pytest.raises(StudyInputError) as exc:

@@ -129,3 +129,88 @@ def test_obstruction_band_stays_inside_the_phase_plot(page, live) -> None:
     inside, past = outside
     assert inside > 0, "the obstruction band is not drawn at all"
     assert past == 0, f"{past} red pixels right of the plotting area"
+
+
+def _api(base: str, method: str, path: str, body: object = None) -> object:
+    import json
+    import urllib.request
+
+    data = None if body is None else json.dumps(body).encode()
+    req = urllib.request.Request(base + path, data=data, method=method)
+    req.add_header("Content-Type", "application/json")
+    with urllib.request.urlopen(req, timeout=20) as resp:
+        return json.loads(resp.read())
+
+
+def _record(base: str, pg, mode: str, seconds: float = 0.4) -> int:
+    _mode(pg, mode)
+    _api(base, "POST", "/api/recording/start", {"operator": "ana"})
+    pg.wait_for_timeout(int(seconds * 1000))
+    return int(_api(base, "POST", "/api/recording/stop")["id"])
+
+
+def test_study_page_links_only_demos_of_the_trials_method(page, browser, live) -> None:
+    """Bug 12: a stale participant count in the study dropdown, error messages wiped by the 3 s
+    refresh, an "idle" demo accepted for the space-mouse condition, no CSV export, internal
+    keys (space_mouse/standard) in messages."""
+    base, _ = live
+    _claim(page)
+    idle = _record(base, page, "idle")
+    sm = _record(base, page, "space_mouse")
+    _mode(page, "idle")
+    study = _api(
+        base,
+        "POST",
+        "/api/studies",
+        {"name": "lab day", "conditions": [{"method": "space_mouse"}], "trials_per_condition": 1,
+         "practice_per_method": False},
+    )  # fmt: skip
+    ctx = browser.new_context(viewport={"width": 1100, "height": 760}, accept_downloads=True)
+    pg = ctx.new_page()
+    pg.goto(base + "/study/")
+    option = f'#study-select option[value="{study["id"]}"]'
+    pg.wait_for_selector(option, state="attached")
+    pg.select_option("#study-select", str(study["id"]))
+    assert pg.locator(option).inner_text().endswith("(0)")
+    pg.fill("#new-code", "P01")
+    pg.click("#participant-form button[type=submit]")
+    pg.wait_for_selector('tr[data-code="P01"]')
+    pg.wait_for_function(f"document.querySelector('{option}').textContent.endsWith('(1)')")
+    row = pg.locator('tr[data-code="P01"]')
+    assert "Space-Mouse, standard start" in row.inner_text()
+    assert "good_to_poor" not in pg.locator("#study-config").inner_text()
+    row.locator('[data-action="start"]').click()
+    pg.wait_for_selector('tr[data-code="P01"] [data-action="link"]')
+    offered = pg.locator('tr[data-code="P01"] select option').evaluate_all(
+        "(os) => os.map((o) => o.value).filter((v) => v !== '')"
+    )
+    assert offered == [str(sm)], f"offered {offered}; space-mouse demo {sm}, idle demo {idle}"
+    # typed by hand (the API): the idle demo is refused with a message in the page's words
+    pg.evaluate(
+        "(u) => { window.refreshes = 0; const f = window.fetch;"
+        " window.fetch = (...a) => { if (String(a[0]).startsWith(u)) window.refreshes++;"
+        " return f(...a); }; }",
+        f"/api/studies/{study['id']}",
+    )
+    pg.evaluate(
+        f"api('POST', '/api/studies/{study['id']}/participants/P01/demos', {{demo_id: {idle}}})"
+        ".catch(() => {})"
+    )
+    pg.wait_for_function("document.getElementById('error').textContent.length > 0")
+    message = pg.locator("#error").inner_text()
+    assert f"demo {idle} was recorded in Idle mode" in message and "Space-Mouse" in message
+    assert "space_mouse" not in message and "/standard" not in message
+    pg.wait_for_function("window.refreshes >= 3", timeout=15000)  # background refreshes ran
+    assert pg.locator("#error").inner_text() == message
+    _shot(pg, "bug12_study_error_kept")
+    pg.select_option('tr[data-code="P01"] select', str(sm))
+    pg.click('tr[data-code="P01"] [data-action="link"]')
+    pg.wait_for_function("document.getElementById('error').textContent === ''")
+    pg.wait_for_selector('tr[data-code="P01"] [data-action="link"]', state="detached")
+    with pg.expect_download() as dl:
+        pg.click('#exports a[data-file="demos.csv"]')
+    text = Path(dl.value.path()).read_text(encoding="utf-8")
+    header, *rows = text.strip().splitlines()
+    assert "demo_id" in header.split(",") and len(rows) == 1
+    assert rows[0].split(",")[header.split(",").index("demo_id")] == str(sm)
+    ctx.close()

@@ -11,7 +11,11 @@ function el(tag, attrs = {}, text = "") {
   return e;
 }
 
-async function api(method, url, body) {
+/**
+ * JSON request. A user's action shows its error on the page until their next action succeeds;
+ * a background refresh (`background`) neither shows nor wipes errors.
+ */
+async function api(method, url, body, { background = false } = {}) {
   const opts = { method, headers: {} };
   if (body !== undefined) {
     opts.headers["Content-Type"] = "application/json";
@@ -22,11 +26,20 @@ async function api(method, url, body) {
   if (!r.ok) {
     const d = data.detail;
     const msg = typeof d === "string" ? d : Array.isArray(d) ? d.map((x) => x.msg ?? JSON.stringify(x)).join("; ") : JSON.stringify(d);
-    $("error").textContent = msg;
+    if (!background) $("error").textContent = msg;
     throw new Error(msg);
   }
-  $("error").textContent = "";
+  if (!background) $("error").textContent = "";
   return data;
+}
+
+const METHOD_TITLES = { space_mouse: "Space-Mouse", kinesthetic: "kinesthetic" };
+let catalogueDemos = null; // [{id, mode, operator, ...}] from the app's catalogue; null: none
+
+/** The app's demo list (absent when the study pages run without the app). */
+async function loadCatalogueDemos() {
+  const r = await fetch("/api/demos").catch(() => null);
+  catalogueDemos = r && r.ok ? await r.json() : null;
 }
 
 async function loadStudies(selectId) {
@@ -45,18 +58,34 @@ function actionButtons(p) {
   const base = `/api/studies/${current}/participants/${encodeURIComponent(p.code)}`;
   const start = el("button", { type: "button", "data-action": "start" }, "Start next block");
   start.disabled = !p.can_start_block;
-  start.onclick = () => api("POST", `${base}/blocks`, { new_session: false }).then(showStudy);
+  start.onclick = () =>
+    api("POST", `${base}/blocks`, { new_session: false }).then(showStudy).catch(() => {});
   td.append(start);
   if (p.block_started && p.next_kind === "practice") {
     const b = el("button", { type: "button", "data-action": "practice" }, "Practice done");
-    b.onclick = () => api("POST", `${base}/practice`).then(showStudy);
+    b.onclick = () => api("POST", `${base}/practice`).then(showStudy).catch(() => {});
     td.append(b);
   }
   if (p.block_started && p.next_kind === "trial") {
-    const input = el("input", { type: "number", min: "0", placeholder: "demo id", size: "6" });
+    // With the app's catalogue: pick among the demos recorded with this trial's method.
+    let input;
+    if (catalogueDemos) {
+      input = el("select", { "aria-label": "demo to link" });
+      const fit = catalogueDemos.filter((d) => d.mode === p.next_method);
+      input.append(el("option", { value: "" },
+        fit.length ? "— demo —" : `no ${METHOD_TITLES[p.next_method] ?? p.next_method} demos yet`));
+      for (const d of fit.slice().reverse()) {
+        input.append(el("option", { value: String(d.id) },
+          `#${d.id} ${d.operator ?? ""} ${Number(d.duration_s).toFixed(1)} s`));
+      }
+    } else {
+      input = el("input", { type: "number", min: "0", placeholder: "demo id", size: "6" });
+    }
     const b = el("button", { type: "button", "data-action": "link" }, "Link demo");
-    b.onclick = () =>
-      api("POST", `${base}/demos`, { demo_id: Number(input.value) }).then(showStudy);
+    b.onclick = () => {
+      if (input.value === "") { $("error").textContent = "pick a demo to link first"; return; }
+      api("POST", `${base}/demos`, { demo_id: Number(input.value) }).then(showStudy).catch(() => {});
+    };
     td.append(input, b);
   }
   const link = el("a", { href: p.participant_page, target: "_blank" }, "participant page");
@@ -64,12 +93,18 @@ function actionButtons(p) {
   return td;
 }
 
-async function showStudy() {
+async function showStudy({ background = false } = {}) {
   current = $("study-select").value || null;
   $("study-panel").hidden = !current;
   $("report-panel").hidden = !current;
   if (!current) return;
-  const s = await api("GET", `/api/studies/${current}`);
+  const s = await api("GET", `/api/studies/${current}`, undefined, { background });
+  await loadCatalogueDemos();
+  const option = $("study-select").selectedOptions[0];  // its participant count stays current
+  if (option) option.textContent = `${s.id}: ${s.name} (${s.participants.length})`;
+  for (const a of document.querySelectorAll("#exports a")) {
+    a.href = `/api/studies/${current}/export/${a.dataset.file}`;
+  }
   $("study-title").textContent = `${s.name}${s.description ? " — " + s.description : ""}`;
   const c = s.config;
   $("study-config").textContent =
@@ -77,13 +112,13 @@ async function showStudy() {
     `${c.trials_per_condition} recorded demos per condition` +
     `${c.practice_per_method ? ", one unrecorded practice run per method" : ""}. ` +
     `TLX weights: ${c.weights_mode === "once" ? "once per participant" : "per condition"}; ` +
-    `performance scale ${c.performance_scale}.`;
+    `performance scale ${c.performance_scale === "poor_to_good" ? "Poor → Good" : "Good → Poor"}.`;
   const body = $("participants");
   body.replaceChildren();
   for (const p of s.participants) {
     const tr = el("tr", { "data-code": p.code });
     tr.append(el("td", {}, p.code));
-    tr.append(el("td", {}, p.order_labels.join(" → ")));
+    tr.append(el("td", {}, p.order_titles.join(" → ")));
     const prog = el("td");
     const bar = el("span", { class: "bar" });
     const fill = el("span");
@@ -161,5 +196,7 @@ $("participant-form").onsubmit = async (ev) => {
 loadStudies().catch(() => {});
 setInterval(() => {
   // Skip while the experimenter types a demo id into the table.
-  if (current && !$("participants").contains(document.activeElement)) showStudy().catch(() => {});
+  if (current && !$("participants").contains(document.activeElement)) {
+    showStudy({ background: true }).catch(() => {});
+  }
 }, 3000);
