@@ -33,6 +33,7 @@ from server.state import AppState, app_state, current_state, install_state
 from server.storage import install_storage_errors
 from server.study import api as study_api
 from server.study.store import StudyStore
+from server.view_routes import view_router
 from server.viser_guard import SECRET_HEADER, new_secret
 from server.ws import Hub, ws_router
 from sim.errors import SimError
@@ -211,6 +212,7 @@ def create_app(
     install_body_limit(app, settings.max_body_bytes)  # added last: runs first
     app.include_router(api_router())
     app.include_router(replay_router())
+    app.include_router(view_router())
     app.include_router(ws_router(lambda conn: app_state(conn).hub))
     view_secret = new_secret()  # known to this process only: viser refuses requests without it
     app.include_router(

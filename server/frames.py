@@ -64,6 +64,7 @@ class Frame:
     pushing: bool = False  # a disturbance push is acting now
     obstruction: bool = False  # the obstruction block is in place
     rec_notice: str | None = None  # how the last recording stopped by itself (server.autostop)
+    alignment: dict[str, float | bool] | None = None  # bracket-to-peg offset (sim.alignment)
 
     def to_json(self) -> dict[str, object]:
         """Everything but ``xpos``/``xquat`` as plain JSON values (NaN → None)."""
@@ -91,6 +92,7 @@ class Frame:
             "pushing": self.pushing,
             "obstruction": self.obstruction,
             "rec_notice": self.rec_notice,
+            "alignment": self.alignment,
         }
 
 
@@ -227,7 +229,18 @@ def build_frame(
         pushing=_pushing(world, float(obs.t)),
         obstruction=bool(getattr(world, "obstruction", False)),
         rec_notice=rec_notice,
+        alignment=_alignment(world, obs.bracket),
     )
+
+
+def _alignment(world: World, T_wb: np.ndarray) -> dict[str, float | bool] | None:
+    """The bracket-to-peg readout of a world with a bracket layout (None for stand-ins)."""
+    layout = getattr(getattr(world, "scene", None), "layout", None)
+    if layout is None or np.shape(T_wb) != (7,) or not np.all(np.isfinite(T_wb)):
+        return None
+    from sim.alignment import alignment
+
+    return alignment(layout, np.asarray(T_wb, dtype=float)).to_json()
 
 
 def _pushing(world: World, t: float) -> bool:

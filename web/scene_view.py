@@ -90,6 +90,8 @@ class SceneView:
             found = [self._data.xpos[i] for i in ids if i >= 0]
             center = np.mean(found, axis=0) if found else np.asarray(self._model.stat.center)
             look_at = center + np.array([0.0, 0.0, 0.1])
+        self.look_at = look_at
+        """The start view's look-at point (3,) [m]."""
         position = look_at + np.asarray(self._config.camera_offset, dtype=float)
         self._server.initial_camera.position = _xyz(position)
         self._server.initial_camera.look_at = _xyz(look_at)

@@ -21,6 +21,7 @@ import numpy as np
 import viser
 import viser._client_autobuild as _autobuild
 
+from web.camera import CameraDirector
 from web.protocol import SessionLike, ViewFrame
 from web.replay import ReplayPanel
 from web.scene_view import SceneView, ViewConfig
@@ -131,6 +132,13 @@ class UiHandle:
         self._stage = _Stage(server, session.model, config=config, drag=self.drag)
         self.replay = ReplayPanel(server, lambda: self._stage.view, session.load_demo_states)
         """Demo replay (GUI folder "Replay" in the 3D view)."""
+        self.camera = CameraDirector(
+            server,
+            look_at=self._stage.view.look_at,
+            start_offset=config.camera_offset,
+            bracket_xyz=lambda: np.asarray(session.latest().bracket, dtype=float)[:3],
+        )
+        """Camera presets and the screen axes of the view a person moved last."""
         self.frames_drawn = 0
         """Frames sent to the browser so far."""
         self._mailbox = _Mailbox()
@@ -176,9 +184,11 @@ class UiHandle:
             self._stage = _Stage(
                 self.server, self._session.model, config=self._config, drag=self.drag, reset=True
             )
+            self.camera.look_at = self._stage.view.look_at
         if np.shape(frame.xpos)[0] != self._stage.view.model.nbody:
             return  # a frame of the previous scene still in flight
         self._stage.draw(frame)
+        self.camera.follow()
         self.frames_drawn += 1
 
     def _run(self) -> None:

@@ -115,6 +115,47 @@ def test_page_and_3d_view_load_through_one_origin(page, live) -> None:
     # Every request the page made went to the app's origin.
     urls = page.evaluate("performance.getEntriesByType('resource').map(e => e.name)")
     assert urls and all(u.startswith(base) or u.startswith("data:") for u in urls), urls
+
+
+def _canvas_png(viewer) -> bytes:
+    data_url = viewer.evaluate(
+        """() => new Promise((resolve) => requestAnimationFrame(() => {
+            const c = [...document.querySelectorAll('canvas')].find((c) => c.width > 100);
+            resolve(c.toDataURL('image/png'));
+        }))"""
+    )
+    return base64.b64decode(data_url.split(",", 1)[1])
+
+
+def test_camera_presets_move_the_3d_view(page, live) -> None:
+    """Buttons (and keys 1–5) over the view: top, front, side, follow; the server then reports
+    where screen-right points, which the pads and keys follow."""
+    from web.camera import preset_offset
+
+    base, app = live
+    ui = app.state.bm.ui
+    viewer = page.locator("#viser").element_handle().content_frame()
+
+    def at(preset: str) -> bool:
+        want = ui.camera.look_at + preset_offset(preset, ui._config.camera_offset)
+        cams = [np.asarray(c.camera.position) for c in ui.server.get_clients().values()]
+        return bool(cams) and all(np.allclose(c, want, atol=0.01) for c in cams)
+
+    for preset, right in (("top", [1.0, 0.0]), ("side", [0.0, 1.0]), ("front", [1.0, 0.0])):
+        page.click(f"#cameraPresets button[data-camera={preset}]")
+        _wait(lambda p=preset: at(p), 20, f"the 3D view's camera at the {preset} preset")
+        _wait(
+            lambda r=right: np.allclose(
+                _get(base, "/api/view/camera")["screen_right"], r, atol=0.05
+            ),
+            20,
+            f"screen-right {right} reported from the moved view",
+        )
+        SHOTS.mkdir(exist_ok=True)
+        (SHOTS / f"01_camera_{preset}.png").write_bytes(_canvas_png(viewer))
+    page.locator("h1").click()
+    page.keyboard.press("1")  # back to the start view
+    _wait(lambda: at("start"), 20, "the start view again")
     # Software WebGL eats the two shared cores: stop rendering for the remaining tests.
     page.evaluate("document.getElementById('viser').src = 'about:blank'")
 
@@ -122,6 +163,7 @@ def test_page_and_3d_view_load_through_one_origin(page, live) -> None:
 def test_space_mouse_pad_moves_bracket_in_commanded_direction(page, live) -> None:
     session = _session(live)
     _claim(page)
+    page.select_option("#axesFrame", "bracket")  # the bracket's own axes (camera: see labday)
     box = page.locator("#padTrans").bounding_box()
     cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
     start = np.array(session.latest().bracket)
@@ -189,6 +231,7 @@ def test_key_bindings_and_speed_scale(page) -> None:
     page.keyboard.up("w")
     assert page.evaluate("window.bimanual.spacemouse.twist()") == [0] * 6
     page.evaluate("document.getElementById('speed').value = '0.5'")
+    page.select_option("#axesFrame", "camera")
 
 
 def test_server_errors_show_as_toasts(page, live) -> None:

@@ -214,3 +214,82 @@ def test_study_page_links_only_demos_of_the_trials_method(page, browser, live) -
     assert "demo_id" in header.split(",") and len(rows) == 1
     assert rows[0].split(",")[header.split(",").index("demo_id")] == str(sm)
     ctx.close()
+
+
+def _hold_key(pg, session, key: str, sim_s: float = 1.0) -> object:
+    """Hold ``key`` for ``sim_s`` of sim time; the bracket's displacement (3,) [m]."""
+    import numpy as np
+
+    pg.locator("h1").click()  # keys go to the page, not a field
+    p0 = np.array(session.latest().bracket[:3])
+    t0 = session.latest().t
+    pg.keyboard.down(key)
+    _wait(lambda: session.latest().t > t0 + sim_s, 30, f"{sim_s} s of sim time with {key} held")
+    pg.keyboard.up(key)
+    t1 = session.latest().t
+    _wait(lambda: session.latest().t > t1 + 0.5, 30, "the bracket to settle")
+    return np.array(session.latest().bracket[:3]) - p0
+
+
+def test_keys_move_the_bracket_in_the_cameras_frame(page, live) -> None:
+    """Pad/key axes follow the camera: D (screen-right) moves +x seen from the top, +y seen from
+    the side (+x looks back along −x); the world frame is an option (D = −y)."""
+    session = _session(live)
+    page.evaluate("window.bimanual.showTab('teleop')")
+    _claim(page)
+    _mode(page, "space_mouse")
+    page.locator("h1").click()
+    page.keyboard.press("2")  # top view
+    page.wait_for_function("window.bimanual.alignment.preset === 'top'")
+    assert page.locator("#cameraPresets button.active").inner_text() == "Top"
+    assert page.locator("#axesFrame").input_value() == "camera"
+    d = _hold_key(page, session, "d")
+    assert d[0] > 0.01 and abs(d[1]) < 0.2 * d[0], d
+    page.click("#cameraPresets button[data-camera=side]")
+    page.wait_for_function("window.bimanual.alignment.preset === 'side'")
+    d = _hold_key(page, session, "d")
+    assert d[1] > 0.01 and abs(d[0]) < 0.2 * d[1], d
+    w = _hold_key(page, session, "w")  # away from a camera on +x: towards −x
+    assert w[0] < -0.01 and abs(w[1]) < 0.2 * abs(w[0]), w
+    page.select_option("#axesFrame", "world")
+    d = _hold_key(page, session, "d")
+    assert d[1] < -0.01 and abs(d[0]) < 0.2 * abs(d[1]), d
+    page.select_option("#axesFrame", "camera")
+    page.click("#cameraPresets button[data-camera=start]")
+    _mode(page, "idle")
+
+
+def test_offset_readout_shows_the_bracket_to_peg_offset(page, live) -> None:
+    """The readout over the 3D view: x, y, z [mm] and yaw [°] of the bracket from its seat,
+    green once every grommet is within the clearance."""
+    import re
+
+    from sim.alignment import alignment
+
+    session = _session(live)
+    page.wait_for_function("window.bimanual.state.frame.alignment !== null")
+    text = page.locator("#offsetOut").inner_text()
+    want = alignment(session.world.scene.layout, session.latest().bracket)
+    got = [float(v.replace("−", "-")) for v in re.findall(r"[+−]?\d+\.\d", text)]
+    assert got == pytest.approx([want.x_mm, want.y_mm, want.z_mm, want.yaw_deg], abs=0.2), text
+    assert page.locator("#offsetOut").get_attribute("data-state") == ""  # far from the pegs
+    colour = "getComputedStyle(document.getElementById('offsetOut')).backgroundColor"
+    far = page.evaluate(colour)
+    layout = session.world.scene.layout
+    above = [*layout.fixture_xy, layout.peg_tip_z_m + 0.03, 1.0, 0.0, 0.0, 0.0]
+    with session.lock:  # steer the held bracket over the pegs (as a careful operator would)
+        session.world.set_bracket_reference(above)
+    settled: list[float] = []  # sim times of consecutive aligned frames (it swings in first)
+
+    def steady() -> bool:
+        f = session.latest()
+        if not (f.alignment or {}).get("aligned"):
+            settled.clear()
+            return False
+        settled.append(f.t)
+        return settled[-1] - settled[0] > 1.0
+
+    _wait(steady, 30, "the bracket to settle over the pegs")
+    page.wait_for_function("document.getElementById('offsetOut').dataset.state === 'aligned'")
+    assert page.evaluate(colour) != far
+    _shot(page, "offset_readout_aligned")

@@ -1,5 +1,6 @@
 // Page bootstrap: telemetry and control websockets, driver seat, modes, tabs, monitoring.
 
+import { Alignment } from "./alignment.js";
 import { api, LiveSocket, toast } from "./api.js";
 import { LearnPanel, RecordPanel } from "./panels.js";
 import { PhaseDistPlot, PhasePlot, WrenchPlot } from "./plots.js";
@@ -127,7 +128,9 @@ function onActivate() {
 }
 
 const fmtVec = (v) => v.map((x) => x.toFixed(3)).join(", ");
+const alignment = new Alignment(() => state.frame);
 const spacemouse = new SpaceMouse({
+  mapLinear: (a) => alignment.mapLinear(a),
   send(v) {
     const ok = control.send({ type: "twist", v });
     if (ok) { state.sentTwists += 1; state.lastTwist = v; }
@@ -271,6 +274,7 @@ setInterval(() => {
   learn.update(f);
   renderDriver();
   renderGrip(f);
+  alignment.render(f);
   if (!$("tab-monitor").hidden) {
     Object.values(plots).forEach((p) => p?.draw());
     const m = f.phase_mean;
@@ -287,4 +291,4 @@ loadDisturbances();
 record.refresh();
 learn.refresh();
 learn.refreshRuns();
-window.bimanual = { state, plots, control, telemetry, showTab, spacemouse, replay, learn };
+window.bimanual = { state, plots, control, telemetry, showTab, spacemouse, replay, learn, alignment };

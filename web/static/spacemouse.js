@@ -7,7 +7,8 @@ export const MAX_LINEAR = 0.08;  // m/s at 100 % speed
 export const MAX_ANGULAR = 0.4;  // rad/s at 100 % speed
 export const SEND_HZ = 20;
 
-// key -> [axis index, sign]; axes 0..2 linear x/y/z, 3..5 roll/pitch/yaw
+// key -> [axis index, sign]; axes 0..2 linear away/left/up (W/pad-up is "away": screen-up in the
+// camera frame, +x in the world frame; see alignment.js), 3..5 roll/pitch/yaw
 const KEYS = {
   w: [0, 1], s: [0, -1], a: [1, 1], d: [1, -1], r: [2, 1], f: [2, -1],
   q: [5, 1], e: [5, -1], arrowup: [4, 1], arrowdown: [4, -1], arrowleft: [3, -1], arrowright: [3, 1],
@@ -73,9 +74,12 @@ export class SpaceMouse {
    * @param {(v: number[]) => boolean} opts.send  send one twist; false if it could not be sent
    * @param {() => boolean} opts.onActivate  called when input starts; false blocks sending
    * @param {(v: number[]) => void} opts.onTwist  display hook
+   * @param {(a: number[]) => number[]} [opts.mapLinear]  linear axes [away, left, up] → bracket
+   *   frame (default: as they are, the bracket's own x, y, z)
    */
-  constructor({ send, onActivate, onTwist }) {
+  constructor({ send, onActivate, onTwist, mapLinear = (a) => a }) {
     this.send = send;
+    this.mapLinear = mapLinear;
     this.onActivate = onActivate;
     this.onTwist = onTwist;
     this.keys = new Set();
@@ -118,7 +122,8 @@ export class SpaceMouse {
     a[0] += ty; a[1] -= tx; a[2] += Number(this.zEl.value);
     a[3] += rx; a[4] += ry; a[5] += Number(this.yawEl.value);
     for (const k of this.keys) { const [i, s] = KEYS[k]; a[i] += s; }
-    return a.map((x) => clamp(x, -1, 1));
+    const c = a.map((x) => clamp(x, -1, 1));
+    return [...this.mapLinear(c.slice(0, 3)), ...c.slice(3)];
   }
 
   /** Current scaled twist [m/s, rad/s]. */
