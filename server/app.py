@@ -38,6 +38,7 @@ from server.viser_guard import SECRET_HEADER, new_secret
 from server.ws import Hub, ws_router
 from sim.errors import SimError
 from sim.scene import SceneConfigError
+from sim.trim import TrimConfig
 
 log = logging.getLogger(__name__)
 STATIC_DIR = Path(__file__).resolve().parent.parent / "web" / "static"
@@ -75,6 +76,9 @@ def _session_config(settings: ServerSettings) -> SessionConfig:
         pick_up=settings.pick_up,
         run=EpisodeSettings(timeout_s=settings.run_timeout_s),
         max_recording_s=settings.max_recording_s,
+        trim=TrimConfig(enabled=False)
+        if settings.trim_keep_s is None
+        else TrimConfig(keep_s=settings.trim_keep_s),
     )
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from sim.trim import TrimConfig
 from sim.vocabulary import SCENE_KINDS
 
 
@@ -43,6 +44,14 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         metavar="S",
         help="a demo recording stops and is saved at this length [s] (default 300)",
     )
+    p.add_argument(
+        "--keep-idle",
+        type=float,
+        default=None,
+        metavar="S",
+        help="idle time kept before a demo's first and after its last motion [s]; the rest of "
+        f"the lead-in and tail is trimmed (default {TrimConfig().keep_s}; -1 keeps every sample)",
+    )
     p.add_argument("--no-ui", action="store_true", help="do not start the viser 3D view")
     p.add_argument(
         "--spacemouse",
@@ -58,6 +67,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         " needed to bind a non-loopback --host",
     )
     p.set_defaults(func=_serve)
+
+
+def _trim(keep_idle: float | None) -> dict[str, float | None]:
+    """``ServerSettings`` keywords for ``--keep-idle`` (absent: the settings' default)."""
+    if keep_idle is None:
+        return {}
+    return {"trim_keep_s": None if keep_idle < 0 else keep_idle}
 
 
 def _token(args: argparse.Namespace) -> str | None:
@@ -85,6 +101,7 @@ def _serve(args: argparse.Namespace) -> int:
             scene=args.scene,
             tolerance_mm=args.tolerance,
             max_recording_s=args.max_recording,
+            **_trim(args.keep_idle),
             ui=not args.no_ui,
             spacemouse=args.spacemouse,
             token=_token(args),

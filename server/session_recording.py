@@ -14,6 +14,7 @@ from server.frames import SessionStateError
 from server.recording import demo_states, scene_attrs, store_demo
 from server.storage import StorageFullError
 from sim.recorder import Recorder
+from sim.trim import trim_idle
 
 if TYPE_CHECKING:
     import numpy as np
@@ -132,7 +133,7 @@ class RecordingService:
                         raise SessionStateError(
                             "recording too short to store (< 2 samples); discarded"
                         )
-                    self._unsaved = self.recorder.stop()
+                    self._unsaved = trim_idle(self.recorder.stop(), self.host.config.trim)
                 demo = self._unsaved
             try:
                 record = store_demo(self.catalog, demo)
@@ -161,7 +162,7 @@ class RecordingService:
             rec.last_discard_reason = reason
             self.guard.notice = f"recording discarded: {reason}"
             return
-        demo = rec.stop()
+        demo = trim_idle(rec.stop(), self.host.config.trim)
         self.guard.notice = f"recording stopped: {reason}; saving it"
         log.info("recording stopped: %s", reason)
         threading.Thread(

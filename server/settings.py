@@ -17,6 +17,7 @@ from sim.teleop import (
     TWIST_LIMIT_LINEAR_MPS,
     TWIST_TIMEOUT_S,
 )
+from sim.trim import TrimConfig, TrimConfigError
 from sim.vocabulary import START_MARGIN_M, TOLERANCE_MM, SceneKind
 
 if TYPE_CHECKING:
@@ -64,6 +65,9 @@ class ServerSettings:
     2.5 × the model's longest training demo (``learning.rollout.RUN_TIMEOUT_PER_DEMO``)."""
     max_recording_s: float = 300.0
     """Longest demo recording [s]: at this length it stops and is saved, with a notice."""
+    trim_keep_s: float | None = TrimConfig().keep_s
+    """Idle time kept before the first and after the last motion of a recording [s]
+    (``sim.trim``); None keeps every recorded sample."""
     spacemouse: SpaceMouseSetting = "auto"
     """``auto``: drive with a real 3Dconnexion SpaceMouse when one is found (``server.spacemouse``);
     ``off``: never look for one."""
@@ -101,6 +105,11 @@ class ServerSettings:
             raise SettingsError(
                 f"max_recording_s must be in [1, 3600] s, got {self.max_recording_s}"
             )
+        if self.trim_keep_s is not None:
+            try:
+                TrimConfig(keep_s=self.trim_keep_s)
+            except TrimConfigError as exc:
+                raise SettingsError(f"trim_keep_s: {exc}") from None
         if self.spacemouse not in ("auto", "off"):
             raise SettingsError(f"spacemouse must be 'auto' or 'off', got {self.spacemouse!r}")
         if not (math.isfinite(self.spacemouse_speed) and 0.0 < self.spacemouse_speed <= 2.0):
@@ -147,3 +156,5 @@ class SessionConfig:
     as ``bimanual eval``'s; resolved per model when a run starts (``EpisodeSettings.for_model``)."""
     max_recording_s: float = 300.0
     """A recording stops and is saved at this length [s of sim time] (``server.autostop``)."""
+    trim: TrimConfig = field(default_factory=TrimConfig)
+    """How the idle lead-in and tail of a recording are trimmed when it stops (``sim.trim``)."""

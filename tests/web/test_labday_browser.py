@@ -9,6 +9,7 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from tests.web.live import chromium_browser, running_app
@@ -268,8 +269,11 @@ def test_offset_readout_shows_the_bracket_to_peg_offset(page, live) -> None:
 
     session = _session(live)
     page.wait_for_function("window.bimanual.state.frame.alignment !== null")
-    text = page.locator("#offsetOut").inner_text()
-    want = alignment(session.world.scene.layout, session.latest().bracket)
+    text, bracket = page.evaluate(
+        """() => { const b = window.bimanual, f = b.state.frame; b.alignment.render(f);
+        return [document.getElementById('offsetOut').textContent, f.bracket]; }"""
+    )
+    want = alignment(session.world.scene.layout, np.array(bracket))
     got = [float(v.replace("−", "-")) for v in re.findall(r"[+−]?\d+\.\d", text)]
     assert got == pytest.approx([want.x_mm, want.y_mm, want.z_mm, want.yaw_deg], abs=0.2), text
     assert page.locator("#offsetOut").get_attribute("data-state") == ""  # far from the pegs
@@ -293,3 +297,53 @@ def test_offset_readout_shows_the_bracket_to_peg_offset(page, live) -> None:
     page.wait_for_function("document.getElementById('offsetOut').dataset.state === 'aligned'")
     assert page.evaluate(colour) != far
     _shot(page, "offset_readout_aligned")
+
+
+def test_record_from_the_teleop_tab_with_keys_rec_in_the_header_idle_trimmed(page, live) -> None:
+    """REC indicator and timer in the header; Space records / stops and saves, X discards, N
+    resets, all visible on the Teleop tab; the idle lead-in and tail are trimmed (0.3 s kept)."""
+    from server.recording import load_demo
+
+    app = live[1]
+    session = _session(live)
+    catalog = app.state.bm.catalog
+    page.evaluate("window.bimanual.showTab('teleop')")
+    _claim(page)
+    assert page.locator("#tab-teleop [data-rec=start]").is_visible()
+    assert page.locator("#recPill").inner_text() == "not recording"
+    page.locator("h1").click()
+    page.keyboard.press("Space")  # record
+    _wait(lambda: session.latest().recording, 10, "the recording to start")
+    page.wait_for_function("document.getElementById('recPill').dataset.state === 'rec'")
+    t0 = session.latest().t
+    _wait(lambda: session.latest().t > t0 + 1.5, 30, "1.5 s of idle lead-in")
+    page.wait_for_function(
+        "/● REC 0:0[1-9]\\.\\d/.test(document.getElementById('recPill').textContent)"
+    )
+    _shot(page, "rec_header_teleop_tab")
+    page.keyboard.press("x")  # discard
+    _wait(lambda: not session.latest().recording, 10, "the recording to be discarded")
+    page.wait_for_function("document.getElementById('recPill').textContent === 'not recording'")
+    n_demos = len(catalog.list_demos())
+    page.keyboard.press("Space")
+    _wait(lambda: session.latest().recording, 10, "the second recording to start")
+    t0 = session.latest().t
+    _wait(lambda: session.latest().t > t0 + 1.5, 30, "1.5 s of idle lead-in")
+    moved = _hold_key(page, session, "w", sim_s=1.0)  # camera frame (start view): away
+    t1 = session.latest().t
+    _wait(lambda: session.latest().t > t1 + 1.5, 30, "1.5 s of idle tail")
+    recorded_s = session.latest().rec_duration
+    page.locator("h1").click()
+    page.keyboard.press("Space")  # stop and save
+    _wait(lambda: len(catalog.list_demos()) == n_demos + 1, 20, "the demo to be saved")
+    page.wait_for_function("document.getElementById('recPill').textContent === 'not recording'")
+    demo = load_demo(catalog, catalog.list_demos()[-1].id)
+    lead, tail = demo.attrs["trimmed_s"]
+    kept = float(demo.obs["time"][-1, 0])
+    assert np.linalg.norm(moved) > 0.01
+    assert lead > 1.2 and tail > 1.0, (lead, tail, recorded_s)
+    assert kept + lead + tail >= recorded_s - 0.05  # it recorded on until the key reached it
+    assert kept < recorded_s - 2.4, (kept, recorded_s)
+    seed = app.state.bm.session.config.scene.seed
+    page.keyboard.press("n")  # next start pose
+    _wait(lambda: app.state.bm.session.config.scene.seed != seed, 20, "a reset with a new seed")

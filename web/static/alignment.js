@@ -2,6 +2,7 @@
 // frame pad and key input is read in (camera: screen-right moves the bracket screen-right; world).
 
 import { api, toast } from "./api.js";
+import { typing } from "./spacemouse.js";
 
 const $ = (id) => document.getElementById(id);
 export const PRESET_KEYS = { 1: "start", 2: "top", 3: "front", 4: "side", 5: "follow" };
@@ -18,8 +19,6 @@ export function toBody(q, v) {
   return [0, 1, 2].map((j) => R[0][j] * v[0] + R[1][j] * v[1] + R[2][j] * v[2]);
 }
 
-const typing = (t) => t && (t.isContentEditable || ["INPUT", "SELECT", "TEXTAREA"].includes(t.tagName)
-  && !["range", "checkbox", "radio", "button"].includes(t.type));
 
 export class Alignment {
   /** @param {() => object|null} frameOf  the latest telemetry frame */
@@ -32,7 +31,7 @@ export class Alignment {
       b.addEventListener("click", () => this.setPreset(b.dataset.camera));
     }
     window.addEventListener("keydown", (ev) => {
-      if (ev.repeat || ev.ctrlKey || ev.metaKey || ev.altKey || typing(ev.target)) return;
+      if (ev.repeat || ev.ctrlKey || ev.metaKey || ev.altKey || (ev.target && typing(ev.target))) return;
       const preset = PRESET_KEYS[ev.key];
       if (!preset) return;
       ev.preventDefault();

@@ -1,9 +1,13 @@
 // Recording, demo list and learning panels: REST calls and their tables.
 
 import { api, asList, toast } from "./api.js";
+import { typing } from "./spacemouse.js";
 
 const $ = (id) => document.getElementById(id);
 const fmt = (x, d = 1) => (x === null || x === undefined ? "–" : Number(x).toFixed(d));
+
+/** m:ss.s of a duration [s]. */
+const clock = (s) => { const x = Math.max(Number(s) || 0, 0); return `${Math.floor(x / 60)}:${(x % 60).toFixed(1).padStart(4, "0")}`; };
 
 function cell(tr, content) {
   const td = document.createElement("td");
@@ -26,10 +30,25 @@ export class RecordPanel {
     this.onDemos = onDemos;
     this.recording = false;
     this.demos = [];
-    $("recStart").addEventListener("click", () => this.start());
-    $("recStop").addEventListener("click", () => this.stop());
-    $("recDiscard").addEventListener("click", () => this.discard());
+    const actions = { start: () => this.start(), stop: () => this.stop(), discard: () => this.discard(),
+      reset: () => $("reset").click() };
+    for (const b of document.querySelectorAll("[data-rec]")) b.addEventListener("click", actions[b.dataset.rec]);
     $("demosRefresh").addEventListener("click", () => this.refresh());
+    window.addEventListener("keydown", (ev) => this.key(ev));
+    // Space on a focused button would also click it (on key-up): the key is ours.
+    window.addEventListener("keyup", (ev) => { if (ev.key === " " && !typing(ev.target)) ev.preventDefault(); });
+  }
+
+  /** Space: record / stop and save; X: discard; N: reset (next start pose). */
+  key(ev) {
+    const t = ev.target;
+    if (ev.repeat || ev.ctrlKey || ev.metaKey || ev.altKey || (t && typing(t))) return;
+    const k = ev.key.toLowerCase();
+    const which = k === " " ? (this.recording ? "stop" : "start") : { x: "discard", n: "reset" }[k];
+    if (!which) return;
+    ev.preventDefault();
+    const b = document.querySelector(`[data-rec=${which}]`);
+    if (b && !b.disabled) b.click();
   }
 
   async start() {
@@ -53,15 +72,17 @@ export class RecordPanel {
     const rec = Boolean(frame.recording);
     if (rec !== this.recording) {
       this.recording = rec;
-      $("recStart").disabled = rec;
-      $("recStop").disabled = !rec;
-      $("recDiscard").disabled = !rec;
+      for (const b of document.querySelectorAll("[data-rec=start]")) b.disabled = rec;
+      for (const b of document.querySelectorAll("[data-rec=stop], [data-rec=discard]")) b.disabled = !rec;
     }
     const s = $("recStatus");
     s.classList.toggle("rec", rec);
     s.textContent = rec
       ? `● REC  ${fmt(frame.rec_duration, 1)} s · ${frame.n_samples} samples`
       : "not recording";
+    const pill = $("recPill");  // the header's indicator, whatever the tab
+    pill.dataset.state = rec ? "rec" : "";
+    pill.textContent = rec ? `● REC ${clock(frame.rec_duration)}` : "not recording";
   }
 
   async refresh() {

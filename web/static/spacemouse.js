@@ -17,7 +17,7 @@ const KEYS = {
 const clamp = (x, lo, hi) => Math.min(hi, Math.max(lo, x));
 const NON_TEXT_INPUTS = new Set(["range", "checkbox", "radio", "button", "submit"]);
 /** True when keys typed at this element are text, not space-mouse commands. */
-const typing = (t) => (t.tagName === "INPUT" && !NON_TEXT_INPUTS.has(t.type))
+export const typing = (t) => (t.tagName === "INPUT" && !NON_TEXT_INPUTS.has(t.type))
   || t.tagName === "SELECT" || t.tagName === "TEXTAREA" || t.isContentEditable;
 
 /** A square pad whose knob follows the pointer and springs back to the centre on release. */
