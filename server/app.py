@@ -16,6 +16,7 @@ from fastapi.staticfiles import StaticFiles
 from learning.episode import EpisodeSettings
 from learning.errors import LearningError
 from server.catalog import Catalog
+from server.dataset_routes import dataset_router
 from server.docs import install_docs
 from server.errors import HTTP_STATUS, NotFoundError
 from server.jobs import JobRunner
@@ -218,6 +219,7 @@ def create_app(
     app.include_router(replay_router())
     app.include_router(view_router())
     app.include_router(ws_router(lambda conn: app_state(conn).hub))
+    app.include_router(dataset_router())
     view_secret = new_secret()  # known to this process only: viser refuses requests without it
     app.include_router(
         viser_proxy_router(

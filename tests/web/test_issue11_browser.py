@@ -79,13 +79,13 @@ def test_learn_picker_follows_ok_marks(page) -> None:
     assert [picks.nth(i).is_checked() for i in range(2)] == [False, False]
     page.evaluate("window.bimanual.showTab('record')")
     row = page.locator("#demoTable tbody tr").first
-    row.locator("input[type=checkbox]").check()
+    row.locator("input[data-ok]").check()
     first = row.get_attribute("data-id")
     page.wait_for_function(
         f"document.querySelector('#demoPick input[value=\"{first}\"]').checked === true",
         timeout=5000,
     )
-    row.locator("input[type=checkbox]").uncheck()
+    row.locator("input[data-ok]").uncheck()
     page.wait_for_function(
         f"document.querySelector('#demoPick input[value=\"{first}\"]').checked === false",
         timeout=5000,

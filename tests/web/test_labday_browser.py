@@ -5,6 +5,7 @@ two cores) and headless Chromium; tests run in file order on one page."""
 from __future__ import annotations
 
 import os
+import re
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -347,3 +348,77 @@ def test_record_from_the_teleop_tab_with_keys_rec_in_the_header_idle_trimmed(pag
     seed = app.state.bm.session.config.scene.seed
     page.keyboard.press("n")  # next start pose
     _wait(lambda: app.state.bm.session.config.scene.seed != seed, 20, "a reset with a new seed")
+
+
+def test_demo_list_shows_quality_a_summary_and_sorts(page, live) -> None:
+    """Per demo: mode, operator, duration, path length, smoothness (LDLJ), peak and mean force,
+    inserted, ok; a dataset summary; clicking a column header sorts by it."""
+    from server.recording import load_demo
+
+    base, app = live
+    catalog = app.state.bm.catalog
+    page.evaluate("window.bimanual.showTab('record')")
+    page.click("#demosRefresh")
+    n = len(catalog.list_demos())
+    page.wait_for_function(
+        f"document.getElementById('demoSummary').textContent.startsWith('{n} demos')"
+    )
+    rows = {r["id"]: r for r in _api(base, "GET", "/api/dataset")["demos"]}
+    assert len(rows) == n
+    for record in catalog.list_demos():  # the figures are the files' own
+        demo = load_demo(catalog, record.id)
+        p = np.asarray(demo.obs["bracket_pose"], dtype=float)[:, :3]
+        f = np.linalg.norm(np.asarray(demo.obs["ft"], dtype=float)[:, :3], axis=1)  # one arm
+        row = rows[record.id]
+        assert row["path_m"] == pytest.approx(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
+        assert row["peak_force_n"] == pytest.approx(f.max())
+        assert row["mean_force_n"] == pytest.approx(f.mean())
+        assert row["duration_s"] == pytest.approx(float(demo.obs["time"][-1, 0]))
+    moved = max(rows.values(), key=lambda r: r["path_m"])
+    assert moved["path_m"] > 0.01 and moved["ldlj"] is not None and moved["ldlj"] < 0
+    tr = page.locator(f'#demoTable tbody tr[data-id="{moved["id"]}"]')
+    assert tr.locator("td").nth(5).inner_text() == f"{100 * moved['path_m']:.0f}"
+    assert tr.locator("td").nth(6).inner_text() == f"{moved['ldlj']:.1f}"
+    assert tr.locator("td").nth(2).inner_text() == "space-mouse"
+    ana = page.locator(f'#demoTable tbody tr[data-id="{rows[min(rows)]["id"]}"] td').nth(3)
+    assert ana.inner_text() == "ana"  # the study test's demos were recorded by "ana"
+
+    def order() -> list[int]:
+        ids = page.locator("#demoTable tbody tr").evaluate_all(
+            "(rs) => rs.map((r) => r.dataset.id)"
+        )
+        return [int(i) for i in ids]
+
+    by_path = sorted(rows, key=lambda i: (rows[i]["path_m"], i))
+    page.click("#demoTable th[data-sort=path]")
+    assert order() == by_path
+    page.click("#demoTable th[data-sort=path]")
+    assert order() == by_path[::-1]
+    _shot(page, "demo_quality_sorted")
+    page.click("#demoTable th[data-sort=id]")
+    assert order() == sorted(rows)
+
+
+def test_models_list_names_its_demos_created_time_and_run_success(page, live) -> None:
+    """Two models `promp · joints · 2` looked identical: the list shows their demo ids, when
+    they were trained and how many of their runs succeeded."""
+    base, app = live
+    ids = [d.id for d in app.state.bm.catalog.list_demos()][-2:]
+    job = _api(
+        base, "POST", "/api/models", {"kind": "promp", "demo_ids": ids, "observe": ["joints"]}
+    )
+    _wait(
+        lambda: _api(base, "GET", f"/api/jobs/{job['job_id']}")["status"] in ("done", "failed"),
+        120,
+        "training",
+    )
+    assert _api(base, "GET", f"/api/jobs/{job['job_id']}")["status"] == "done"
+    page.evaluate("window.bimanual.showTab('learn')")
+    page.click("#modelsRefresh")
+    row = page.locator("#modelTable tbody tr").last
+    row.wait_for()
+    cells = row.locator("td")
+    assert cells.nth(3).inner_text() == " ".join(f"#{i}" for i in ids)
+    assert re.fullmatch(r"\d\d:\d\d( [AP]M)?", cells.nth(4).inner_text()), cells.nth(4).inner_text()
+    assert cells.nth(5).inner_text() == "–"  # never run
+    _shot(page, "models_list")

@@ -2,8 +2,9 @@
 
 import { Alignment } from "./alignment.js";
 import { api, LiveSocket, toast } from "./api.js";
-import { LearnPanel, RecordPanel } from "./panels.js";
+import { LearnPanel } from "./learn.js";
 import { PhaseDistPlot, PhasePlot, WrenchPlot } from "./plots.js";
+import { RecordPanel } from "./record.js";
 import { ReplayBar } from "./replay.js";
 import { SpaceMouse } from "./spacemouse.js";
 

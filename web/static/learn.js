@@ -1,144 +1,15 @@
-// Recording, demo list and learning panels: REST calls and their tables.
+// Training, the models list and policy runs (Learn tab).
 
 import { api, asList, toast } from "./api.js";
-import { typing } from "./spacemouse.js";
+import { $, button, cell, fmt } from "./dom.js";
 
-const $ = (id) => document.getElementById(id);
-const fmt = (x, d = 1) => (x === null || x === undefined ? "–" : Number(x).toFixed(d));
-
-/** m:ss.s of a duration [s]. */
-const clock = (s) => { const x = Math.max(Number(s) || 0, 0); return `${Math.floor(x / 60)}:${(x % 60).toFixed(1).padStart(4, "0")}`; };
-
-function cell(tr, content) {
-  const td = document.createElement("td");
-  if (content instanceof Node) td.appendChild(content); else td.textContent = content;
-  tr.appendChild(td);
-  return td;
-}
-
-function button(label, title, onClick) {
-  const b = document.createElement("button");
-  b.type = "button";
-  b.textContent = label;
-  b.title = title;
-  b.addEventListener("click", onClick);
-  return b;
-}
-
-export class RecordPanel {
-  constructor({ onDemos }) {
-    this.onDemos = onDemos;
-    this.recording = false;
-    this.demos = [];
-    const actions = { start: () => this.start(), stop: () => this.stop(), discard: () => this.discard(),
-      reset: () => $("reset").click() };
-    for (const b of document.querySelectorAll("[data-rec]")) b.addEventListener("click", actions[b.dataset.rec]);
-    $("demosRefresh").addEventListener("click", () => this.refresh());
-    window.addEventListener("keydown", (ev) => this.key(ev));
-    // Space on a focused button would also click it (on key-up): the key is ours.
-    window.addEventListener("keyup", (ev) => { if (ev.key === " " && !typing(ev.target)) ev.preventDefault(); });
-  }
-
-  /** Space: record / stop and save; X: discard; N: reset (next start pose). */
-  key(ev) {
-    const t = ev.target;
-    if (ev.repeat || ev.ctrlKey || ev.metaKey || ev.altKey || (t && typing(t))) return;
-    const k = ev.key.toLowerCase();
-    const which = k === " " ? (this.recording ? "stop" : "start") : { x: "discard", n: "reset" }[k];
-    if (!which) return;
-    ev.preventDefault();
-    const b = document.querySelector(`[data-rec=${which}]`);
-    if (b && !b.disabled) b.click();
-  }
-
-  async start() {
-    const operator = $("operator").value.trim();
-    await api("POST", "/api/recording/start", operator ? { operator } : {}).catch(() => null);
-  }
-
-  async stop() {
-    const rec = await api("POST", "/api/recording/stop").catch(() => null);
-    if (rec) toast(`Saved demo #${rec.id}: ${rec.n_samples} samples, ${fmt(rec.duration_s, 2)} s`, "ok");
-    await this.refresh();
-  }
-
-  async discard() {
-    await api("POST", "/api/recording/discard").catch(() => null);
-    toast("Recording discarded");
-  }
-
-  /** Reflect a telemetry frame: REC status, sample count and length. */
-  update(frame) {
-    const rec = Boolean(frame.recording);
-    if (rec !== this.recording) {
-      this.recording = rec;
-      for (const b of document.querySelectorAll("[data-rec=start]")) b.disabled = rec;
-      for (const b of document.querySelectorAll("[data-rec=stop], [data-rec=discard]")) b.disabled = !rec;
-    }
-    const s = $("recStatus");
-    s.classList.toggle("rec", rec);
-    s.textContent = rec
-      ? `● REC  ${fmt(frame.rec_duration, 1)} s · ${frame.n_samples} samples`
-      : "not recording";
-    const pill = $("recPill");  // the header's indicator, whatever the tab
-    pill.dataset.state = rec ? "rec" : "";
-    pill.textContent = rec ? `● REC ${clock(frame.rec_duration)}` : "not recording";
-  }
-
-  async refresh() {
-    const data = await api("GET", "/api/demos", undefined, { quiet: true }).catch(() => null);
-    if (data === null) return;
-    this.demos = asList(data, "demos");
-    this.render();
-    this.onDemos(this.demos);
-  }
-
-  render() {
-    const body = $("demoTable").querySelector("tbody");
-    body.replaceChildren();
-    if (!this.demos.length) {
-      const tr = document.createElement("tr");
-      cell(tr, "no demos yet").colSpan = 7;
-      body.appendChild(tr);
-    }
-    for (const d of this.demos) {
-      const tr = document.createElement("tr");
-      tr.dataset.id = d.id;
-      cell(tr, String(d.id));
-      cell(tr, `${fmt(d.duration_s, 1)} s`);
-      cell(tr, String(d.n_samples));
-      cell(tr, d.mode ?? "–");
-      cell(tr, d.operator ?? "–");
-      const ok = document.createElement("input");
-      ok.type = "checkbox";
-      ok.checked = Boolean(d.success);
-      ok.title = "Mark as successful";
-      ok.addEventListener("change", async () => {
-        const r = await api("PATCH", `/api/demos/${d.id}`, { success: ok.checked }).catch(() => null);
-        if (r === null) { ok.checked = !ok.checked; return; }
-        d.success = Boolean(r.success);
-        this.onDemos(this.demos);  // the Learn picker follows the new mark
-      });
-      cell(tr, ok);
-      const actions = document.createElement("span");
-      const dl = document.createElement("a");
-      dl.href = `/api/demos/${d.id}/file`;
-      dl.textContent = "⤓";
-      dl.title = "Download HDF5";
-      dl.setAttribute("download", `demo_${d.id}.hdf5`);
-      const replay = button("⟲", "Replay in the 3D view", () => {
-        document.dispatchEvent(new CustomEvent("bimanual:replay", { detail: d.id }));
-      });
-      replay.dataset.replay = String(d.id);
-      actions.append(replay, " ", dl, " ", button("✕", "Delete demo", async () => {
-        if (!window.confirm(`Delete demo #${d.id}?`)) return;
-        await api("DELETE", `/api/demos/${d.id}`).catch(() => null);
-        this.refresh();
-      }));
-      cell(tr, actions);
-      body.appendChild(tr);
-    }
-  }
+/** "14:05" today, else "Dec 16 14:05", of a time stamp [s since epoch]. */
+function created(t) {
+  if (t === null || t === undefined) return "–";
+  const d = new Date(1000 * t);
+  const hm = d.toLocaleTimeString([], { hour: "2-digit", minute: "2-digit" });
+  return d.toDateString() === new Date().toDateString() ? hm
+    : `${d.toLocaleDateString([], { month: "short", day: "numeric" })} ${hm}`;
 }
 
 /** A run's outcome in words, e.g. "success in 8.4 s, final phase 0.99". */
@@ -232,7 +103,7 @@ export class LearnPanel {
     body.replaceChildren();
     if (!this.models.length) {
       const tr = document.createElement("tr");
-      cell(tr, "no models yet").colSpan = 5;
+      cell(tr, "no models yet").colSpan = 7;
       body.appendChild(tr);
     }
     for (const m of this.models) {
@@ -241,7 +112,14 @@ export class LearnPanel {
       cell(tr, String(m.id));
       cell(tr, m.kind);
       cell(tr, (m.observe ?? []).join(", "));
-      cell(tr, String((m.demo_ids ?? []).length));
+      const ids = m.demo_ids ?? [];
+      cell(tr, ids.length > 6 ? `${ids.slice(0, 5).map((i) => `#${i}`).join(" ")} … (${ids.length})`
+        : ids.map((i) => `#${i}`).join(" ")).title = `trained on demos ${ids.join(", ")}`;
+      cell(tr, created(m.created));
+      const runs = this.runs.filter((r) => r.model_id === m.id && r.outcome);
+      const ok = runs.filter((r) => r.success).length;
+      cell(tr, runs.length ? `${ok}/${runs.length} (${Math.round((100 * ok) / runs.length)} %)` : "–")
+        .title = "successful runs of this policy in the app";
       const actions = document.createElement("span");
       actions.append(button("▶ Run", "Run this policy", () => this.run(m.id)), " ",
         button("✕", "Delete model", async () => {
@@ -265,7 +143,9 @@ export class LearnPanel {
   async refreshRuns() {
     const data = await api("GET", "/api/runs", undefined, { quiet: true }).catch(() => null);
     if (data === null) return [];
+    const before = this.runs.filter((r) => r.outcome).length;
     this.runs = asList(data, "runs");
+    if (this.runs.filter((r) => r.outcome).length !== before) this.refresh();  // success rates
     const body = $("runTable").querySelector("tbody");
     body.replaceChildren();
     const recent = this.runs.slice(-10).reverse();
