@@ -34,6 +34,7 @@ from server.state import AppState, app_state, current_state, install_state
 from server.storage import install_storage_errors
 from server.study import api as study_api
 from server.study.store import StudyStore
+from server.transfer import UPLOAD_PATHS, transfer_router
 from server.view_routes import view_router
 from server.viser_guard import SECRET_HEADER, new_secret
 from server.ws import Hub, ws_router
@@ -214,12 +215,18 @@ def create_app(
     install_storage_errors(app)
     _error_handlers(app)
     install_security(app, settings)
-    install_body_limit(app, settings.max_body_bytes)  # added last: runs first
+    install_body_limit(  # added last: runs first
+        app,
+        settings.max_body_bytes,
+        upload_bytes=settings.max_upload_bytes,
+        upload_paths=UPLOAD_PATHS,
+    )
     app.include_router(api_router())
     app.include_router(replay_router())
     app.include_router(view_router())
     app.include_router(ws_router(lambda conn: app_state(conn).hub))
     app.include_router(dataset_router())
+    app.include_router(transfer_router())
     view_secret = new_secret()  # known to this process only: viser refuses requests without it
     app.include_router(
         viser_proxy_router(

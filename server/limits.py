@@ -19,16 +19,26 @@ if TYPE_CHECKING:
 class BodyLimitMiddleware:
     """Pure ASGI middleware (HTTP only; websockets have their own message limits)."""
 
-    def __init__(self, app: ASGIApp, *, max_bytes: int) -> None:
+    def __init__(
+        self,
+        app: ASGIApp,
+        *,
+        max_bytes: int,
+        upload_bytes: int | None = None,
+        upload_paths: tuple[str, ...] = (),
+    ) -> None:
         self.app = app
         self.max_bytes = int(max_bytes)
+        self.upload_bytes = self.max_bytes if upload_bytes is None else int(upload_bytes)
+        """The limit of file uploads: requests whose path is one of ``upload_paths``."""
+        self.upload_paths = frozenset(upload_paths)
 
-    def _detail(self) -> bytes:
-        msg = f"request body too large: at most {self.max_bytes} bytes are accepted"
+    def _detail(self, limit: int) -> bytes:
+        msg = f"request body too large: at most {limit} bytes are accepted"
         return json.dumps({"detail": msg}).encode()
 
-    async def _reject(self, send: Send) -> None:
-        body = self._detail()
+    async def _reject(self, send: Send, limit: int) -> None:
+        body = self._detail(limit)
         headers = [(b"content-type", b"application/json"), (b"content-length", b"%d" % len(body))]
         await send({"type": "http.response.start", "status": 413, "headers": headers})
         await send({"type": "http.response.body", "body": body})
@@ -37,14 +47,15 @@ class BodyLimitMiddleware:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
+        limit = self.upload_bytes if scope.get("path") in self.upload_paths else self.max_bytes
         for name, value in scope.get("headers", ()):
             if name == b"content-length":
                 try:
                     declared = int(value)
                 except ValueError:
-                    declared = self.max_bytes + 1
-                if declared > self.max_bytes:
-                    await self._reject(send)
+                    declared = limit + 1
+                if declared > limit:
+                    await self._reject(send, limit)
                     return
         seen = 0
         exceeded = False
@@ -57,7 +68,7 @@ class BodyLimitMiddleware:
             message = await receive()
             if message["type"] == "http.request":
                 seen += len(message.get("body", b""))
-                if seen > self.max_bytes:  # stop reading; the app sees the client leave
+                if seen > limit:  # stop reading; the app sees the client leave
                     exceeded = True
                     return {"type": "http.disconnect"}
             return message
@@ -75,9 +86,21 @@ class BodyLimitMiddleware:
             if not exceeded:
                 raise
         if exceeded and not forwarded:
-            await self._reject(send)
+            await self._reject(send, limit)
 
 
-def install_body_limit(app: FastAPI, max_bytes: int) -> None:
-    """Add the limit as the outermost middleware (before anything reads a body)."""
-    app.add_middleware(BodyLimitMiddleware, max_bytes=max_bytes)
+def install_body_limit(
+    app: FastAPI,
+    max_bytes: int,
+    *,
+    upload_bytes: int | None = None,
+    upload_paths: tuple[str, ...] = (),
+) -> None:
+    """Add the limit as the outermost middleware (before anything reads a body); requests to
+    ``upload_paths`` (file imports) may carry up to ``upload_bytes``."""
+    app.add_middleware(
+        BodyLimitMiddleware,
+        max_bytes=max_bytes,
+        upload_bytes=upload_bytes,
+        upload_paths=upload_paths,
+    )

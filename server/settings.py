@@ -77,12 +77,18 @@ class ServerSettings:
     """Access token checked on every request (``server.security``); required off loopback."""
     max_body_bytes: int = 1 << 20
     """Largest request body accepted; bigger ones get 413 before being read (``server.limits``)."""
+    max_upload_bytes: int = 256 << 20
+    """Largest imported demo or model file (``server.transfer``) [bytes]."""
 
     def __post_init__(self) -> None:
         if not 0 <= self.port <= 65535:
             raise SettingsError(f"port must be in 0..65535, got {self.port}")
         if not 1024 <= self.max_body_bytes <= 1 << 30:
             raise SettingsError(f"max_body_bytes must be in 1024..2**30, got {self.max_body_bytes}")
+        if not self.max_body_bytes <= self.max_upload_bytes <= 1 << 32:
+            raise SettingsError(
+                f"max_upload_bytes must be in max_body_bytes..2**32, got {self.max_upload_bytes}"
+            )
         if not 0 <= self.viser_port <= 65535:
             raise SettingsError(f"viser_port must be in 0..65535, got {self.viser_port}")
         if self.tolerance_mm is not None and self.tolerance_mm not in TOLERANCE_MM:

@@ -58,6 +58,29 @@ export async function api(method, path, body = undefined, { quiet = false } = {}
   return data;
 }
 
+/** POST a file's bytes to `path` (`?name=` tells the server what to call it in messages). */
+export async function upload(path, file) {
+  const resp = await fetch(`${path}?name=${encodeURIComponent(file.name)}`, {
+    method: "POST", headers: { "Content-Type": "application/octet-stream" }, body: file,
+  }).catch((err) => { throw new ApiError(0, `server unreachable (${err.message})`); });
+  const text = await resp.text();
+  let data = text;
+  try { data = text ? JSON.parse(text) : null; } catch { /* plain text */ }
+  if (!resp.ok) throw new ApiError(resp.status, errorText(resp.status, data));
+  return data;
+}
+
+/** Save `blob` as a download named `name`. */
+export function saveBlob(blob, name) {
+  const a = document.createElement("a");
+  a.href = URL.createObjectURL(blob);
+  a.download = name;
+  document.body.appendChild(a);
+  a.click();
+  a.remove();
+  setTimeout(() => URL.revokeObjectURL(a.href), 10000);
+}
+
 /** Accept either a bare list or {items|demos|models|runs: [...]} from list endpoints. */
 export function asList(data, key) {
   if (Array.isArray(data)) return data;

@@ -1,6 +1,6 @@
 // Training, the models list and policy runs (Learn tab).
 
-import { api, asList, toast } from "./api.js";
+import { api, asList, toast, upload } from "./api.js";
 import { $, button, cell, fmt } from "./dom.js";
 
 /** "14:05" today, else "Dec 16 14:05", of a time stamp [s since epoch]. */
@@ -29,6 +29,16 @@ export class LearnPanel {
     this.activeRun = null;
     $("train").addEventListener("click", () => this.train());
     $("modelsRefresh").addEventListener("click", () => this.refresh());
+    $("modelImport").addEventListener("change", async (ev) => {
+      const file = ev.target.files[0];
+      ev.target.value = "";
+      if (!file) return;
+      try {
+        const m = await upload("/api/models/import", file);
+        toast(`${file.name}: imported as model #${m.id} (${m.kind}, ${m.observe.join(", ")})`, "ok");
+      } catch (err) { toast(err.message, "error", 9000); }
+      await this.refresh();
+    });
     $("runsRefresh").addEventListener("click", () => this.refreshRuns());
     for (const b of document.querySelectorAll("[data-run-stop]")) {
       b.addEventListener("click", () => api("POST", "/api/runs/stop").catch(() => null));

@@ -1,6 +1,6 @@
 // Recording controls (Record tab, Teleop tab, keys) and the demo list with its quality figures.
 
-import { api, asList, toast } from "./api.js";
+import { api, asList, saveBlob, toast, upload } from "./api.js";
 import { $, button, cell, fmt } from "./dom.js";
 import { typing } from "./spacemouse.js";
 
@@ -16,6 +16,8 @@ export class RecordPanel {
       reset: () => $("reset").click() };
     for (const b of document.querySelectorAll("[data-rec]")) b.addEventListener("click", actions[b.dataset.rec]);
     $("demosRefresh").addEventListener("click", () => this.refresh());
+    $("demosExport").addEventListener("click", () => this.exportPicked());
+    $("demosImport").addEventListener("change", (ev) => this.importFiles(ev.target));
     window.addEventListener("keydown", (ev) => this.key(ev));
     // Space on a focused button would also click it (on key-up): the key is ours.
     window.addEventListener("keyup", (ev) => { if (ev.key === " " && !typing(ev.target)) ev.preventDefault(); });
@@ -178,6 +180,32 @@ export class RecordPanel {
       this.refresh();  // and the summary's count
     });
     return ok;
+  }
+
+  async importFiles(input) {
+    for (const file of input.files) {
+      try {
+        const r = await upload("/api/dataset/import", file);
+        toast(`${file.name}: imported as demo${r.demo_ids.length > 1 ? "s" : ""} #${r.demo_ids.join(", #")}`, "ok");
+      } catch (err) { toast(err.message, "error", 9000); }
+    }
+    input.value = "";
+    await this.refresh();
+  }
+
+  async exportPicked() {
+    const demo_ids = this.picked();
+    if (!demo_ids.length) { toast("Tick the demos to export (first column)", "error"); return; }
+    const resp = await fetch("/api/dataset/export", { method: "POST",
+      headers: { "Content-Type": "application/json" }, body: JSON.stringify({ demo_ids }) });
+    if (!resp.ok) {
+      const body = await resp.json().catch(() => ({}));
+      toast(`Export: ${body.detail ?? `HTTP ${resp.status}`}`, "error");
+      return;
+    }
+    const name = /filename="([^"]+)"/.exec(resp.headers.get("Content-Disposition") ?? "")?.[1] ?? "demos.hdf5";
+    saveBlob(await resp.blob(), name);
+    toast(`Exported ${demo_ids.length} demos as ${name}`, "ok");
   }
 
   /** Ids of the demos ticked for export. */

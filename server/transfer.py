@@ -1,0 +1,152 @@
+"""Files in and out of the catalogue: import demo and model files, export demos as one dataset.
+
+- ``POST /api/dataset/import`` (body: an HDF5 demo file, any number of demos, e.g. from
+  ``bimanual demos generate``): the file goes through the checks every file found in the data
+  folder goes through at start-up (``sim.dataset.load_demos``: schema, sizes, no links), then
+  each demo is stored as its own catalogued file (``server.recording.store_demo``), as
+  ``server.recovery`` splits a several-demo file. Nothing is catalogued unless all demos read.
+- ``POST /api/models/import`` (body: a model ``.npz`` from ``bimanual train``): read with
+  ``learning.registry.load_model`` (its own checks), then catalogued with the observation
+  groups its inputs come from and no training demos.
+- ``POST /api/dataset/export`` (``{"demo_ids": [...]}``): the demos in one robomimic-layout
+  HDF5 file (``data/demo_<i>``, ``mask/successful`` from the catalogue's ok marks).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from fastapi import APIRouter, Request, Response
+from pydantic import BaseModel, ConfigDict, Field
+
+from server import schemas as s
+from server.frames import InvalidCommandError
+from server.recording import load_demo, store_demo
+from server.storage import save_via_temp
+
+if TYPE_CHECKING:
+    from server.app import AppState
+
+DEMO_IMPORT_PATH = "/api/dataset/import"
+MODEL_IMPORT_PATH = "/api/models/import"
+UPLOAD_PATHS = (DEMO_IMPORT_PATH, MODEL_IMPORT_PATH)
+"""Paths whose bodies are files (``ServerSettings.max_upload_bytes`` applies)."""
+MAX_EXPORT_DEMOS = 1000
+
+
+class ImportFileError(InvalidCommandError):
+    """An uploaded file is not a demo or model file this app can use (422)."""
+
+
+class Imported(BaseModel):
+    demo_ids: list[int] = Field(description="catalogue ids of the imported demos, in file order")
+
+
+class ExportRequest(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    demo_ids: list[int] = Field(min_length=1, max_length=MAX_EXPORT_DEMOS)
+
+
+async def _spooled(request: Request, folder: Path, suffix: str) -> Path:
+    """The request body written to a temporary file in ``folder`` (the caller removes it)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    fd, name = tempfile.mkstemp(prefix=".import-", suffix=suffix, dir=folder)
+    size = 0
+    with os.fdopen(fd, "wb") as f:
+        async for chunk in request.stream():
+            size += len(chunk)
+            f.write(chunk)
+    if size == 0:
+        Path(name).unlink(missing_ok=True)
+        raise ImportFileError("the request body is empty: send the file's bytes as the body")
+    return Path(name)
+
+
+def transfer_router() -> APIRouter:
+    """Import and export endpoints."""
+    r = APIRouter(
+        tags=["demos"], responses={422: {"model": s.ErrorBody}, 507: {"model": s.ErrorBody}}
+    )
+
+    @r.post(DEMO_IMPORT_PATH, response_model=Imported, status_code=201)
+    async def import_demos(request: Request, name: str = "upload.hdf5") -> dict:
+        from sim.dataset import load_demos
+
+        st: AppState = request.app.state.bm
+        tmp = await _spooled(request, st.catalog.data_dir / "imports", ".hdf5")
+        try:
+            try:
+                demos = load_demos(tmp)
+            except Exception as exc:
+                raise ImportFileError(
+                    f"{name}: not a usable demo file ({_reason(exc, tmp)})"
+                ) from None
+            ids = []
+            for demo in demos:
+                ids.append(store_demo(st.catalog, demo).id)
+        finally:
+            tmp.unlink(missing_ok=True)
+        return {"demo_ids": ids}
+
+    @r.post(MODEL_IMPORT_PATH, response_model=s.Model, status_code=201)
+    async def import_model(request: Request, name: str = "upload.npz") -> dict:
+        from learning.features import OBSERVE_GROUPS
+        from learning.registry import load_model
+
+        st: AppState = request.app.state.bm
+        tmp = await _spooled(request, st.catalog.data_dir / "imports", ".npz")
+        try:
+            try:
+                model = load_model(tmp)
+            except Exception as exc:
+                raise ImportFileError(
+                    f"{name}: not a usable model file ({_reason(exc, tmp)})"
+                ) from None
+            keys = {n.split("[", 1)[0] for n in model.observed}
+            observe = tuple(g for g, key in OBSERVE_GROUPS.items() if key in keys)
+            record = st.catalog.add_model(
+                kind=model.kind, observe=observe, demo_ids=(), suffix=".npz"
+            )
+            try:
+                save_via_temp(st.catalog.path_of(record.file), model.save, "the model file")
+            except BaseException:
+                st.catalog.forget_model(record.id)
+                raise
+        finally:
+            tmp.unlink(missing_ok=True)
+        return record.to_json()
+
+    @r.post(
+        "/api/dataset/export",
+        response_class=Response,
+        responses={200: {"content": {"application/x-hdf5": {}}}},
+    )
+    def export_demos(body: ExportRequest, request: Request) -> Response:
+        from sim.dataset import encode_demos
+
+        st: AppState = request.app.state.bm
+        ids = list(dict.fromkeys(body.demo_ids))
+        demos = [load_demo(st.catalog, i) for i in ids]  # 404 names a missing id
+        scenes = {str(d.attrs.get("scene")) for d in demos}
+        if len(scenes) > 1:  # one file's demos share their arrays' widths (robomimic)
+            raise InvalidCommandError(
+                f"demo_ids: the demos come from different scenes {sorted(scenes)};"
+                " export the demos of one scene at a time"
+            )
+        image = encode_demos(demos)
+        filename = f"demos_{ids[0]}-{ids[-1]}_{len(ids)}.hdf5"
+        return Response(
+            image,
+            media_type="application/x-hdf5",
+            headers={"Content-Disposition": f'attachment; filename="{filename}"'},
+        )
+
+    return r
+
+
+def _reason(exc: Exception, tmp: Path) -> str:
+    """The loader's message without the temporary file's path."""
+    return str(exc).replace(str(tmp), "the file").replace(tmp.name, "the file")
