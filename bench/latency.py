@@ -41,12 +41,13 @@ def _free_port() -> int:
 
 
 @contextlib.contextmanager
-def serve(scene: str) -> Iterator[str]:
-    """Run ``bimanual serve`` in a child process; yields its base URL; always terminates it."""
+def serve(scene: str, *, ui: bool = False) -> Iterator[str]:
+    """Run ``bimanual serve`` in a child process (with the 3D view if ``ui``); yields its base
+    URL; always terminates it."""
     port = _free_port()
     with tempfile.TemporaryDirectory(prefix="bimanual-bench-") as data:
         cmd = [sys.executable, "-m", "server.cli", "serve", "--port", str(port)]
-        cmd += ["--data", data, "--scene", scene, "--no-ui"]
+        cmd += ["--data", data, "--scene", scene] + ([] if ui else ["--no-ui"])
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         base = f"127.0.0.1:{port}"
         try:

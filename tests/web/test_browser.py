@@ -156,8 +156,44 @@ def test_camera_presets_move_the_3d_view(page, live) -> None:
     page.locator("h1").click()
     page.keyboard.press("1")  # back to the start view
     _wait(lambda: at("start"), 20, "the start view again")
+
+
+def test_no_gpu_mode_throttles_or_pauses_the_3d_view(page) -> None:
+    """Software WebGL (SwiftShader here) is detected and low 3D suggested; low throttles the
+    view's drawing, paused stops it (the page goes on), full mounts it again."""
+    drawn = "window.bimanual.quality.drawn"
+    assert "swiftshader" in page.evaluate("window.bimanual.quality.renderer").lower()
+    assert page.locator("#gpuHint").is_visible()
+    page.click("#gpuHintUse")
+    assert (
+        page.locator("#view3d").input_value() == "low" and not page.locator("#gpuHint").is_visible()
+    )
+    throttled = "(() => { const w = document.getElementById('viser').contentWindow;"
+    throttled += " return w.__bimanualRaf && w.requestAnimationFrame !== w.__bimanualRaf; })()"
+    assert page.evaluate(throttled)
+    n = page.evaluate(drawn)
+    page.wait_for_function(f"{drawn} > {n} + 2", timeout=30000)  # still drawn, slowly
+    ratio = page.evaluate(
+        "document.getElementById('viser').clientWidth"
+        " / document.querySelector('.viewbox').clientWidth"
+    )
+    assert ratio == pytest.approx(1 / 3, abs=0.01)  # a third of the pixels each way, scaled up
+    box = page.locator("#viser").bounding_box()
+    view = page.locator(".viewbox").bounding_box()
+    assert box["width"] == pytest.approx(view["width"], abs=2)  # still fills the view
+    _shot(page, "01b_view_low")
+    page.select_option("#view3d", "paused")
+    assert page.evaluate("document.getElementById('viser').src") == "about:blank"
+    assert page.locator("#pausedNote").is_visible()
+    _shot(page, "01c_view_paused")
+    n = page.evaluate(drawn)
+    frames = page.evaluate("window.bimanual.state.frames")
+    page.wait_for_function(f"window.bimanual.state.frames > {frames} + 30")  # telemetry goes on
+    assert page.evaluate(drawn) == n
+    page.select_option("#view3d", "full")
+    page.wait_for_function("document.getElementById('viser').src.includes('/viser/?websocket=')")
     # Software WebGL eats the two shared cores: stop rendering for the remaining tests.
-    page.evaluate("document.getElementById('viser').src = 'about:blank'")
+    page.select_option("#view3d", "paused")
 
 
 def test_space_mouse_pad_moves_bracket_in_commanded_direction(page, live) -> None:

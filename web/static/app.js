@@ -2,6 +2,7 @@
 
 import { Alignment } from "./alignment.js";
 import { api, LiveSocket, toast } from "./api.js";
+import { ViewQuality } from "./gpu.js";
 import { LearnPanel } from "./learn.js";
 import { PhaseDistPlot, PhasePlot, WrenchPlot } from "./plots.js";
 import { RecordPanel } from "./record.js";
@@ -23,10 +24,12 @@ const plots = { phase: null, dist: null, wrench: null };
 // The URL carries this page's secret view key (from the control `hello`): the server lets a
 // gizmo drag through only from the driver's own 3D view. Without a key the view is watch-only.
 const viewer = { key: undefined, fallback: null };
-function mountViewer(viewKey) {
-  if (viewer.key === viewKey) return;
+let quality = null;  // the 3D view's quality setting (gpu.js), made once the page is set up
+function mountViewer(viewKey, { again = false } = {}) {
+  if (viewer.key === viewKey && !again) return;
   viewer.key = viewKey;
   clearTimeout(viewer.fallback);
+  if (quality?.mode === "paused") return;  // no-GPU mode: not drawn until resumed
   const proto = location.protocol === "https:" ? "wss:" : "ws:";
   const query = viewKey ? `?view_key=${encodeURIComponent(viewKey)}` : "";
   const ws = encodeURIComponent(`${proto}//${location.host}/viser/${query}`);
@@ -284,6 +287,7 @@ setInterval(() => {
   }
 }, 66);
 
+quality = new ViewQuality(() => { if (viewer.key !== undefined) mountViewer(viewer.key, { again: true }); });
 // Show the 3D view (watch-only) even if the control link is slow to say hello.
 viewer.fallback = setTimeout(() => { if (viewer.key === undefined) mountViewer(null); }, 3000);
 renderDriver();
@@ -292,4 +296,6 @@ loadDisturbances();
 record.refresh();
 learn.refresh();
 learn.refreshRuns();
-window.bimanual = { state, plots, control, telemetry, showTab, spacemouse, replay, learn, alignment };
+window.bimanual = {
+  state, plots, control, telemetry, showTab, spacemouse, replay, learn, alignment, quality,
+};
