@@ -14,10 +14,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import tempfile
+from collections.abc import AsyncIterator, Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeVar
 
 from fastapi import APIRouter, Request, Response
 from pydantic import BaseModel, ConfigDict, Field
@@ -35,6 +37,7 @@ MODEL_IMPORT_PATH = "/api/models/import"
 UPLOAD_PATHS = (DEMO_IMPORT_PATH, MODEL_IMPORT_PATH)
 """Paths whose bodies are files (``ServerSettings.max_upload_bytes`` applies)."""
 MAX_EXPORT_DEMOS = 1000
+T = TypeVar("T")
 
 
 class ImportFileError(InvalidCommandError):
@@ -65,6 +68,23 @@ async def _spooled(request: Request, folder: Path, suffix: str) -> Path:
     return Path(name)
 
 
+@contextlib.asynccontextmanager
+async def _upload(
+    request: Request, st: AppState, name: str, suffix: str, load: Callable[[Path], T], what: str
+) -> AsyncIterator[T]:
+    """The request body spooled to a temporary file, read by ``load`` (``ImportFileError`` if it
+    cannot), the file removed afterwards."""
+    tmp = await _spooled(request, st.catalog.data_dir / "imports", suffix)
+    try:
+        try:
+            loaded = load(tmp)
+        except Exception as exc:
+            raise ImportFileError(f"{name}: not a usable {what} ({_reason(exc, tmp)})") from None
+        yield loaded
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
 def transfer_router() -> APIRouter:
     """Import and export endpoints."""
     r = APIRouter(
@@ -76,20 +96,8 @@ def transfer_router() -> APIRouter:
         from sim.dataset import load_demos
 
         st: AppState = request.app.state.bm
-        tmp = await _spooled(request, st.catalog.data_dir / "imports", ".hdf5")
-        try:
-            try:
-                demos = load_demos(tmp)
-            except Exception as exc:
-                raise ImportFileError(
-                    f"{name}: not a usable demo file ({_reason(exc, tmp)})"
-                ) from None
-            ids = []
-            for demo in demos:
-                ids.append(store_demo(st.catalog, demo).id)
-        finally:
-            tmp.unlink(missing_ok=True)
-        return {"demo_ids": ids}
+        async with _upload(request, st, name, ".hdf5", load_demos, "demo file") as demos:
+            return {"demo_ids": [store_demo(st.catalog, demo).id for demo in demos]}
 
     @r.post(MODEL_IMPORT_PATH, response_model=s.Model, status_code=201)
     async def import_model(request: Request, name: str = "upload.npz") -> dict:
@@ -97,14 +105,7 @@ def transfer_router() -> APIRouter:
         from learning.registry import load_model
 
         st: AppState = request.app.state.bm
-        tmp = await _spooled(request, st.catalog.data_dir / "imports", ".npz")
-        try:
-            try:
-                model = load_model(tmp)
-            except Exception as exc:
-                raise ImportFileError(
-                    f"{name}: not a usable model file ({_reason(exc, tmp)})"
-                ) from None
+        async with _upload(request, st, name, ".npz", load_model, "model file") as model:
             keys = {n.split("[", 1)[0] for n in model.observed}
             observe = tuple(g for g, key in OBSERVE_GROUPS.items() if key in keys)
             record = st.catalog.add_model(
@@ -115,9 +116,7 @@ def transfer_router() -> APIRouter:
             except BaseException:
                 st.catalog.forget_model(record.id)
                 raise
-        finally:
-            tmp.unlink(missing_ok=True)
-        return record.to_json()
+            return record.to_json()
 
     @r.post(
         "/api/dataset/export",

@@ -99,3 +99,17 @@ def wait_until(pred: Callable[[], bool], timeout: float, what: str) -> None:
             return
         time.sleep(0.05)
     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+@contextlib.contextmanager
+def app_page(browser: object, base: str, *, height: int = 700) -> Iterator[object]:
+    """The app's page in a fresh context, loaded and live; fails on uncaught page errors."""
+    ctx = browser.new_context(viewport={"width": 1100, "height": height})  # type: ignore[attr-defined]
+    pg = ctx.new_page()
+    errors: list[str] = []
+    pg.on("pageerror", lambda e: errors.append(str(e)))
+    pg.goto(base + "/")
+    pg.wait_for_function("window.bimanual && window.bimanual.state.frames > 0", timeout=30000)
+    yield pg
+    ctx.close()
+    assert errors == [], f"uncaught page errors: {errors}"

@@ -9,7 +9,7 @@ from collections.abc import Iterator
 
 import pytest
 
-from tests.web.live import chromium_browser, running_app
+from tests.web.live import running_app
 from tests.web.live import wait_until as _wait
 
 pytestmark = pytest.mark.browser
@@ -19,12 +19,6 @@ pytestmark = pytest.mark.browser
 def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, object]]:
     with running_app(tmp_path_factory.mktemp("data"), ui=False) as (base, app):
         yield base, app
-
-
-@pytest.fixture(scope="module")
-def browser() -> Iterator[object]:
-    with chromium_browser() as b:
-        yield b
 
 
 def _open(browser, base: str, path: str = "/"):

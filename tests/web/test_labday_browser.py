@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.web.live import chromium_browser, running_app
+from tests.web.live import app_page, running_app
 from tests.web.live import wait_until as _wait
 
 pytestmark = pytest.mark.browser
@@ -27,23 +27,9 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, object
 
 
 @pytest.fixture(scope="module")
-def browser() -> Iterator[object]:
-    with chromium_browser() as b:
-        yield b
-
-
-@pytest.fixture(scope="module")
 def page(browser, live) -> Iterator[object]:
-    base, _ = live
-    ctx = browser.new_context(viewport={"width": 1100, "height": 760})
-    pg = ctx.new_page()
-    errors: list[str] = []
-    pg.on("pageerror", lambda e: errors.append(str(e)))
-    pg.goto(base + "/")
-    pg.wait_for_function("window.bimanual && window.bimanual.state.frames > 0", timeout=30000)
-    yield pg
-    ctx.close()
-    assert errors == [], f"uncaught page errors: {errors}"
+    with app_page(browser, live[0], height=760) as pg:
+        yield pg
 
 
 def _session(live):
