@@ -3,16 +3,12 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 from fastapi import APIRouter, Request
 from pydantic import BaseModel, Field
 
 from server import schemas as s
 from server.demo_quality import QualityCache, dataset_summary, to_json
-
-if TYPE_CHECKING:
-    from server.app import AppState
+from server.state import app_state
 
 
 class DemoQualityRow(BaseModel):
@@ -56,7 +52,7 @@ def dataset_router() -> APIRouter:
 
     @r.get("", response_model=Dataset)
     def dataset(request: Request) -> dict:
-        st: AppState = request.app.state.bm
+        st = app_state(request)
         rows = _cache(request).rows(st.catalog)
         ok = {d.id: d.success for d in st.catalog.list_demos()}
         return {"demos": [to_json(x) for x in rows], "summary": dataset_summary(rows, ok)}

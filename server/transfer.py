@@ -19,7 +19,7 @@ import os
 import tempfile
 from collections.abc import AsyncIterator, Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, TypeVar
+from typing import TypeVar
 
 from fastapi import APIRouter, Request, Response
 from pydantic import BaseModel, ConfigDict, Field
@@ -27,10 +27,8 @@ from pydantic import BaseModel, ConfigDict, Field
 from server import schemas as s
 from server.frames import InvalidCommandError
 from server.recording import load_demo, store_demo
+from server.state import AppState, app_state
 from server.storage import save_via_temp
-
-if TYPE_CHECKING:
-    from server.app import AppState
 
 DEMO_IMPORT_PATH = "/api/dataset/import"
 MODEL_IMPORT_PATH = "/api/models/import"
@@ -95,7 +93,7 @@ def transfer_router() -> APIRouter:
     async def import_demos(request: Request, name: str = "upload.hdf5") -> dict:
         from sim.dataset import load_demos
 
-        st: AppState = request.app.state.bm
+        st = app_state(request)
         async with _upload(request, st, name, ".hdf5", load_demos, "demo file") as demos:
             return {"demo_ids": [store_demo(st.catalog, demo).id for demo in demos]}
 
@@ -104,7 +102,7 @@ def transfer_router() -> APIRouter:
         from learning.features import OBSERVE_GROUPS
         from learning.registry import load_model
 
-        st: AppState = request.app.state.bm
+        st = app_state(request)
         async with _upload(request, st, name, ".npz", load_model, "model file") as model:
             keys = {n.split("[", 1)[0] for n in model.observed}
             observe = tuple(g for g, key in OBSERVE_GROUPS.items() if key in keys)
@@ -126,7 +124,7 @@ def transfer_router() -> APIRouter:
     def export_demos(body: ExportRequest, request: Request) -> Response:
         from sim.dataset import encode_demos
 
-        st: AppState = request.app.state.bm
+        st = app_state(request)
         ids = list(dict.fromkeys(body.demo_ids))
         demos = [load_demo(st.catalog, i) for i in ids]  # 404 names a missing id
         scenes = {str(d.attrs.get("scene")) for d in demos}

@@ -8,16 +8,14 @@ Without a 3D view the preset is remembered and its screen axes are still reporte
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from fastapi import APIRouter, Request
 from pydantic import BaseModel, ConfigDict, Field
 
 from server import schemas as s
+from server.state import app_state
 from web.camera import CAMERA_PRESETS, CameraPreset, preset_offset, screen_right_of_offset
-
-if TYPE_CHECKING:
-    from server.app import AppState
 
 
 class CameraRequest(BaseModel):
@@ -33,7 +31,7 @@ class CameraState(BaseModel):
 
 
 def _state(request: Request) -> dict[str, Any]:
-    st: AppState = request.app.state.bm
+    st = app_state(request)
     ui = st.ui
     if ui is not None:
         preset, right, live = ui.camera.preset, ui.camera.screen_right_xy(), True
@@ -61,7 +59,7 @@ def view_router() -> APIRouter:
 
     @r.put("/camera", response_model=CameraState)
     def put_camera(body: CameraRequest, request: Request) -> dict:
-        ui = request.app.state.bm.ui
+        ui = app_state(request).ui
         request.app.state.camera_preset = body.preset
         if ui is not None:
             ui.camera.apply(body.preset)

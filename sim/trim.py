@@ -15,9 +15,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.dataset import Demo
+from sim.errors import SimError
 
 
-class TrimConfigError(ValueError):
+class TrimConfigError(SimError, ValueError):
     """A trim setting out of range."""
 
 
