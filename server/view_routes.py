@@ -13,7 +13,6 @@ from typing import Any
 from fastapi import APIRouter, Request
 from pydantic import BaseModel, ConfigDict, Field
 
-from server import schemas as s
 from server.state import app_state
 from web.camera import CAMERA_PRESETS, CameraPreset, preset_offset, screen_right_of_offset
 
@@ -51,7 +50,7 @@ def _state(request: Request) -> dict[str, Any]:
 
 def view_router() -> APIRouter:
     """``/api/view`` endpoints."""
-    r = APIRouter(prefix="/api/view", tags=["view"], responses={422: {"model": s.ErrorBody}})
+    r = APIRouter(prefix="/api/view", tags=["view"])
 
     @r.get("/camera", response_model=CameraState)
     def get_camera(request: Request) -> dict:

@@ -113,44 +113,15 @@ def _canvas_png(viewer) -> bytes:
     return base64.b64decode(data_url.split(",", 1)[1])
 
 
-def test_camera_presets_move_the_3d_view(page, live) -> None:
-    """Buttons (and keys 1–5) over the view: top, front, side, follow; the server then reports
-    where screen-right points, which the pads and keys follow."""
-    from web.camera import preset_offset
-
-    base, app = live
-    ui = app.state.bm.ui
-    viewer = page.locator("#viser").element_handle().content_frame()
-
-    def at(preset: str) -> bool:
-        want = ui.camera.look_at + preset_offset(preset, ui._config.camera_offset)
-        cams = [np.asarray(c.camera.position) for c in ui.server.get_clients().values()]
-        return bool(cams) and all(np.allclose(c, want, atol=0.01) for c in cams)
-
-    for preset, right in (("top", [1.0, 0.0]), ("side", [0.0, 1.0]), ("front", [1.0, 0.0])):
-        page.click(f"#cameraPresets button[data-camera={preset}]")
-        _wait(lambda p=preset: at(p), 20, f"the 3D view's camera at the {preset} preset")
-        _wait(
-            lambda r=right: np.allclose(
-                _get(base, "/api/view/camera")["screen_right"], r, atol=0.05
-            ),
-            20,
-            f"screen-right {right} reported from the moved view",
-        )
-        SHOTS.mkdir(exist_ok=True)
-        (SHOTS / f"01_camera_{preset}.png").write_bytes(_canvas_png(viewer))
-    page.locator("h1").click()
-    page.keyboard.press("1")  # back to the start view
-    _wait(lambda: at("start"), 20, "the start view again")
-
-
 def test_no_gpu_mode_throttles_or_pauses_the_3d_view(page) -> None:
     """Software WebGL (SwiftShader here) is detected and low 3D suggested; low throttles the
     view's drawing, paused stops it (the page goes on), full mounts it again."""
     drawn = "window.bimanual.quality.drawn"
     assert "swiftshader" in page.evaluate("window.bimanual.quality.renderer").lower()
     assert page.locator("#gpuHint").is_visible()
-    page.click("#gpuHintUse")
+    # Full software 3D holds the page's thread for seconds per frame (what this mode is for):
+    # a real click's actionability checks can wait > 30 s on a loaded machine.
+    page.locator("#gpuHintUse").dispatch_event("click")
     assert (
         page.locator("#view3d").input_value() == "low" and not page.locator("#gpuHint").is_visible()
     )
@@ -178,6 +149,46 @@ def test_no_gpu_mode_throttles_or_pauses_the_3d_view(page) -> None:
     assert page.evaluate(drawn) == n
     page.select_option("#view3d", "full")
     page.wait_for_function("document.getElementById('viser').src.includes('/viser/?websocket=')")
+    # Software WebGL eats the two shared cores: stop rendering for the remaining tests.
+    page.select_option("#view3d", "paused")
+
+
+def test_camera_presets_move_the_3d_view(page, live) -> None:
+    """Buttons (and keys 1–5) over the view: top, front, side, follow; the server then reports
+    where screen-right points, which the pads and keys follow."""
+    from web.camera import preset_offset
+
+    base, app = live
+    ui = app.state.bm.ui
+    page.evaluate("window.bimanual.quality.set('low')")  # keeps the page's clicks responsive
+    page.wait_for_function("document.getElementById('viser').src.includes('/viser/?websocket=')")
+    _wait(lambda: len(ui.server.get_clients()) > 0, 60, "the 3D view to connect again")
+    viewer = page.locator("#viser").element_handle().content_frame()
+    viewer.wait_for_function(
+        "[...document.querySelectorAll('canvas')].some(c => c.width > 100)", timeout=60000
+    )
+
+    def at(preset: str) -> bool:
+        want = ui.camera.look_at + preset_offset(preset, ui._config.camera_offset)
+        cams = [np.asarray(c.camera.position) for c in ui.server.get_clients().values()]
+        return bool(cams) and all(np.allclose(c, want, atol=0.01) for c in cams)
+
+    for preset, right in (("top", [1.0, 0.0]), ("side", [0.0, 1.0]), ("front", [1.0, 0.0])):
+        # no actionability waits: software WebGL may hold the page's thread (bench/page_gpu.py)
+        page.locator(f"#cameraPresets button[data-camera={preset}]").dispatch_event("click")
+        _wait(lambda p=preset: at(p), 60, f"the 3D view's camera at the {preset} preset")
+        _wait(
+            lambda r=right: np.allclose(
+                _get(base, "/api/view/camera")["screen_right"], r, atol=0.05
+            ),
+            60,
+            f"screen-right {right} reported from the moved view",
+        )
+        SHOTS.mkdir(exist_ok=True)
+        (SHOTS / f"01_camera_{preset}.png").write_bytes(_canvas_png(viewer))
+    page.evaluate("document.activeElement && document.activeElement.blur()")  # keys to the page
+    page.keyboard.press("1")  # back to the start view (keys need no actionability checks)
+    _wait(lambda: at("start"), 60, "the start view again")
     # Software WebGL eats the two shared cores: stop rendering for the remaining tests.
     page.select_option("#view3d", "paused")
 
