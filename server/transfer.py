@@ -85,7 +85,7 @@ async def _upload(
 
 def transfer_router() -> APIRouter:
     """Import and export endpoints."""
-    r = APIRouter(tags=["demos"], responses={507: {"model": s.ErrorBody}})
+    r = APIRouter(tags=["demos"], responses={c: {"model": s.ErrorBody} for c in (404, 507)})
 
     @r.post(DEMO_IMPORT_PATH, response_model=Imported, status_code=201)
     async def import_demos(request: Request, name: str = "upload.hdf5") -> dict:
