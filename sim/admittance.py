@@ -169,70 +169,124 @@ class AdmittanceController:
     """Stacked admittance controllers, one per arm, integrated at ``dt`` [s].
 
     State per arm: commanded pose ``pose`` (n, 7) and velocity ``vel`` (n, 6); the reference p_d
-    is ``ref`` (n, 7). ``update(f_ext)`` advances one tick and returns the new commanded poses.
+    is ``ref`` (n, 7). ``update(f_ext)`` advances one tick. ``readout_rows`` > 0 adds a linear
+    read-out y = W ṗ of the new velocity (``set_readout``), computed in the same product as ṗ
+    (the world's resolved-rate IK step Δq = dt J⁺ ṗ).
     """
 
-    def __init__(self, params: Sequence[AdmittanceParams], dt: float) -> None:
+    def __init__(
+        self, params: Sequence[AdmittanceParams], dt: float, *, readout_rows: int = 0
+    ) -> None:
         if dt <= 0:
             raise AdmittanceError(f"expected a positive control period dt, got {dt}")
+        if readout_rows < 0:
+            raise AdmittanceError(f"expected readout_rows >= 0, got {readout_rows}")
         self.params = tuple(params)
         self.dt = float(dt)
-        n = len(self.params)
+        n, m = len(self.params), int(readout_rows)
         M = np.stack([p.M for p in self.params])
         D = np.stack([p.D for p in self.params])
         K = np.stack([p.K for p in self.params])
         A_inv = np.linalg.inv(M + dt * D + dt * dt * K)
         # ṗₙ₊₁ = [A⁻¹M | dt A⁻¹ | −dt A⁻¹K] · [ṗₙ; f_ext; p̃ₙ]  (backward Euler of eq. 9), all
-        # arms in one block matrix (6n, 18n) acting on the stacked [ṗ (6n); f (6n); p̃' (6n)].
-        # The pose errors come from ``PoseSpace.difference`` with the rotation part negated
-        # (p̃' = S p̃, S = diag(1, 1, 1, −1, −1, −1)); the columns acting on p̃' carry S.
-        blocks = (A_inv @ M, dt * A_inv, -dt * A_inv @ K * SIGN_ROT)
+        # arms in one block matrix G (6n, 18n) on the stacked [ṗ (6n); f (6n); p̃ (6n)]. The
+        # state holds velocities and pose errors as ``PoseSpace`` takes and gives them, S ṗ and
+        # S p̃ (S = diag(1, 1, 1, −1, −1, −1) per arm), so G becomes S G diag(S, I, S): exact sign
+        # flips of its rows and columns.
+        blocks = (SIGN_ROT[:, None] * A_inv @ M * SIGN_ROT, dt * A_inv, -dt * A_inv @ K)
         self._G = np.zeros((6 * n, 18 * n))
         for i in range(n):
             for j, B in enumerate(blocks):
                 self._G[6 * i : 6 * i + 6, 6 * (j * n + i) : 6 * (j * n + i) + 6] = B[i]
+        self._G[:, 6 * n :] *= np.tile(SIGN_ROT, n)[:, None]
+        self._G[:, 12 * n :] *= np.tile(SIGN_ROT, n)
         self._space = PoseSpace(n)
-        self.pose = np.zeros((n, 7))
-        """Commanded poses p (n, 7): an output, rewritten by each ``update`` from the integrated
-        state (set it with ``reset``; writing it in place has no effect on the next tick)."""
-        self.pose[:, 3] = 1.0
-        self.ref = self.pose.copy()
+        self.ref = np.zeros((n, 7))
+        """Reference poses p_d (n, 7), written in place by the callers."""
+        self.ref[:, 3] = 1.0
         self.ref_vel = np.zeros((n, 6))
         """Target velocity ṗ_d per arm, world frame (n, 6) [m/s, rad/s]; set it with
         ``set_target_velocity`` (0, the default, is the paper's static target)."""
-        self._ref_vel_prev = np.zeros((n, 6))
+        self._ref_vel_s = np.zeros(6 * n)  # S ṗ_d
+        self._ref_vel_prev_s = np.zeros(6 * n)
         self._moving_ref = False  # skip the feed-forward arithmetic while ṗ_d stays 0
-        # In-place work buffers and views, created once: per-tick code then makes few calls.
-        self._stack = np.zeros(18 * n)  # [ṗₙ; f_ext; p̃'ₙ], arms stacked in each part
-        self._s_vel = self._stack[: 6 * n].reshape(n, 6)
-        self._s_f = self._stack[6 * n : 12 * n].reshape(n, 6)
-        self._s_err = self._stack[12 * n :]
-        self._vel_flat = np.zeros(6 * n)
-        self.vel = self._vel_flat.reshape(n, 6)  # view: the product writes the new velocity here
-        self._vel_s = np.zeros(6 * n)  # [v, −ω]: the velocity as ``PoseSpace.integrate`` takes it
-        self._pose_c = (self.pose * CONJ).ravel()  # commanded poses, conjugate form (the state)
+        # One buffer [y_odd (m) | v_even (6n) | f (6n) | p̃ (6n) | v_odd (6n) | y_even (m)]: the
+        # product reads [v; f; p̃] and writes the new S ṗ and y next to it, alternating between
+        # two column orders of G so that no velocity is copied back (``_phases``).
+        buf = np.zeros(24 * n + 2 * m)
+        v0, f, e, v1 = (buf[m + 6 * n * k : m + 6 * n * (k + 1)] for k in range(4))
+        self.f_ext = f.reshape(n, 6)
+        """Input wrench buffer (n, 6) [N, N m]: ``update(f_ext)`` copies into it unless given it."""
+        self._err = e
+        self._G_even = np.zeros((6 * n + m, 18 * n))  # rows [ṗ; y], columns [v; f; p̃]
+        self._G_odd = np.zeros((6 * n + m, 18 * n))  # rows [y; ṗ], columns [f; p̃; v]
+        self._G_even[: 6 * n] = self._G
+        self._G_odd[m:] = np.roll(self._G, -6 * n, axis=1)
+        self._odd_columns = np.roll(np.arange(18 * n), -6 * n)
+        self._phases = (  # (matrix, input, output, old velocity, new velocity, read-out)
+            (self._G_even, buf[m : m + 18 * n], buf[m + 18 * n :], v0, v1, buf[24 * n + m :]),
+            (self._G_odd, buf[m + 6 * n : m + 24 * n], buf[: m + 6 * n], v1, v0, buf[:m]),
+        )
+        self._phase = 0
+        self._W_s = np.zeros((m, 6 * n))  # read-out on S ṗ: scale W S
+        self._readout_rows = np.zeros((m, 18 * n))
+        self._sign6n = np.tile(SIGN_ROT, n)
+        self._pose_c = np.zeros(7 * n)  # commanded poses, conjugate form (the state)
+        self.pose_conj = self._pose_c.reshape(n, 7)
+        """Commanded poses in conjugate form [p, q*] (n, 7) (``sim.batched``), a view."""
         self._ref_c = np.zeros(7 * n)
+        self._ref_c7 = self._ref_c.reshape(n, 7)
         self._tmp = np.zeros(6 * n)
-        self._pose_c7, self._ref_c7 = self._pose_c.reshape(n, 7), self._ref_c.reshape(n, 7)
-        self._tmp6, self._vel_s6 = self._tmp.reshape(n, 6), self._vel_s.reshape(n, 6)
+        self._tmp_m = np.zeros(m)
+        self.reset(self.ref)
 
     @property
     def n_arms(self) -> int:
         """Number of stacked controllers."""
         return len(self.params)
 
+    @property
+    def pose(self) -> np.ndarray:
+        """Commanded poses p (n, 7), a new array (set them with ``reset``)."""
+        pose: np.ndarray = self.pose_conj * CONJ
+        return pose
+
+    @property
+    def vel(self) -> np.ndarray:
+        """Commanded velocities ṗ, world frame (n, 6) [m/s, rad/s], a new array."""
+        vel: np.ndarray = (self._phases[self._phase][3] * self._sign6n).reshape(-1, 6)
+        return vel
+
+    @property
+    def readout(self) -> np.ndarray:
+        """y = W ṗ of the last ``update`` (``set_readout``), shape (readout_rows,)."""
+        return self._phases[self._phase ^ 1][5]
+
     def reset(self, pose: np.ndarray) -> None:
-        """Set commanded pose and reference to ``pose`` (n, 7), velocity to zero."""
+        """Set commanded pose and reference to ``pose`` (n, 7), velocity (and read-out) to zero."""
         pose = np.asarray(pose, dtype=float)
         if pose.shape != (self.n_arms, 7):
             raise AdmittanceError(f"expected poses of shape ({self.n_arms}, 7), got {pose.shape}")
-        self.pose[:] = pose
         self.ref[:] = pose
-        np.multiply(pose, CONJ, out=self._pose_c7)
-        self.vel[:] = 0.0
+        np.multiply(pose, CONJ, out=self.pose_conj)
+        for phase in self._phases:
+            phase[2][:] = 0.0
+        self._phase = 0  # the same column order after every reset: history-free rounding
+        self.set_readout(np.zeros_like(self._W_s))
         self.ref_vel[:] = 0.0
-        self._ref_vel_prev[:] = 0.0
+        self._ref_vel_s[:] = 0.0
+        self._ref_vel_prev_s[:] = 0.0
         self._moving_ref = False
+
+    def set_readout(self, W: np.ndarray, *, scale: float = 1.0) -> None:
+        """From the next ``update`` on, ``readout`` = ``scale`` W ṗ for W (readout_rows, 6n)."""
+        if W.shape != self._W_s.shape:
+            raise AdmittanceError(f"expected a read-out of shape {self._W_s.shape}, got {W.shape}")
+        np.multiply(W, self._sign6n, out=self._W_s)
+        self._W_s *= scale
+        np.dot(self._W_s, self._G, out=self._readout_rows)
+        self._G_even[self._G.shape[0] :] = self._readout_rows
+        np.take(self._readout_rows, self._odd_columns, axis=1, out=self._G_odd[: len(W)])
 
     def set_target_velocity(self, vel: np.ndarray | None) -> None:
         """Target velocity ṗ_d (n, 6) world frame [m/s, rad/s] from the next tick; None → 0."""
@@ -240,39 +294,37 @@ class AdmittanceController:
             self.ref_vel[:] = 0.0
         else:
             self.ref_vel[:] = vel
-        self._moving_ref = bool(self.ref_vel.any() or self._ref_vel_prev.any())
+        np.multiply(self.ref_vel.reshape(-1), self._sign6n, out=self._ref_vel_s)
+        self._moving_ref = bool(self.ref_vel.any() or self._ref_vel_prev_s.any())
 
     def error(self) -> np.ndarray:
         """Pose error p̃ = p − p_d (world-frame rotation vector for orientation), shape (n, 6)."""
         return -pose_error(self.ref, self.pose)
 
-    def update(self, f_ext: np.ndarray) -> np.ndarray:
+    def update(self, f_ext: np.ndarray) -> None:
         """Advance one tick with external wrenches ``f_ext`` (n, 6) at the TCP, world frame.
 
-        Returns the commanded poses p, shape (n, 7) (the array is the controller's own state;
-        ``pose``, ``vel`` and ``ref`` are updated in place).
+        ``pose``, ``vel`` and ``readout`` then hold the new commanded state.
         """
-        s = self._space
-        self._s_vel[:] = self.vel
+        G, x, y, v_old, v_new, r = self._phases[self._phase]
+        self._phase ^= 1
         moving = self._moving_ref
         if moving:
-            self._s_vel -= self._ref_vel_prev  # error velocity p̃' = ṗ − ṗ_d
-        self._s_f[:] = f_ext
+            v_old -= self._ref_vel_prev_s  # error velocity p̃' = ṗ − ṗ_d
+        if f_ext is not self.f_ext:
+            self.f_ext[:] = f_ext
         np.multiply(self.ref, CONJ, out=self._ref_c7)  # p_d as set from outside this tick
-        s.difference(self._s_err, self._ref_c, self._pose_c)  # S (p − p_d)
+        self._space.difference(self._err, self._ref_c, self._pose_c)  # S (p − p_d)
         if moving:  # p̃ₙ against p_d at the start of the tick (p_d already moved by ṗ_d dt)
-            np.multiply(self.ref_vel, SIGN_ROT, out=self._tmp6)
-            self._tmp *= self.dt
-            self._s_err += self._tmp
-        np.dot(self._G, self._stack, out=self._vel_flat)  # backward Euler of eq. 9
+            np.multiply(self._ref_vel_s, self.dt, out=self._tmp)
+            self._err += self._tmp
+        np.dot(G, x, out=y)  # backward Euler of eq. 9 (and the read-out)
         if moving:
-            self.vel += self.ref_vel  # ṗ = ṗ_d + p̃'
-            self._ref_vel_prev[:] = self.ref_vel
+            v_new += self._ref_vel_s  # ṗ = ṗ_d + p̃'
+            r += np.dot(self._W_s, self._ref_vel_s, out=self._tmp_m)
+            self._ref_vel_prev_s[:] = self._ref_vel_s
             self._moving_ref = bool(self.ref_vel.any())
-        np.multiply(self.vel, SIGN_ROT, out=self._vel_s6)
-        s.integrate(self._pose_c, self._vel_s, self.dt)  # p ⊕ dt ṗ
-        np.multiply(self._pose_c7, CONJ, out=self.pose)
-        return self.pose
+        self._space.integrate(self._pose_c, v_new, self.dt)  # p ⊕ dt ṗ
 
 
 class BracketReference:

@@ -107,7 +107,7 @@ def _run_insertion(
         world.sensors.read = _Timed(world.sensors.read, acc, "sensors")  # type: ignore[method-assign, assignment]
         world.admittance.update = _Timed(world.admittance.update, acc, "admittance")  # type: ignore[method-assign, assignment]
         world.ik.step_unchecked = _Timed(world.ik.step_unchecked, acc, "ik")  # type: ignore[method-assign, assignment]
-        world.ik.rate_step = _Timed(world.ik.rate_step, acc, "ik")  # type: ignore[method-assign, assignment]
+        world.admittance.set_readout = _Timed(world.admittance.set_readout, acc, "ik")  # type: ignore[method-assign, assignment]
     last = [0.0, 0.0]
     spec_all = mujoco.mjtState.mjSTATE_INTEGRATION  # physics, warm start and all inputs
     spec_in = mujoco.mjtState.mjSTATE_USER  # inputs: ctrl, applied forces, eq_active, mocap
@@ -172,7 +172,7 @@ def _run_insertion(
             (world.sensors, "read"),
             (world.admittance, "update"),
             (world.ik, "step_unchecked"),
-            (world.ik, "rate_step"),
+            (world.admittance, "set_readout"),
         )
         for obj, name in timed:
             obj.__dict__.pop(name, None)

@@ -184,18 +184,19 @@ class DifferentialIK:
         # otherwise it comes from the site frame matrix per arm.
         unrotated = np.allclose(model.site_quat[self.site_ids], [1.0, 0.0, 0.0, 0.0])
         self._xquat = index_view(d.xquat, model.site_bodyid[self.site_ids]) if unrotated else None
-        self._J_blk = np.zeros((n * nj, 6 * n))
+        self.J_pinv_blk = np.zeros((n * nj, 6 * n))
+        """DLS pseudo-inverses of all arms from the last full step as one block-diagonal matrix,
+        shape (n nj, 6 n): Δq = J⁺ ṗ dt for the stacked twists (``rate_step``)."""
         self.J_pinv = np.lib.stride_tricks.as_strided(
-            self._J_blk, shape=(n, nj, 6), strides=((nj * 6 * n + 6) * 8, 6 * n * 8, 8)
+            self.J_pinv_blk, shape=(n, nj, 6), strides=((nj * 6 * n + 6) * 8, 6 * n * 8, 8)
         )
-        """DLS pseudo-inverse from the last full step, shape (n, 6, 6) (``rate_step`` uses it): a
-        view of the block diagonal of ``J_blk``, the (6n, 6n) matrix of all arms."""
+        """The same per arm, shape (n, nj, 6): a view of the blocks of ``J_pinv_blk``."""
         self._JS = np.zeros((n, nj, 6))  # J⁺ S: acts on the S e that ``PoseSpace`` gives
 
     def reset(self) -> None:
         """Forget all state of earlier calls (scratch kinematics, cached J⁺ and target views)."""
         mujoco.mj_resetData(self.model, self.data)
-        self._J_blk[:] = 0.0
+        self.J_pinv_blk[:] = 0.0
 
     @property
     def n_arms(self) -> int:
@@ -253,13 +254,19 @@ class DifferentialIK:
         return q_cmd
 
     def step_unchecked(
-        self, q: np.ndarray, T_target: np.ndarray, *, out: np.ndarray | None = None
+        self,
+        q: np.ndarray,
+        T_target: np.ndarray,
+        *,
+        out: np.ndarray | None = None,
+        conjugate: bool = False,
     ) -> np.ndarray:
         """``step`` without input checks or joint-limit clamping (the per-tick hot path).
 
         The UR joint ranges (±2π, elbow ±π) are far from the task's configurations and MuJoCo
         enforces them physically; same shapes as ``step``. ``out`` (n_arms, 6) receives the
-        result (may be ``q`` itself); None allocates it.
+        result (may be ``q`` itself); None allocates it. ``conjugate``: ``T_target`` holds the
+        poses in conjugate form [p, q*] (``sim.batched``), as the admittance keeps them.
         """
         m, d = self.model, self.data
         self._q_view[:] = q
@@ -274,8 +281,12 @@ class DifferentialIK:
             for i, sid in enumerate(self.site_ids):
                 mujoco.mju_mat2Quat(T_c[i, 3:], d.site_xmat[sid])
             T_c[:, 3:] *= CONJ[3:]
-        np.multiply(T_target, CONJ, out=self._Tt_c7)
-        self._space.difference(self._e, self._T_c, self._Tt_c)  # S [p_t − p, log(q_t q⁻¹)]
+        if conjugate:
+            Tt_c = T_target.reshape(-1)
+        else:
+            Tt_c = self._Tt_c
+            np.multiply(T_target, CONJ, out=self._Tt_c7)
+        self._space.difference(self._e, self._T_c, Tt_c)  # S [p_t − p, log(q_t q⁻¹)]
         J = self._J
         Jt = J.transpose(0, 2, 1)
         A = np.matmul(J, Jt, out=self._A)
@@ -300,7 +311,7 @@ class DifferentialIK:
         and remove the drift (every ``refresh_every`` ticks in the world); returns shape
         (n_arms, 6) [rad], written to ``out`` if given (may be ``q`` itself).
         """
-        dq = np.dot(self._J_blk, twist_w.reshape(-1), out=self._tmp)  # all arms: one product
+        dq = np.dot(self.J_pinv_blk, twist_w.reshape(-1), out=self._tmp)  # all arms: one product
         dq *= dt
         q_next: np.ndarray = np.add(q, dq.reshape(q.shape), out=out)
         return q_next

@@ -102,9 +102,14 @@ class World:
         self.n_substeps = max(1, round(1.0 / (control_hz * self.model.opt.timestep)))
         self.control_dt: float = self.n_substeps * self.model.opt.timestep
         params = {**default_params(config.scene), **(admittance or {})}
-        self.admittance = AdmittanceController([params[a] for a in self.arms], self.control_dt)
         s = self.scene
         self.ik = DifferentialIK(self.model, s.tcp_site, s.qpos_adr, s.dof_adr)
+        # The admittance product also gives the resolved-rate IK step dt J⁺ ṗ (``_tick``).
+        self.admittance = AdmittanceController(
+            [params[a] for a in self.arms],
+            self.control_dt,
+            readout_rows=self.ik.J_pinv_blk.shape[0],
+        )
         self.on_reset: list[Callable[[str], None]] = []
         self.last_reset_reason: str | None = None
         self.phase_gt: float = math.nan
@@ -132,6 +137,7 @@ class World:
             sensor_adr=s.ft_sensor_adr,
         )
         self._q_cmd = np.zeros((n, 6))
+        self._q_cmd_flat = self._q_cmd.reshape(-1)
         self.bracket_ref = BracketReference(self.admittance.ref)
         self._twist_b = np.zeros(6)
         self._ref_twists = np.zeros((n, 6))
@@ -388,14 +394,15 @@ class World:
         if mode == "kinesthetic":  # p_d = p: no spring; drop the compensation's residue
             f_tcp = deadband_wrench(f_tcp, *KINESTHETIC_DEADBAND)
         adm = self.admittance
-        T_cmd = adm.update(f_tcp)
+        adm.update(f_tcp)
         q_cmd = self._q_cmd
         self._ik_countdown -= 1
         if self._ik_countdown <= 0:  # full DLS step: fresh Jacobian, drift removed
             self._ik_countdown = self.ik.params.refresh_every
-            self.ik.step_unchecked(q_cmd, T_cmd, out=q_cmd)
+            self.ik.step_unchecked(q_cmd, adm.pose_conj, out=q_cmd, conjugate=True)
+            adm.set_readout(self.ik.J_pinv_blk, scale=self.control_dt)
         else:  # resolved rate with the cached pseudo-inverse: the pose moved by dt ṗ
-            self.ik.rate_step(q_cmd, adm.vel, self.control_dt, out=q_cmd)
+            np.add(self._q_cmd_flat, adm.readout, out=self._q_cmd_flat)  # Δq = dt J⁺ ṗ
         if adm._moving_ref:
             # Servo velocity feed-forward of ṗ_d: a position servo kp (q_t − q) − kv q̇ tracks
             # a joint ramp q̇_d with lag (kv/kp) q̇_d; the target q_t + (kv/kp) q̇_d removes it.
