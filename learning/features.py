@@ -15,6 +15,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from learning.errors import DimensionNameError, ShapeError
+from sim.observation import DEMO_FIELDS
 
 OBSERVE_GROUPS: dict[str, str] = {
     "joints": "joint_pos",
@@ -25,17 +26,8 @@ OBSERVE_GROUPS: dict[str, str] = {
 CONTROL_KEY = "ref_pose"
 """The demo key of the controls: admittance reference poses, (n_arms·7) columns."""
 
-# Demo key -> attribute of sim.world.Observation holding the same quantity (arms stacked).
-OBSERVATION_FIELDS: dict[str, str] = {
-    "joint_pos": "q",
-    "joint_vel": "dq",
-    "ft": "wrench",
-    "tcp_pose": "tcp",
-    "ref_pose": "ref",
-    "bracket_pose": "bracket",
-    "twist_cmd": "twist_cmd",
-    "user_wrench": "user_wrench",
-}
+OBSERVATION_FIELDS = DEMO_FIELDS
+"""Demo key → attribute of ``sim.observation.Observation`` holding the same quantity."""
 _NAME = re.compile(r"^([a-z_]+)\[(\d+)\]$")
 
 

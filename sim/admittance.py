@@ -381,6 +381,18 @@ class BracketReference:
         self._q_key, self._Rp = key, None
         self._q_ref[:] = self.ref[:, 3:]
 
+    def path(self, p_wb: np.ndarray) -> np.ndarray:
+        """The arm references (N, n, 7) ``set`` writes for bracket positions p_wb (N, 3) [m] at
+        the current bracket orientation, all at once (same operations, same values)."""
+        q_wb = self._wb[1]
+        T_bt = np.zeros(self.ref.shape)  # [R_wb p_bt, q_wb q_bt] per arm (as ``mju_mulPose``)
+        for T_i, (_, _, p_bt, q_bt) in zip(T_bt, self._rows, strict=True):
+            mujoco.mju_rotVecQuat(T_i[:3], p_bt, q_wb)
+            mujoco.mju_mulQuat(T_i[3:], q_wb, q_bt)
+        T = np.repeat(T_bt[None], len(p_wb), axis=0)
+        T[:, :, :3] += p_wb[:, None, :]
+        return T
+
     def implied_by_ref(self) -> np.ndarray:
         """Bracket pose implied by the first arm's current reference, shape (7,)."""
         return pose_mul(self.ref[0], pose_inv(self.T_bt[0]))

@@ -254,6 +254,7 @@ class WristSensors:
         self._pay_col = np.zeros((n, 6, 1))
         self._pay = self._pay_col[..., 0]
         self._ws_col = self.wrench_s[..., None]
+        self._ws23 = self.wrench_s.reshape(n, 2, 3)
         self._wt_col = np.zeros((n, 6, 1))
         self._wt23 = self._wt_col.reshape(n, 2, 3)
         self.set_payload(np.zeros(n), np.zeros((n, 3)))
@@ -290,11 +291,13 @@ class WristSensors:
         np.matmul(self._S, self._ws_col, out=self._wt_col)  # about the TCP, sensor frame
         np.matmul(self._wt23, self._R_t, out=self._ft23)  # R f, R τ
 
-    def wrench_w(self) -> np.ndarray:
-        """``wrench_s`` rotated to the world frame (about the sensor site), shape (n, 6)."""
+    def wrench_w(self, *, out: np.ndarray | None = None) -> np.ndarray:
+        """``wrench_s`` rotated to the world frame (about the sensor site), shape (n, 6);
+        written into ``out`` (n, 6), C-contiguous, if given."""
         n = len(self.ft_site)
-        wrench_w: np.ndarray = np.matmul(self.wrench_s.reshape(n, 2, 3), self._R_t).reshape(n, 6)
-        return wrench_w
+        out = np.empty((n, 6)) if out is None else out
+        np.matmul(self._ws23, self._R_t, out=out.reshape(n, 2, 3))
+        return out
 
     def clear(self) -> None:
         """Zero the stored readings (after a reset)."""

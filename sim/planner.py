@@ -17,6 +17,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+import mujoco
 import numpy as np
 
 from sim.bracket import PLATE_THICKNESS_M
@@ -84,9 +85,10 @@ class InsertionTiming:
 
 
 def min_jerk(tau: np.ndarray | float) -> np.ndarray:
-    """Minimum-jerk time scaling of τ ∈ [0, 1] (clipped), same shape."""
+    """Minimum-jerk time scaling of τ ∈ [0, 1] (clipped), same shape (the floating-point
+    operations of ``_min_jerk1``, so a path computed at once equals one computed tick by tick)."""
     t = np.clip(tau, 0.0, 1.0)
-    s: np.ndarray = t**3 * (10 - 15 * t + 6 * t * t)
+    s: np.ndarray = t * t * t * (10.0 - 15.0 * t + 6.0 * t * t)
     return s
 
 
@@ -124,6 +126,32 @@ def _run(
         world.step(1)
         if on_tick is not None:
             on_tick(world)
+
+
+def _follow(
+    world: World,
+    refs: np.ndarray,
+    phase: np.ndarray | None = None,
+    on_tick: TickCallback | None = None,
+) -> None:
+    """One control tick per reference row: the admittance references (N, n_arms, 7) set (and
+    ``world.phase_gt`` to ``phase`` (N,) if given) before each tick."""
+    ref = world.admittance.ref
+    phases = [None] * len(refs) if phase is None else phase.tolist()
+    for T, tau in zip(refs, phases, strict=True):
+        if tau is not None:
+            world.phase_gt = tau
+        ref[:] = T
+        world.step(1)
+        if on_tick is not None:
+            on_tick(world)
+
+
+def _ticks(world: World, seconds: float) -> np.ndarray:
+    """τ = (k + 1) / n of the n control ticks in ``seconds`` (as ``_run`` passes it), (n,)."""
+    n = max(1, round(seconds / world.control_dt))
+    tau: np.ndarray = np.arange(1, n + 1) / n
+    return tau
 
 
 def approach_start_pose(world: World) -> np.ndarray:
@@ -227,39 +255,32 @@ def scripted_insertion(
     try:
         world.set_mode("scripted")
         P, above, seat = insertion_path(world, rng)
-        T_active = timing.active
         t_a, t_d0, t_d = timing.approach, timing.approach - timing.overlap, timing.descent
-        # Per-tick maths on plain floats; the reference goes straight to the (validated once)
-        # bracket reference, skipping the per-call checks of World.set_bracket_reference.
-        c0, c1, c2, c3 = (tuple(map(float, c)) for c in bezier_coefficients(P))
-        drop = tuple(map(float, seat - above))
+        # The whole reference path at once (the per-tick maths as arrays, same operations):
+        # Bézier to above the pegs (Horner form) plus the straight drop to seat depth.
+        tau = _ticks(world, timing.active)
+        t = tau * timing.active
+        s = min_jerk(t / t_a)[:, None]
+        d = min_jerk((t - t_d0) / t_d)[:, None]
+        C = bezier_coefficients(P)
+        p_wb = C[0] + s * (C[1] + s * (C[2] + s * C[3])) + d * (seat - above)
         T_ref = world.bracket_reference()
         T_ref[3:] = [1.0, 0.0, 0.0, 0.0]  # level bracket, no yaw
         world.set_bracket_reference(T_ref)
-        follow = world.bracket_ref.set
-
-        def move(tau: float) -> None:
-            t = tau * T_active
-            world.phase_gt = tau
-            s = _min_jerk1(t / t_a)  # Bézier to above the pegs (Horner form, per coordinate)
-            d = _min_jerk1((t - t_d0) / t_d)  # plus the straight drop to seat depth
-            T_ref[:3] = [c0[k] + s * (c1[k] + s * (c2[k] + s * c3[k])) + d * drop[k]
-                         for k in range(3)]  # fmt: skip
-            follow(T_ref)
-
-        _run(world, T_active, move, on_tick)
+        _follow(world, world.bracket_ref.path(p_wb), tau, on_tick)
+        T_ref[:3] = p_wb[-1]
+        world.set_bracket_reference(T_ref)  # the bracket reference where the path ended
         world.phase_gt = 1.0
         _run(world, timing.hold, None, on_tick)
         world.release()
         _run(world, timing.release, None, on_tick)
         T0 = world.admittance.ref.copy()
-
-        def retreat(tau: float) -> None:
-            T = T0.copy()
-            T[:, 2] += 0.05 * _min_jerk1(tau)
-            world.set_references(T)
-
-        _run(world, timing.retreat, retreat, on_tick)
+        for q in T0[:, 3:]:
+            mujoco.mju_normalize4(q)  # as ``World.set_references`` takes them
+        lift = 0.05 * min_jerk(_ticks(world, timing.retreat))  # grippers back off upwards [m]
+        retreat = np.repeat(T0[None], len(lift), axis=0)
+        retreat[:, :, 2] += lift[:, None]
+        _follow(world, retreat, None, on_tick)
         return (not reset_seen) and world.success()
     finally:
         world.on_reset.remove(reset_seen.append)

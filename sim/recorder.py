@@ -17,7 +17,7 @@ import numpy as np
 
 from sim.dataset import DEFAULT_ACTION_BOUNDS, ActionBounds, Demo, reference_actions
 from sim.errors import SimError
-from sim.observation import Observation
+from sim.observation import DEMO_FIELDS, Observation, observation_layout
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 """What ``states`` holds: time, qpos, qvel, act, history, plugin state (``mj_getState`` order)."""
@@ -46,21 +46,16 @@ class RecordableWorld(Protocol):
     def inserted(self) -> bool: ...
 
 
-def observation_row(obs: Observation, t_start: float) -> dict[str, np.ndarray]:
-    """One sample of every obs key, each a flat float vector (arms concatenated)."""
-    return {  # the observation's arrays are its own copies: flat views of them suffice
-        "joint_pos": obs.q.reshape(-1),
-        "joint_vel": obs.dq.reshape(-1),
-        "ft": obs.wrench.reshape(-1),
-        "tcp_pose": obs.tcp.reshape(-1),
-        "bracket_pose": obs.bracket.reshape(-1),
-        "ref_pose": obs.ref.reshape(-1),
-        "twist_cmd": obs.twist_cmd.reshape(-1),
-        "user_wrench": obs.user_wrench.reshape(-1),
-        "phase": np.array([obs.phase_gt]),
-        "time": np.array([obs.t - t_start]),
-        "grasped": np.array([float(obs.grasped)]),
-    }
+def observation_rows(samples: list[Observation], t_start: float) -> dict[str, np.ndarray]:
+    """Every demo obs key's samples as float32, shape (T, D) (``DEMO_FIELDS``, ``phase``,
+    ``time``, ``grasped``: (T, 1)), from observations of one world."""
+    values = np.stack([obs.values for obs in samples])
+    layout = observation_layout(samples[0].n_arms)
+    obs = {key: values[:, layout[field][0]] for key, field in DEMO_FIELDS.items()}
+    obs["phase"] = np.array([[o.phase_gt] for o in samples])
+    obs["time"] = np.array([[o.t - t_start] for o in samples])
+    obs["grasped"] = np.array([[float(o.grasped)] for o in samples])
+    return {key: v.astype(np.float32) for key, v in obs.items()}
 
 
 def dominant_mode(changes: list[tuple[float, str]], duration: float) -> str:
@@ -99,7 +94,7 @@ class Recorder:
         self.last_discard_reason: str | None = None
         """Why the last recording was dropped without `stop` (e.g. the world reset), or None."""
         self._recording = False
-        self._rows: list[dict[str, np.ndarray]] = []
+        self._samples: list[Observation] = []
         self._states: list[np.ndarray] = []
         self._attrs: dict[str, object] = {}
         self._t_start = 0.0
@@ -116,12 +111,12 @@ class Recorder:
     @property
     def n_samples(self) -> int:
         """Samples taken so far in the current (or last stopped) recording."""
-        return len(self._rows)
+        return len(self._samples)
 
     @property
     def duration(self) -> float:
         """Time of the latest sample relative to the first [s]; 0 before two samples."""
-        return float(self._rows[-1]["time"][0]) if self._rows else 0.0
+        return self._samples[-1].t - self._t_start if self._samples else 0.0
 
     def start(self, **attrs: object) -> None:
         """Begin a recording and take its first sample now.
@@ -132,7 +127,7 @@ class Recorder:
         """
         if self._recording:
             raise RecorderStateError("start() called while already recording; stop() or discard()")
-        self._rows, self._states, self._modes = [], [], []
+        self._samples, self._states, self._modes = [], [], []
         self._t_start = float(self.world.time)
         self._k_next = 0
         self._attrs = dict(attrs)
@@ -154,7 +149,7 @@ class Recorder:
         obs = self.world.observe()
         if not self._modes or self._modes[-1][1] != obs.mode:
             self._modes.append((obs.t - self._t_start, obs.mode))
-        self._rows.append(observation_row(obs, self._t_start))
+        self._samples.append(obs)
         state = np.empty(self._state_size)
         mujoco.mj_getState(self.world.model, self.world.data, state, STATE_SPEC)
         self._states.append(state)
@@ -171,10 +166,7 @@ class Recorder:
                 + (reason if self.last_discard_reason else "")
             )
         self._recording = False
-        obs = {
-            key: np.stack([row[key] for row in self._rows]).astype(np.float32)
-            for key in self._rows[0]
-        }
+        obs = observation_rows(self._samples, self._t_start)
         actions, scale, offset = reference_actions(obs["ref_pose"], bounds=self.action_bounds)
         attrs: dict[str, object] = {
             "mode": dominant_mode(self._modes, self.duration),
@@ -199,7 +191,7 @@ class Recorder:
         """Drop the current recording; returns whether one was in progress."""
         was = self._recording
         self._recording = False
-        self._rows, self._states = [], []
+        self._samples, self._states = [], []
         return was
 
     def _on_world_reset(self, reason: str) -> None:

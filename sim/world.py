@@ -42,7 +42,7 @@ from sim.errors import SimError
 from sim.grasp import grasp_tcp_poses
 from sim.grippers import Grippers, WristSensors
 from sim.ik import DifferentialIK
-from sim.observation import Observation
+from sim.observation import Observation, observation_size, pack
 from sim.reference_ff import ReferenceFeedForward
 from sim.scene import SceneConfig, build_scene
 from sim.vocabulary import PushTarget
@@ -165,7 +165,12 @@ class World:
         self._q_arm = index_view(self.data.qpos, s.qpos_adr)  # (n, 6) [rad]
         self._dq_arm = index_view(self.data.qvel, s.dof_adr)  # (n, 6) [rad/s]
         self._tcp_pos = index_view(self.data.site_xpos, s.tcp_site)  # (n, 3) [m]
-        self._tcp_mat = [self.data.site_xmat[i] for i in s.tcp_site]  # (9,) views per arm
+        self._tcp = np.zeros((n, 7))  # measured TCP poses (``_measure_tcp``)
+        self._tcp_quat_mat = [
+            (self._tcp[k, 3:], self.data.site_xmat[i]) for k, i in enumerate(s.tcp_site)
+        ]
+        self._wrench_w = np.zeros((n, 6))  # sensor-frame wrench rotated to the world frame
+        self._obs_size = observation_size(n)
         self._b_pose = self.data.qpos[self._b_q : self._b_q + 7]  # view of the bracket's pose
         self._qd_ff = np.zeros((n, 6, 1))  # J⁺ ṗ_d per arm (servo feed-forward)
         self._ff = np.zeros((n, 6))
@@ -255,13 +260,16 @@ class World:
                 cb(reason)
 
     # ------------------------------------------------------------------ measurements
+    def _measure_tcp(self) -> np.ndarray:
+        """Measured TCP poses into the world's buffer (n_arms, 7), returned."""
+        self._tcp[:, :3] = self._tcp_pos
+        for q, R in self._tcp_quat_mat:
+            mujoco.mju_mat2Quat(q, R)  # (its sign convention: recorded demos keep it)
+        return self._tcp
+
     def tcp_poses(self) -> np.ndarray:
         """Measured TCP poses, shape (n_arms, 7)."""
-        T = np.empty((len(self.arms), 7))
-        T[:, :3] = self._tcp_pos
-        for T_i, R in zip(T, self._tcp_mat, strict=True):
-            mujoco.mju_mat2Quat(T_i[3:], R)  # (its sign convention: recorded demos keep it)
-        return T
+        return self._measure_tcp().copy()
 
     def joint_targets(self) -> np.ndarray:
         """Joint position targets sent to the servos (IK output), shape (n_arms, 6) [rad]."""
@@ -455,22 +463,22 @@ class World:
 
     # ------------------------------------------------------------------ observation
     def observe(self) -> Observation:
-        """Snapshot of the current state (copies)."""
-        return Observation(
-            t=float(self.data.time),
-            mode=self.mode,
-            grasped=self.grippers.grasped,
-            q=self._q_arm.copy(),
-            dq=self._dq_arm.copy(),
-            wrench=self.sensors.wrench_s.copy(),
-            tcp=self.tcp_poses(),
-            ref=self.admittance.ref.copy(),
-            bracket=self.bracket_pose(),
-            twist_cmd=self._twist_b.copy(),
-            user_wrench=self.forces.user_wrench_w.copy(),
-            phase_gt=float(self.phase_gt),
-            wrench_w=self.sensors.wrench_w(),
+        """Snapshot of the current state (one copy of the world's buffers)."""
+        values = np.empty(self._obs_size)
+        pack(
+            values,
+            q=self._q_arm,
+            dq=self._dq_arm,
+            wrench=self.sensors.wrench_s,
+            tcp=self._measure_tcp(),
+            ref=self.admittance.ref,
+            wrench_w=self.sensors.wrench_w(out=self._wrench_w),
+            bracket=self._b_pose,
+            twist_cmd=self._twist_b,
+            user_wrench=self.forces.user_wrench_w,
         )
+        n, d = len(self.arms), self.data
+        return Observation(values, n, d.time, self.mode, self.grippers.grasped, self.phase_gt)
 
     def grommet_offsets(self) -> np.ndarray:
         """Per grommet [dx, dy, plate-bottom height above the fixture], shape (n_holes, 3) [m]."""

@@ -55,7 +55,7 @@ class FakeWorld:
         self.n_observe += 1
         t = self.time
         q = np.full((2, 6), t)
-        return Observation(
+        return Observation.of(
             t=t, mode=self.mode, grasped=True, q=q, dq=np.ones((2, 6)),
             wrench=np.zeros((2, 6)), tcp=self.ref(), ref=self.ref(),
             bracket=np.array([0.0, 0.0, t, 1.0, 0.0, 0.0, 0.0]),
