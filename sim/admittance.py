@@ -170,7 +170,7 @@ class AdmittanceController:
 
     State per arm: commanded pose ``pose`` (n, 7) and velocity ``vel`` (n, 6); the reference p_d
     is ``ref`` (n, 7). ``update(f_ext)`` advances one tick. ``readout_rows`` > 0 adds a linear
-    read-out y = W ṗ of the new velocity (``set_readout``), computed in the same product as ṗ
+    read-out y = dt W ṗ of the new velocity (``set_readout``), computed in the same product as ṗ
     (the world's resolved-rate IK step Δq = dt J⁺ ṗ).
     """
 
@@ -222,18 +222,20 @@ class AdmittanceController:
         self._G_odd = np.zeros((6 * n + m, 18 * n))  # rows [y; ṗ], columns [f; p̃; v]
         self._G_even[: 6 * n] = self._G
         self._G_odd[m:] = np.roll(self._G, -6 * n, axis=1)
-        self._odd_columns = np.roll(np.arange(18 * n), -6 * n)
+        # y = dt W ṗ = W (dt S G) [v; f; p̃]: the read-out rows are W times these (both orders).
+        self._SG_even = dt * self._G * np.tile(SIGN_ROT, n)[:, None]
+        self._SG_odd = np.roll(self._SG_even, -6 * n, axis=1)
         self._phases = (  # (matrix, input, output, old velocity, new velocity, read-out)
             (self._G_even, buf[m : m + 18 * n], buf[m + 18 * n :], v0, v1, buf[24 * n + m :]),
             (self._G_odd, buf[m + 6 * n : m + 24 * n], buf[: m + 6 * n], v1, v0, buf[:m]),
         )
         self._phase = 0
-        self._W_s = np.zeros((m, 6 * n))  # read-out on S ṗ: scale W S
-        self._readout_rows = np.zeros((m, 18 * n))
+        self._W = np.zeros((m, 6 * n))  # the read-out's W
         self._sign6n = np.tile(SIGN_ROT, n)
-        self._pose_c = np.zeros(7 * n)  # commanded poses, conjugate form (the state)
-        self.pose_conj = self._pose_c.reshape(n, 7)
-        """Commanded poses in conjugate form [p, q*] (n, 7) (``sim.batched``), a view."""
+        self.pose_conj = np.zeros(7 * n)
+        """Commanded poses in conjugate form [p, q*] (``sim.batched``), arms concatenated,
+        shape (7 n,): the integrated state."""
+        self._pose_c7 = self.pose_conj.reshape(n, 7)
         self._ref_c = np.zeros(7 * n)
         self._ref_c7 = self._ref_c.reshape(n, 7)
         self._tmp = np.zeros(6 * n)
@@ -248,7 +250,7 @@ class AdmittanceController:
     @property
     def pose(self) -> np.ndarray:
         """Commanded poses p (n, 7), a new array (set them with ``reset``)."""
-        pose: np.ndarray = self.pose_conj * CONJ
+        pose: np.ndarray = self._pose_c7 * CONJ
         return pose
 
     @property
@@ -268,25 +270,25 @@ class AdmittanceController:
         if pose.shape != (self.n_arms, 7):
             raise AdmittanceError(f"expected poses of shape ({self.n_arms}, 7), got {pose.shape}")
         self.ref[:] = pose
-        np.multiply(pose, CONJ, out=self.pose_conj)
+        np.multiply(pose, CONJ, out=self._pose_c7)
         for phase in self._phases:
             phase[2][:] = 0.0
         self._phase = 0  # the same column order after every reset: history-free rounding
-        self.set_readout(np.zeros_like(self._W_s))
+        self.set_readout(np.zeros_like(self._W))
         self.ref_vel[:] = 0.0
         self._ref_vel_s[:] = 0.0
         self._ref_vel_prev_s[:] = 0.0
         self._moving_ref = False
 
-    def set_readout(self, W: np.ndarray, *, scale: float = 1.0) -> None:
-        """From the next ``update`` on, ``readout`` = ``scale`` W ṗ for W (readout_rows, 6n)."""
-        if W.shape != self._W_s.shape:
-            raise AdmittanceError(f"expected a read-out of shape {self._W_s.shape}, got {W.shape}")
-        np.multiply(W, self._sign6n, out=self._W_s)
-        self._W_s *= scale
-        np.dot(self._W_s, self._G, out=self._readout_rows)
-        self._G_even[self._G.shape[0] :] = self._readout_rows
-        np.take(self._readout_rows, self._odd_columns, axis=1, out=self._G_odd[: len(W)])
+    def set_readout(self, W: np.ndarray) -> None:
+        """From the next ``update`` on, ``readout`` = dt W ṗ for W (readout_rows, 6n), the change
+        over one tick of a quantity whose rate is W ṗ (W is read now)."""
+        W_mine = self._W
+        if W.shape != W_mine.shape:
+            raise AdmittanceError(f"expected a read-out of shape {W_mine.shape}, got {W.shape}")
+        W_mine[:] = W
+        np.dot(W_mine, self._SG_even, out=self._G_even[self._G.shape[0] :])
+        np.dot(W_mine, self._SG_odd, out=self._G_odd[: len(W_mine)])
 
     def set_target_velocity(self, vel: np.ndarray | None) -> None:
         """Target velocity ṗ_d (n, 6) world frame [m/s, rad/s] from the next tick; None → 0."""
@@ -314,17 +316,19 @@ class AdmittanceController:
         if f_ext is not self.f_ext:
             self.f_ext[:] = f_ext
         np.multiply(self.ref, CONJ, out=self._ref_c7)  # p_d as set from outside this tick
-        self._space.difference(self._err, self._ref_c, self._pose_c)  # S (p − p_d)
+        self._space.difference(self._err, self._ref_c, self.pose_conj)  # S (p − p_d)
         if moving:  # p̃ₙ against p_d at the start of the tick (p_d already moved by ṗ_d dt)
             np.multiply(self._ref_vel_s, self.dt, out=self._tmp)
             self._err += self._tmp
         np.dot(G, x, out=y)  # backward Euler of eq. 9 (and the read-out)
         if moving:
             v_new += self._ref_vel_s  # ṗ = ṗ_d + p̃'
-            r += np.dot(self._W_s, self._ref_vel_s, out=self._tmp_m)
+            np.dot(self._W, self.ref_vel.reshape(-1), out=self._tmp_m)
+            self._tmp_m *= self.dt
+            r += self._tmp_m
             self._ref_vel_prev_s[:] = self._ref_vel_s
             self._moving_ref = bool(self.ref_vel.any())
-        self._space.integrate(self._pose_c, v_new, self.dt)  # p ⊕ dt ṗ
+        self._space.integrate(self.pose_conj, v_new, self.dt)  # p ⊕ dt ṗ
 
 
 class BracketReference:

@@ -124,8 +124,7 @@ def _run_insertion(
         mujoco.mj_setState(m, d, before, spec_all)
         mujoco.mj_setState(m, d, inputs, spec_in)
         t0 = _clock()
-        for _ in range(world.n_substeps):
-            mujoco.mj_step(m, d)
+        mujoco.mj_step(m, d, world.n_substeps)  # as ``World._tick`` calls it
         dt_cpu = _clock() - t0
         if not np.array_equal(d.qpos, qpos):
             raise RuntimeError("bench replay of mj_step did not reproduce the tick's state")
@@ -133,7 +132,7 @@ def _run_insertion(
         return dt_cpu
 
     def on_tick(w: World) -> None:
-        t0 = _clock()
+        t0 = _clock() if instrument else 0.0  # (a clock read costs ~1 µs: only when needed)
         recorder.tick()
         cpu, wall = _clock(), time.perf_counter()
         acc["recorder"] += cpu - t0
@@ -157,7 +156,8 @@ def _run_insertion(
         if not instrument:
             mujoco.mj_getState(m, d, before, spec_all)
         seen.update(acc)
-        last[:] = _clock(), time.perf_counter()
+        last[1] = time.perf_counter()
+        last[0] = _clock()  # last: the CPU interval starts after the wall clock read
 
     try:
         world.set_mode("scripted")

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from numpy.linalg import _umath_linalg  # the ufuncs behind np.linalg
 
 from sim.batched import CONJ, SIGN_ROT, PoseSpace, index_view
 from sim.errors import SimError
@@ -23,6 +24,15 @@ from sim.errors import SimError
 
 class IKError(SimError, ValueError):
     """Bad input to the IK (wrong shapes or non-finite targets)."""
+
+
+def _inv_spd(A: np.ndarray) -> np.ndarray:
+    """Inverses of stacked symmetric positive-definite matrices (..., k, k): NumPy's LAPACK
+    inverse without ``np.linalg.inv``'s Python wrapper (its singular-matrix check through
+    ``np.errstate`` costs as much as the inversion at 6 × 6; J Jᵀ + λ² I with λ > 0 is never
+    singular). Same routine, same values."""
+    inv: np.ndarray = _umath_linalg.inv(A, signature="d->d")
+    return inv
 
 
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -158,6 +168,7 @@ class DifferentialIK:
             shape=(n, 6, nj),
             strides=(self._jac.strides[0] + step * 8, nv * 8, 8),
         )
+        self._Jt = self._J.transpose(0, 2, 1)
         arm, row = np.arange(n)[:, None, None], np.arange(6)[:, None]
         picked = self._jac[arm, row, self.dof_adr[:, None]]
         if not np.array_equal(self._J, picked):
@@ -175,6 +186,7 @@ class DifferentialIK:
         self._T_c7, self._Tt_c7 = self._T_c.reshape(n, 7), self._Tt_c.reshape(n, 7)
         self._dq = np.zeros((n, nj))
         self._dq_col = self._dq[..., None]
+        self._dq_flat = self._dq.reshape(-1)
         self._abs = np.zeros((n, nj))
         self._tmp = np.zeros(n * nj)
         d = self.data
@@ -265,8 +277,9 @@ class DifferentialIK:
 
         The UR joint ranges (±2π, elbow ±π) are far from the task's configurations and MuJoCo
         enforces them physically; same shapes as ``step``. ``out`` (n_arms, 6) receives the
-        result (may be ``q`` itself); None allocates it. ``conjugate``: ``T_target`` holds the
-        poses in conjugate form [p, q*] (``sim.batched``), as the admittance keeps them.
+        result (may be ``q`` itself); None allocates it. ``conjugate``: ``T_target`` is the flat
+        vector (7 n_arms,) of the poses in conjugate form [p, q*] (``sim.batched``), as the
+        admittance keeps them.
         """
         m, d = self.model, self.data
         self._q_view[:] = q
@@ -282,22 +295,22 @@ class DifferentialIK:
                 mujoco.mju_mat2Quat(T_c[i, 3:], d.site_xmat[sid])
             T_c[:, 3:] *= CONJ[3:]
         if conjugate:
-            Tt_c = T_target.reshape(-1)
+            Tt_c = T_target
         else:
             Tt_c = self._Tt_c
             np.multiply(T_target, CONJ, out=self._Tt_c7)
         self._space.difference(self._e, self._T_c, Tt_c)  # S [p_t − p, log(q_t q⁻¹)]
-        J = self._J
-        Jt = J.transpose(0, 2, 1)
-        A = np.matmul(J, Jt, out=self._A)
+        Jt = self._Jt
+        A = np.matmul(self._J, Jt, out=self._A)
         A += self._lam2I
-        np.matmul(Jt, np.linalg.inv(A), out=self.J_pinv)  # DLS pseudo-inverse Jᵀ (J Jᵀ + λ² I)⁻¹
+        np.matmul(Jt, _inv_spd(A), out=self.J_pinv)  # DLS pseudo-inverse Jᵀ (J Jᵀ + λ² I)⁻¹
         np.multiply(self.J_pinv, SIGN_ROT, out=self._JS)
-        dq = np.matmul(self._JS, self._e_col, out=self._dq_col)[..., 0]
-        p = self.params
-        step = float(np.abs(dq, out=self._abs).max())
-        if step > p.max_step_rad:  # scale the whole step down, keeping its direction
-            dq *= p.max_step_rad / step
+        np.matmul(self._JS, self._e_col, out=self._dq_col)
+        dq, max_step = self._dq, self.params.max_step_rad
+        if mujoco.mju_norm(self._dq_flat) > max_step:  # |Δq| bounds every |Δq_i|: mostly done
+            step = float(np.abs(dq, out=self._abs).max())
+            if step > max_step:  # scale the whole step down, keeping its direction
+                dq *= max_step / step
         q_next: np.ndarray = np.add(dq, q, out=out)
         return q_next
 

@@ -408,7 +408,7 @@ class World:
         if self._ik_countdown <= 0:  # full DLS step: fresh Jacobian, drift removed
             self._ik_countdown = self.ik.params.refresh_every
             self.ik.step_unchecked(q_cmd, adm.pose_conj, out=q_cmd, conjugate=True)
-            adm.set_readout(self.ik.J_pinv_blk, scale=self.control_dt)
+            adm.set_readout(self.ik.J_pinv_blk)
         else:  # resolved rate with the cached pseudo-inverse: the pose moved by dt ṗ
             np.add(self._q_cmd_flat, adm.readout, out=self._q_cmd_flat)  # Δq = dt J⁺ ṗ
         if adm._moving_ref:
@@ -420,8 +420,7 @@ class World:
         else:
             self._ctrl_arm[:] = q_cmd
         self._t_before = self.data.time
-        for _ in range(self.n_substeps):
-            mujoco.mj_step(self.model, self.data)
+        mujoco.mj_step(self.model, self.data, self.n_substeps)
 
     def _divergence(self) -> str | None:
         """Reason string if the physics diverged during the last tick, else None."""
