@@ -335,14 +335,15 @@ class ExternalForces:
         self.bracket_body = bracket_body
         self.pushes: list[Push] = []
         self.user_wrench_w = np.zeros(6)
-        """User wrench at the bracket frame origin, world frame, shape (6,) [N, N m]."""
+        """User wrench at the bracket frame origin, world frame, shape (6,) [N, N m] (written in
+        place: the world's observation reads this array)."""
         self.active = False
         """Whether ``apply`` has anything to write (checked every tick)."""
 
     def clear(self) -> None:
         """Drop all pushes and the user wrench, zero the applied forces."""
         self.pushes.clear()
-        self.user_wrench_w = np.zeros(6)
+        self.user_wrench_w[:] = 0.0
         self.data.xfrc_applied[:] = 0.0
         self.active = False
 

@@ -1,8 +1,8 @@
 """``Observation``: one snapshot of the simulated cell, as ``World.observe`` returns it.
 
 All array fields live in one flat vector ``values`` (layout: ``observation_layout``), so a
-snapshot costs one copy of the world's buffers (``pack``) and a recorder keeps it whole; the
-fields are views of ``values`` made on access.
+snapshot is one copy of the world's buffers (``observation_sources``) and a recorder keeps it
+whole; the fields are views of ``values`` made on access.
 """
 
 from __future__ import annotations
@@ -63,9 +63,10 @@ def observation_size(n_arms: int) -> int:
     return max(s.stop for s, _ in observation_layout(n_arms).values())
 
 
-def pack(values: np.ndarray, **arrays: np.ndarray) -> None:
-    """Copy the array fields (each as the layout's shape, any strides) into ``values`` in place."""
-    np.concatenate([arrays[name] for name, _, _ in _FIELDS], axis=None, out=values)
+def observation_sources(**arrays: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The array fields (each of the layout's shape, any strides) in ``values`` order: then
+    ``np.concatenate(sources, axis=None, out=values)`` packs them."""
+    return tuple(arrays[name] for name, _, _ in _FIELDS)
 
 
 @dataclass(frozen=True, slots=True)
@@ -102,8 +103,7 @@ class Observation:
                 raise ObservationError(
                     f"expected {name} of shape {shape}, got {np.shape(arrays[name])}"
                 )
-        values = np.empty(observation_size(q_shape[0]))
-        pack(values, **arrays)
+        values = np.concatenate(observation_sources(**arrays), axis=None)
         return cls(values, q_shape[0], float(t), mode, bool(grasped), float(phase_gt))
 
     def _field(self, name: str) -> np.ndarray:

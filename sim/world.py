@@ -42,7 +42,7 @@ from sim.errors import SimError
 from sim.grasp import grasp_tcp_poses
 from sim.grippers import Grippers, WristSensors
 from sim.ik import DifferentialIK
-from sim.observation import Observation, observation_size, pack
+from sim.observation import Observation, observation_size, observation_sources
 from sim.reference_ff import ReferenceFeedForward
 from sim.scene import SceneConfig, build_scene
 from sim.vocabulary import PushTarget
@@ -172,6 +172,18 @@ class World:
         self._wrench_w = np.zeros((n, 6))  # sensor-frame wrench rotated to the world frame
         self._obs_size = observation_size(n)
         self._b_pose = self.data.qpos[self._b_q : self._b_q + 7]  # view of the bracket's pose
+        # What ``observe`` copies, in the observation's order (the arrays are updated in place).
+        self._obs_sources = observation_sources(
+            q=self._q_arm,
+            dq=self._dq_arm,
+            wrench=self.sensors.wrench_s,
+            tcp=self._tcp,
+            ref=self.admittance.ref,
+            wrench_w=self._wrench_w,
+            bracket=self._b_pose,
+            twist_cmd=self._twist_b,
+            user_wrench=self.forces.user_wrench_w,
+        )
         self._qd_ff = np.zeros((n, 6, 1))  # J⁺ ṗ_d per arm (servo feed-forward)
         self._ff = np.zeros((n, 6))
         self._t_before = 0.0
@@ -292,7 +304,7 @@ class World:
             self.admittance.set_target_velocity(None)
             if self._ref_ff is not None:
                 self._ref_ff.reset()
-            self.forces.user_wrench_w = np.zeros(6)
+            self.forces.user_wrench_w[:] = 0.0
             self.forces.active = True
         self.mode = mode
 
@@ -309,11 +321,11 @@ class World:
 
     def command_twist(self, twist_b: np.ndarray) -> None:
         """Space-mouse twist on the bracket frame, shape (6,) [m/s, rad/s]."""
-        self._twist_b = _finite(twist_b, (6,), "twist").copy()
+        self._twist_b[:] = _finite(twist_b, (6,), "twist")
 
     def apply_user_wrench(self, wrench_w: np.ndarray) -> None:
         """Kinesthetic user wrench at the bracket frame origin, world frame, (6,) [N, N m]."""
-        self.forces.user_wrench_w = _finite(wrench_w, (6,), "user wrench")
+        self.forces.user_wrench_w[:] = _finite(wrench_w, (6,), "user wrench")
         self.forces.active = True
 
     def set_references(self, poses: np.ndarray) -> None:
@@ -464,18 +476,9 @@ class World:
     def observe(self) -> Observation:
         """Snapshot of the current state (one copy of the world's buffers)."""
         values = np.empty(self._obs_size)
-        pack(
-            values,
-            q=self._q_arm,
-            dq=self._dq_arm,
-            wrench=self.sensors.wrench_s,
-            tcp=self._measure_tcp(),
-            ref=self.admittance.ref,
-            wrench_w=self.sensors.wrench_w(out=self._wrench_w),
-            bracket=self._b_pose,
-            twist_cmd=self._twist_b,
-            user_wrench=self.forces.user_wrench_w,
-        )
+        self._measure_tcp()
+        self.sensors.wrench_w(out=self._wrench_w)
+        np.concatenate(self._obs_sources, axis=None, out=values)
         n, d = len(self.arms), self.data
         return Observation(values, n, d.time, self.mode, self.grippers.grasped, self.phase_gt)
 
