@@ -209,7 +209,8 @@ class WristSensors:
     The MuJoCo sensors read what the flange exerts on the tool, in the sensor frame about the
     site. The external wrench on the tool is payload − reading, where the static payload
     (everything under the flange, plus a held bracket share) reads f = −m g, τ = c × f.
-    ``ft_site``, ``tcp_site``, ``ft_body`` shape (n,), ``sensor_adr`` shape (n, 6).
+    ``ft_site``, ``tcp_site``, ``ft_body`` shape (n,), ``sensor_adr`` shape (n, 6); ``f_out``
+    (n, 6), C-contiguous: the buffer ``f_tcp_w`` is written into (e.g. the admittance input).
     """
 
     def __init__(
@@ -221,6 +222,7 @@ class WristSensors:
         tcp_site: np.ndarray,
         ft_body: np.ndarray,
         sensor_adr: np.ndarray,
+        f_out: np.ndarray | None = None,
     ) -> None:
         self.model, self.data = model, data
         self.ft_site = np.asarray(ft_site)
@@ -243,16 +245,17 @@ class WristSensors:
         # Strided views of this world's buffers (no fancy-index copies in ``read``).
         self._reading = index_view(data.sensordata, self._adr.reshape(n, 6))
         R9 = index_view(data.site_xmat, self.ft_site)  # (n, 9) rows of R_ws
-        self._r2_col = R9[:, 6:9, None]  # third rows of R_ws: gravity is −9.81 r₂ in the sensor
+        self._r2 = R9[:, 6:9]  # third rows of R_ws: gravity is −9.81 r₂ in the sensor frame
         self._R_t = R9.reshape(n, 3, 3).transpose(0, 2, 1)  # R_wsᵀ
         self.wrench_s = np.zeros((n, 6))
-        """External wrench on each tool, sensor frame about the site, shape (n, 6) [N, N m]."""
-        self._ft23 = np.zeros((n, 2, 3))
-        self.f_tcp_w = self._ft23.reshape(n, 6)
+        """External wrench on each tool, sensor frame about the site, shape (n, 6) [N, N m], as
+        of the last ``read`` (computed by ``wrench_w``: the tick needs only ``f_tcp_w``)."""
+        self.f_tcp_w = np.zeros((n, 6)) if f_out is None else f_out
         """The same, world frame about the TCP (admittance input), shape (n, 6) [N, N m]."""
-        # Work buffers/views for ``read`` (updated in place every tick).
-        self._pay_col = np.zeros((n, 6, 1))
-        self._pay = self._pay_col[..., 0]
+        self._ft23 = self.f_tcp_w.reshape(n, 2, 3)  # (a view: f_out is C-contiguous)
+        # Work buffers/views for ``read``: x = [r₂, reading] per arm, wrench = B x.
+        self._x = np.zeros((n, 9))
+        self._x_col = self._x[..., None]
         self._ws_col = self.wrench_s[..., None]
         self._ws23 = self.wrench_s.reshape(n, 2, 3)
         self._wt_col = np.zeros((n, 6, 1))
@@ -282,25 +285,28 @@ class WristSensors:
         for i in range(n):
             P[i, :3] = mass[i] * np.eye(3)
             P[i, 3:] = mass[i] * _skew(com_s[i])
-        self._P = 9.81 * P
+        # wrench_s = [9.81 P | −I] x, and about the TCP S wrench_s = [9.81 S P | −S] x.
+        self._C = np.concatenate((9.81 * P, -np.tile(np.eye(6), (n, 1, 1))), axis=2)
+        self._B = np.concatenate((self._S @ (9.81 * P), -self._S), axis=2)
 
     def read(self) -> None:
-        """Update ``wrench_s`` and ``f_tcp_w`` from the current sensor data (hot path)."""
-        np.matmul(self._P, self._r2_col, out=self._pay_col)  # payload reading
-        np.subtract(self._pay, self._reading, out=self.wrench_s)
-        np.matmul(self._S, self._ws_col, out=self._wt_col)  # about the TCP, sensor frame
+        """Update ``f_tcp_w`` from the current sensor data (hot path)."""
+        np.concatenate((self._r2, self._reading), axis=1, out=self._x)
+        np.matmul(self._B, self._x_col, out=self._wt_col)  # about the TCP, sensor frame
         np.matmul(self._wt23, self._R_t, out=self._ft23)  # R f, R τ
 
     def wrench_w(self, *, out: np.ndarray | None = None) -> np.ndarray:
-        """``wrench_s`` rotated to the world frame (about the sensor site), shape (n, 6);
-        written into ``out`` (n, 6), C-contiguous, if given."""
+        """Update ``wrench_s`` and return it rotated to the world frame (about the sensor site),
+        shape (n, 6); written into ``out`` (n, 6), C-contiguous, if given."""
         n = len(self.ft_site)
         out = np.empty((n, 6)) if out is None else out
+        np.matmul(self._C, self._x_col, out=self._ws_col)
         np.matmul(self._ws23, self._R_t, out=out.reshape(n, 2, 3))
         return out
 
     def clear(self) -> None:
         """Zero the stored readings (after a reset)."""
+        self._x[:] = 0.0  # (so ``wrench_s`` stays zero until the next ``read``)
         self.wrench_s[:] = 0.0
         self.f_tcp_w[:] = 0.0
 

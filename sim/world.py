@@ -135,6 +135,7 @@ class World:
             tcp_site=s.tcp_site,
             ft_body=s.ft_body,
             sensor_adr=s.ft_sensor_adr,
+            f_out=self.admittance.f_ext,  # the sensors write the admittance input
         )
         self._q_cmd = np.zeros((n, 6))
         self._q_cmd_flat = self._q_cmd.reshape(-1)
@@ -410,11 +411,14 @@ class World:
             self.admittance.ref[:] = self.admittance.pose
         if self.forces.active:
             self.forces.apply(user=mode == "kinesthetic")
-        f_tcp = self.sensors.f_tcp_w
-        if mode == "kinesthetic":  # p_d = p: no spring; drop the compensation's residue
-            f_tcp = deadband_wrench(f_tcp, *KINESTHETIC_DEADBAND)
+        f_tcp = self.sensors.f_tcp_w  # (the admittance's own input buffer)
         adm = self.admittance
-        adm.update(f_tcp)
+        if mode == "kinesthetic":  # p_d = p: no spring; drop the compensation's residue
+            measured = f_tcp.copy()
+            adm.update(deadband_wrench(measured, *KINESTHETIC_DEADBAND))
+            f_tcp[:] = measured  # the sensors' reading stays what they measured
+        else:
+            adm.update(f_tcp)
         q_cmd = self._q_cmd
         self._ik_countdown -= 1
         if self._ik_countdown <= 0:  # full DLS step: fresh Jacobian, drift removed
