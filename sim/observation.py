@@ -60,7 +60,7 @@ def observation_layout(n_arms: int) -> dict[str, tuple[slice, tuple[int, ...]]]:
 
 def observation_size(n_arms: int) -> int:
     """Length of ``values`` for ``n_arms`` arms."""
-    return max(s.stop for s, _ in observation_layout(n_arms).values())
+    return sum(n_arms * width if per_arm else width for _, width, per_arm in _FIELDS)
 
 
 def observation_sources(**arrays: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -91,7 +91,7 @@ class Observation:
         cls, *, t: float, mode: str, grasped: bool, phase_gt: float, **arrays: np.ndarray
     ) -> Observation:
         """An observation from its fields (``wrench_w`` defaults to zeros); checks the shapes."""
-        q_shape = np.shape(arrays.get("q"))
+        q_shape = np.shape(arrays["q"]) if "q" in arrays else ()
         if len(q_shape) != 2:
             raise ObservationError(f"expected q of shape (n_arms, 6), got {q_shape}")
         layout = observation_layout(q_shape[0])
