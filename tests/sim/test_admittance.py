@@ -157,3 +157,23 @@ def test_target_velocity_removes_the_ramp_lag_and_zero_is_the_papers_form() -> N
         c.set_target_velocity(np.r_[v[:3], 0.0, 0.0, 0.0][None])
         c.update(f[None])
     assert c.error()[0, 0] == pytest.approx(5.0 / params.K[0, 0], rel=0.05)
+
+
+@pytest.mark.parametrize("moving", [False, True])
+def test_readout_is_dt_W_times_the_new_velocity(moving: bool) -> None:
+    """The read-out rows give dt W ṗ of each update, with and without a target velocity."""
+    params = [DEFAULT_PARAMS["ur5"], DEFAULT_PARAMS["ur10"]]
+    c = AdmittanceController(params, DT, readout_rows=12)
+    second = IDENTITY_POSE.copy()
+    second[0, 0] += 0.2
+    c.reset(np.vstack([IDENTITY_POSE, second]))
+    W = np.random.default_rng(0).standard_normal((12, 12))
+    c.set_readout(W)
+    f = np.array([[3.0, -2.0, 5.0, 0.2, -0.1, 0.15], [0.0, 1.0, -4.0, 0.0, 0.3, 0.0]])
+    for k in range(7):  # both column orders of the alternating product
+        if moving:
+            c.set_target_velocity(np.full((2, 6), 0.01 * (k % 3)))
+        c.update(f)
+        np.testing.assert_allclose(c.readout, DT * W @ c.vel.reshape(-1), rtol=1e-12, atol=1e-15)
+    with pytest.raises(AdmittanceError, match="read-out of shape"):
+        c.set_readout(np.zeros((6, 12)))
