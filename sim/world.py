@@ -42,7 +42,7 @@ from sim.errors import SimError
 from sim.grasp import grasp_tcp_poses
 from sim.grippers import Grippers, WristSensors
 from sim.ik import DifferentialIK
-from sim.observation import Observation
+from sim.observation import Observation, observation_size, observation_sources
 from sim.reference_ff import ReferenceFeedForward
 from sim.scene import SceneConfig, build_scene
 from sim.vocabulary import PushTarget
@@ -102,9 +102,14 @@ class World:
         self.n_substeps = max(1, round(1.0 / (control_hz * self.model.opt.timestep)))
         self.control_dt: float = self.n_substeps * self.model.opt.timestep
         params = {**default_params(config.scene), **(admittance or {})}
-        self.admittance = AdmittanceController([params[a] for a in self.arms], self.control_dt)
         s = self.scene
         self.ik = DifferentialIK(self.model, s.tcp_site, s.qpos_adr, s.dof_adr)
+        # The admittance product also gives the resolved-rate IK step dt J⁺ ṗ (``_tick``).
+        self.admittance = AdmittanceController(
+            [params[a] for a in self.arms],
+            self.control_dt,
+            readout_rows=self.ik.J_pinv_blk.shape[0],
+        )
         self.on_reset: list[Callable[[str], None]] = []
         self.last_reset_reason: str | None = None
         self.phase_gt: float = math.nan
@@ -130,8 +135,10 @@ class World:
             tcp_site=s.tcp_site,
             ft_body=s.ft_body,
             sensor_adr=s.ft_sensor_adr,
+            f_out=self.admittance.f_ext,  # the sensors write the admittance input
         )
         self._q_cmd = np.zeros((n, 6))
+        self._q_cmd_flat = self._q_cmd.reshape(-1)
         self.bracket_ref = BracketReference(self.admittance.ref)
         self._twist_b = np.zeros(6)
         self._ref_twists = np.zeros((n, 6))
@@ -159,8 +166,25 @@ class World:
         self._q_arm = index_view(self.data.qpos, s.qpos_adr)  # (n, 6) [rad]
         self._dq_arm = index_view(self.data.qvel, s.dof_adr)  # (n, 6) [rad/s]
         self._tcp_pos = index_view(self.data.site_xpos, s.tcp_site)  # (n, 3) [m]
-        self._tcp_mat = [self.data.site_xmat[i] for i in s.tcp_site]  # (9,) views per arm
+        self._tcp = np.zeros((n, 7))  # measured TCP poses (``_measure_tcp``)
+        self._tcp_quat_mat = [
+            (self._tcp[k, 3:], self.data.site_xmat[i]) for k, i in enumerate(s.tcp_site)
+        ]
+        self._wrench_w = np.zeros((n, 6))  # sensor-frame wrench rotated to the world frame
+        self._obs_size = observation_size(n)
         self._b_pose = self.data.qpos[self._b_q : self._b_q + 7]  # view of the bracket's pose
+        # What ``observe`` copies, in the observation's order (the arrays are updated in place).
+        self._obs_sources = observation_sources(
+            q=self._q_arm,
+            dq=self._dq_arm,
+            wrench=self.sensors.wrench_s,
+            tcp=self._tcp,
+            ref=self.admittance.ref,
+            wrench_w=self._wrench_w,
+            bracket=self._b_pose,
+            twist_cmd=self._twist_b,
+            user_wrench=self.forces.user_wrench_w,
+        )
         self._qd_ff = np.zeros((n, 6, 1))  # J⁺ ṗ_d per arm (servo feed-forward)
         self._ff = np.zeros((n, 6))
         self._t_before = 0.0
@@ -249,13 +273,16 @@ class World:
                 cb(reason)
 
     # ------------------------------------------------------------------ measurements
+    def _measure_tcp(self) -> np.ndarray:
+        """Measured TCP poses into the world's buffer (n_arms, 7), returned."""
+        self._tcp[:, :3] = self._tcp_pos
+        for q, R in self._tcp_quat_mat:
+            mujoco.mju_mat2Quat(q, R)  # (its sign convention: recorded demos keep it)
+        return self._tcp
+
     def tcp_poses(self) -> np.ndarray:
         """Measured TCP poses, shape (n_arms, 7)."""
-        T = np.empty((len(self.arms), 7))
-        T[:, :3] = self._tcp_pos
-        for T_i, R in zip(T, self._tcp_mat, strict=True):
-            mujoco.mju_mat2Quat(T_i[3:], R)  # (its sign convention: recorded demos keep it)
-        return T
+        return self._measure_tcp().copy()
 
     def joint_targets(self) -> np.ndarray:
         """Joint position targets sent to the servos (IK output), shape (n_arms, 6) [rad]."""
@@ -278,7 +305,7 @@ class World:
             self.admittance.set_target_velocity(None)
             if self._ref_ff is not None:
                 self._ref_ff.reset()
-            self.forces.user_wrench_w = np.zeros(6)
+            self.forces.user_wrench_w[:] = 0.0
             self.forces.active = True
         self.mode = mode
 
@@ -295,11 +322,11 @@ class World:
 
     def command_twist(self, twist_b: np.ndarray) -> None:
         """Space-mouse twist on the bracket frame, shape (6,) [m/s, rad/s]."""
-        self._twist_b = _finite(twist_b, (6,), "twist").copy()
+        self._twist_b[:] = _finite(twist_b, (6,), "twist")
 
     def apply_user_wrench(self, wrench_w: np.ndarray) -> None:
         """Kinesthetic user wrench at the bracket frame origin, world frame, (6,) [N, N m]."""
-        self.forces.user_wrench_w = _finite(wrench_w, (6,), "user wrench")
+        self.forces.user_wrench_w[:] = _finite(wrench_w, (6,), "user wrench")
         self.forces.active = True
 
     def set_references(self, poses: np.ndarray) -> None:
@@ -384,18 +411,22 @@ class World:
             self.admittance.ref[:] = self.admittance.pose
         if self.forces.active:
             self.forces.apply(user=mode == "kinesthetic")
-        f_tcp = self.sensors.f_tcp_w
-        if mode == "kinesthetic":  # p_d = p: no spring; drop the compensation's residue
-            f_tcp = deadband_wrench(f_tcp, *KINESTHETIC_DEADBAND)
+        f_tcp = self.sensors.f_tcp_w  # (the admittance's own input buffer)
         adm = self.admittance
-        T_cmd = adm.update(f_tcp)
+        if mode == "kinesthetic":  # p_d = p: no spring; drop the compensation's residue
+            measured = f_tcp.copy()
+            adm.update(deadband_wrench(measured, *KINESTHETIC_DEADBAND))
+            f_tcp[:] = measured  # the sensors' reading stays what they measured
+        else:
+            adm.update(f_tcp)
         q_cmd = self._q_cmd
         self._ik_countdown -= 1
         if self._ik_countdown <= 0:  # full DLS step: fresh Jacobian, drift removed
             self._ik_countdown = self.ik.params.refresh_every
-            self.ik.step_unchecked(q_cmd, T_cmd, out=q_cmd)
+            self.ik.step_unchecked(q_cmd, adm.pose_conj, out=q_cmd, conjugate=True)
+            adm.set_readout(self.ik.J_pinv_blk)
         else:  # resolved rate with the cached pseudo-inverse: the pose moved by dt ṗ
-            self.ik.rate_step(q_cmd, adm.vel, self.control_dt, out=q_cmd)
+            np.add(self._q_cmd_flat, adm.readout, out=self._q_cmd_flat)  # Δq = dt J⁺ ṗ
         if adm._moving_ref:
             # Servo velocity feed-forward of ṗ_d: a position servo kp (q_t − q) − kv q̇ tracks
             # a joint ramp q̇_d with lag (kv/kp) q̇_d; the target q_t + (kv/kp) q̇_d removes it.
@@ -405,8 +436,7 @@ class World:
         else:
             self._ctrl_arm[:] = q_cmd
         self._t_before = self.data.time
-        for _ in range(self.n_substeps):
-            mujoco.mj_step(self.model, self.data)
+        mujoco.mj_step(self.model, self.data, self.n_substeps)
 
     def _divergence(self) -> str | None:
         """Reason string if the physics diverged during the last tick, else None."""
@@ -448,22 +478,13 @@ class World:
 
     # ------------------------------------------------------------------ observation
     def observe(self) -> Observation:
-        """Snapshot of the current state (copies)."""
-        return Observation(
-            t=float(self.data.time),
-            mode=self.mode,
-            grasped=self.grippers.grasped,
-            q=self._q_arm.copy(),
-            dq=self._dq_arm.copy(),
-            wrench=self.sensors.wrench_s.copy(),
-            tcp=self.tcp_poses(),
-            ref=self.admittance.ref.copy(),
-            bracket=self.bracket_pose(),
-            twist_cmd=self._twist_b.copy(),
-            user_wrench=self.forces.user_wrench_w.copy(),
-            phase_gt=float(self.phase_gt),
-            wrench_w=self.sensors.wrench_w(),
-        )
+        """Snapshot of the current state (one copy of the world's buffers)."""
+        values = np.empty(self._obs_size)
+        self._measure_tcp()
+        self.sensors.wrench_w(out=self._wrench_w)
+        np.concatenate(self._obs_sources, axis=None, out=values)
+        n, d = len(self.arms), self.data
+        return Observation(values, n, d.time, self.mode, self.grippers.grasped, self.phase_gt)
 
     def grommet_offsets(self) -> np.ndarray:
         """Per grommet [dx, dy, plate-bottom height above the fixture], shape (n_holes, 3) [m]."""
