@@ -24,6 +24,7 @@ from server.proxy import viser_proxy_router
 from server.recovery import import_orphans
 from server.replay_routes import replay_router
 from server.routes import api_router
+from server.seat_gate import install_seat_gate
 from server.security import install_security
 from server.session import Session, SessionConfig
 from server.settings import ServerSettings
@@ -47,6 +48,12 @@ def _ui_port(app: FastAPI) -> int | None:
     """The proxy's upstream: the internal viser port, None while no 3D view runs."""
     state = current_state(app)
     return None if state is None else state.ui_port()
+
+
+def _driver(app: FastAPI) -> str | None:
+    """The current seat holder (None before the app started)."""
+    state: AppState | None = getattr(app.state, "bm", None)
+    return None if state is None else state.session.driver
 
 
 def _may_drag(app: FastAPI, view_key: str | None) -> bool:
@@ -167,7 +174,12 @@ def create_app(
             log.warning("temp files of interrupted saves deleted: %s", rec.removed_temp_files)
         import_orphans(catalog, rec)
         session = await asyncio.to_thread(Session, _session_config(settings), catalog=catalog)
-        hub = Hub(session, asyncio.get_running_loop(), queue_size=settings.client_queue)
+        hub = Hub(
+            session,
+            asyncio.get_running_loop(),
+            queue_size=settings.client_queue,
+            heartbeat_s=settings.seat_heartbeat_s,
+        )
         state = AppState(
             settings=settings,
             catalog=catalog,
@@ -207,6 +219,9 @@ def create_app(
     install_docs(app)
     install_storage_errors(app)
     _error_handlers(app)
+    install_seat_gate(  # inside the security checks: a refused request never reaches it
+        app, driver_of=lambda: _driver(app), key_drives=lambda key: _may_drag(app, key)
+    )
     install_security(app, settings)
     install_body_limit(app, settings.max_body_bytes)  # added last: runs first
     app.include_router(api_router())

@@ -36,6 +36,19 @@ class DriverSeat:
             self._notify()
         return True
 
+    def take(self, client_id: str) -> str | None:
+        """Take the seat whoever holds it (the experimenter's forced claim); returns the
+        client that lost it (None: it was free or already ``client_id``'s)."""
+        with self._lock:
+            before = self._holder
+            self._holder = client_id
+        if before == client_id:
+            return None
+        if before is not None:
+            log.warning("driver seat taken from %r by %r (forced claim)", before, client_id)
+        self._notify()
+        return before
+
     def release(self, client_id: str) -> bool:
         """Free the seat if ``client_id`` holds it; True if it did."""
         with self._lock:

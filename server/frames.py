@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from numbers import Real
 from typing import TYPE_CHECKING, Literal, get_args
 
 import numpy as np
@@ -116,6 +117,9 @@ def finite_vector(
         )
     if len(value) != length:
         raise InvalidCommandError(f"{name} must have {length} numbers, got {len(value)}")
+    bad = [v for v in value if isinstance(v, bool | np.bool_) or not isinstance(v, Real)]
+    if bad:  # no "1" → 1.0 nor true → 1.0: a client sending those has a bug worth hearing of
+        raise InvalidCommandError(f"{name} must contain only numbers, got {bad[0]!r}")
     try:
         arr = np.array([float(v) for v in value], dtype=float)
     except (TypeError, ValueError, OverflowError) as exc:

@@ -18,7 +18,10 @@ CatalogId = Annotated[int, Field(ge=1, le=2**62, description="catalogue id")]
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    """Request bodies: no unknown fields, no NaN/inf, and no coercion ("50" is not 50, false is
+    not 0, 0 is not false; an integer is accepted where a number is)."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
 
 
 class SpaceMouseHealth(BaseModel):

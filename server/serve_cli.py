@@ -100,5 +100,12 @@ def _serve(args: argparse.Namespace) -> int:
         print(f"bimanual serve: {exc}")
         return 2
     print(f"Bimanual: http://{settings.host}:{settings.port}/  (API docs at /docs)")
-    uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="info")
+    uvicorn.run(
+        create_app(settings),
+        host=settings.host,
+        port=settings.port,
+        log_level="info",
+        ws_ping_interval=settings.ws_ping_s,
+        ws_ping_timeout=settings.ws_ping_s,
+    )
     return 0

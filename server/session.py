@@ -65,6 +65,7 @@ class Session(SimHost):
         self.seat = t.seat
         self.on_driver_change = t.seat.on_change
         self.claim_driver, self.release_driver = t.claim_driver, t.release_driver
+        self.take_driver = t.take_driver
         self.set_mode, self.command_twist = t.set_mode, t.command_twist
         self.set_drag_target, self.set_gripper = t.set_drag_target, t.set_gripper
         self.push, self.set_obstruction = t.push, t.set_obstruction

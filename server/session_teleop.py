@@ -59,6 +59,11 @@ class TeleopService:
         """First claimant drives; True if ``client_id`` now drives."""
         return self.seat.claim(client_id)
 
+    def take_driver(self, client_id: str) -> None:
+        """Forced claim: ``client_id`` drives now; the former driver's twist and drag go."""
+        if self.seat.take(client_id) is not None:
+            self.inputs.clear()
+
     def release_driver(self, client_id: str) -> None:
         """Release the seat if ``client_id`` holds it; its twist and drag are dropped."""
         if self.seat.release(client_id):

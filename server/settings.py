@@ -73,6 +73,12 @@ class ServerSettings:
     """Access token checked on every request (``server.security``); required off loopback."""
     max_body_bytes: int = 1 << 20
     """Largest request body accepted; bigger ones get 413 before being read (``server.limits``)."""
+    seat_heartbeat_s: float = 3.0
+    """A driver that sends heartbeats (the page does, every second) and then falls silent this
+    long loses the seat (``server.heartbeat``) [s]."""
+    ws_ping_s: float = 2.0
+    """Websocket protocol ping interval of ``bimanual serve``; a client that does not answer
+    within as long again is disconnected (and so leaves the driver seat) [s]."""
 
     def __post_init__(self) -> None:
         if not 0 <= self.port <= 65535:
@@ -105,6 +111,10 @@ class ServerSettings:
             raise SettingsError(f"spacemouse must be 'auto' or 'off', got {self.spacemouse!r}")
         if not (math.isfinite(self.spacemouse_speed) and 0.0 < self.spacemouse_speed <= 2.0):
             raise SettingsError(f"spacemouse_speed must be in (0, 2], got {self.spacemouse_speed}")
+        for name in ("seat_heartbeat_s", "ws_ping_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and 0.1 <= value <= 60.0):
+                raise SettingsError(f"{name} must be in [0.1, 60] s, got {value}")
         if self.client_queue < 1:
             raise SettingsError(f"client_queue must be >= 1, got {self.client_queue}")
         check_bind(self.host, self.token)

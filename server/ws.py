@@ -20,6 +20,7 @@ from starlette.requests import HTTPConnection
 from starlette.websockets import WebSocketDisconnect, WebSocketState
 
 from server.frames import Frame, InvalidCommandError, NotDriverError
+from server.heartbeat import HEARTBEAT, Heartbeat, watch
 from server.viewer_gate import ViewerKeys
 
 if TYPE_CHECKING:
@@ -33,10 +34,19 @@ MAX_MESSAGE_CHARS = 4096
 class Hub:
     """Per-client bounded queues fed from the sim thread (frames) and from driver changes."""
 
-    def __init__(self, session: Session, loop: asyncio.AbstractEventLoop, *, queue_size: int):
+    def __init__(
+        self,
+        session: Session,
+        loop: asyncio.AbstractEventLoop,
+        *,
+        queue_size: int,
+        heartbeat_s: float = 3.0,
+    ):
         self.session = session
         self.loop = loop
         self.queue_size = queue_size
+        self.heartbeat_s = heartbeat_s
+        """Silence after which a heartbeating driver loses the seat [s] (``server.heartbeat``)."""
         self.dropped = 0  # frames dropped for slow viewers, all clients together
         self._viewers: set[asyncio.Queue[str]] = set()
         self._controls: dict[str, asyncio.Queue[str]] = {}
@@ -114,8 +124,11 @@ async def _until_disconnect(ws: WebSocket) -> None:
         pass
 
 
-def handle_control(session: Session, client_id: str, raw: str) -> str | None:
-    """Apply one control message; returns the reply to send (None = no reply)."""
+def handle_control(
+    session: Session, client_id: str, raw: str, beat: Heartbeat | None = None
+) -> str | None:
+    """Apply one control message; returns the reply to send (None = no reply). ``beat`` hears
+    of every well-formed message (``server.heartbeat``)."""
     if len(raw) > MAX_MESSAGE_CHARS:
         return error_message(f"message too long: expected <= {MAX_MESSAGE_CHARS} chars")
     try:
@@ -127,11 +140,21 @@ def handle_control(session: Session, client_id: str, raw: str) -> str | None:
     if not isinstance(msg, dict) or not isinstance(msg.get("type"), str):
         return error_message('expected a JSON object with a string "type"')
     kind: str = msg["type"]
+    if beat is not None:
+        beat.saw(kind)
+    if kind == HEARTBEAT:
+        return None
     try:
         # A change of driver is broadcast to every control client (this one included); a
         # claim/release that changes nothing is answered directly.
         if kind == "claim":
             before = session.driver
+            force = msg.get("force", False)
+            if not isinstance(force, bool):
+                return error_message(f'"force" must be true or false, got {force!r}', request=kind)
+            if force and before != client_id:
+                session.take_driver(client_id)  # the change is broadcast
+                return None
             if not session.claim_driver(client_id):
                 return error_message(f"driver seat taken by {session.driver!r}", request=kind)
             return driver_message(client_id, client_id) if before == client_id else None
@@ -158,7 +181,7 @@ def handle_control(session: Session, client_id: str, raw: str) -> str | None:
     except (InvalidCommandError, NotDriverError) as exc:
         return error_message(str(exc), request=kind)
     return error_message(
-        f"unknown type {kind!r}: expected claim, release, twist, mode, drag or gripper",
+        f"unknown type {kind!r}: expected claim, release, twist, mode, drag, gripper or heartbeat",
         request=kind,
     )
 
@@ -192,6 +215,15 @@ def ws_router(hub_of: Callable[[HTTPConnection], Hub]) -> APIRouter:
         }
         await ws.send_text(json.dumps(hello))
         pump = asyncio.ensure_future(_pump(ws, q))
+        beat = Heartbeat(hub.heartbeat_s)
+
+        def free_seat() -> None:
+            session.release_driver(client_id)
+            hub.put(q, error_message(f"driver seat freed: no heartbeat for {beat.timeout_s:g} s"))
+
+        watchdog = asyncio.ensure_future(
+            watch(beat, is_driver=lambda: session.driver == client_id, free=free_seat)
+        )
         try:
             while True:
                 msg = await ws.receive()
@@ -202,7 +234,7 @@ def ws_router(hub_of: Callable[[HTTPConnection], Hub]) -> APIRouter:
                 if text is None:
                     reply = error_message("expected a text (JSON) message, got binary")
                 else:
-                    reply = handle_control(session, client_id, text)
+                    reply = handle_control(session, client_id, text, beat)
                 if reply is not None:
                     hub.put(q, reply)
         except WebSocketDisconnect:
@@ -211,9 +243,12 @@ def ws_router(hub_of: Callable[[HTTPConnection], Hub]) -> APIRouter:
             hub.remove_control(client_id)
             hub.viewer_keys.revoke(client_id)
             session.release_driver(client_id)
+            watchdog.cancel()
             pump.cancel()
             with contextlib.suppress(asyncio.CancelledError, WebSocketDisconnect, RuntimeError):
                 await pump
+            with contextlib.suppress(asyncio.CancelledError):
+                await watchdog
 
     return router
 

@@ -9,7 +9,6 @@ links to demos the catalogue does not have.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,6 +28,7 @@ from server.study.design import Condition, Method, StudyConfig, StudyDesignError
 from server.study.errors import StudyError
 from server.study.report import FigureName, render_png, table_rows
 from server.study.store import StudyStore
+from server.study.timestamps import ImplausibleTimestampError, check_form
 
 STATIC_DIR = Path(__file__).parent / "static"
 STATIC_FILES = {
@@ -107,17 +107,19 @@ StudyId = Annotated[int, PathParam(ge=1, le=2**63 - 1, description="study id")]
 DemoId = Annotated[int, PathParam(ge=0, le=2**63 - 1, description="catalogue demo id")]
 
 # ---- request bodies ---------------------------------------------------------------------------
+BODY_CONFIG = ConfigDict(extra="forbid", strict=True)
+"""Every request body: no unknown fields, no coercion ("50" is not 50, false is not 0)."""
 _RATING_SCHEMA: JsonDict = {"minimum": 0, "maximum": 100, "multipleOf": 5}
 
 
 class ConditionIn(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = BODY_CONFIG
     method: Method = Field(description="teaching method")
     variant: Variant = Field("standard", description="dataset variant")
 
 
 class StudyIn(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = BODY_CONFIG
     name: str = Field(min_length=1, max_length=100, description="unique study name")
     description: str = Field("", max_length=500, description="free text, no e-mail addresses")
     conditions: list[ConditionIn] = Field(
@@ -140,7 +142,7 @@ class StudyIn(BaseModel):
 
 
 class ParticipantIn(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = BODY_CONFIG
     # The pattern is documented, and enforced by ``check_code`` with a clearer message.
     code: str = Field(
         min_length=1,
@@ -151,17 +153,17 @@ class ParticipantIn(BaseModel):
 
 
 class BlockIn(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = BODY_CONFIG
     new_session: bool = Field(False, description="close the open session and start a new one")
 
 
 class DemoLinkIn(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = BODY_CONFIG
     demo_id: int = Field(ge=0, le=2**63 - 1, description="demo id in the catalogue")
 
 
 class ComparisonIn(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = BODY_CONFIG
     left: tlx.Subscale
     right: tlx.Subscale
     winner: tlx.Subscale
@@ -169,7 +171,7 @@ class ComparisonIn(BaseModel):
 
 
 class RatingsIn(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = BODY_CONFIG
     mental: int | float | None = Field(None, json_schema_extra=_RATING_SCHEMA)
     physical: int | float | None = Field(None, json_schema_extra=_RATING_SCHEMA)
     temporal: int | float | None = Field(None, json_schema_extra=_RATING_SCHEMA)
@@ -179,7 +181,7 @@ class RatingsIn(BaseModel):
 
 
 class WeightsIn(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = BODY_CONFIG
     comparisons: list[ComparisonIn] = Field(max_length=30)
     started_at: float | None = Field(
         None, description="when the form was shown [s since epoch], finite"
@@ -187,7 +189,7 @@ class WeightsIn(BaseModel):
 
 
 class TlxIn(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = BODY_CONFIG
     ratings: RatingsIn
     comparisons: list[ComparisonIn] | None = Field(
         None, max_length=30, description="only in per_condition studies"
@@ -197,18 +199,17 @@ class TlxIn(BaseModel):
     )
 
 
-def _finite(name: str, value: float | None) -> float | None:
-    """Time stamps must be finite (checked here: FastAPI cannot echo inf in a 422 body)."""
-    if value is not None and not math.isfinite(value):
-        raise HTTPException(422, f"{name} must be a finite time stamp [s since epoch], got {value}")
-    return value
-
-
-def _comparisons(items: list[ComparisonIn] | None) -> list[tlx.Comparison] | None:
+def _comparisons(
+    items: list[ComparisonIn] | None, started_at: float | None
+) -> list[tlx.Comparison] | None:
+    """The comparisons as ``tlx`` records, once their and the form's time stamps are plausible
+    (checked here: FastAPI cannot echo inf in a 422 body)."""
+    try:
+        check_form(started_at, [c.answered_at for c in items or ()])
+    except ImplausibleTimestampError as exc:
+        raise HTTPException(422, str(exc)) from None
     if items is None:
         return None
-    for i, c in enumerate(items, start=1):
-        _finite(f"comparison {i}: answered_at", c.answered_at)
     return [
         tlx.Comparison(left=c.left, right=c.right, winner=c.winner, answered_at=c.answered_at)
         for c in items
@@ -378,10 +379,8 @@ def participant_view(study_id: StudyId, code: str, store: Store) -> dict[str, An
 @api.post("/{study_id}/participants/{code}/weights")
 def submit_weights(study_id: StudyId, code: str, body: WeightsIn, store: Store) -> dict[str, Any]:
     def run() -> dict[str, Any]:
-        comps = _comparisons(body.comparisons) or []
-        weights = forms.submit_weights(
-            store, study_id, code, comps, started_at=_finite("started_at", body.started_at)
-        )
+        comps = _comparisons(body.comparisons, body.started_at) or []
+        weights = forms.submit_weights(store, study_id, code, comps, started_at=body.started_at)
         return {"weights": weights}
 
     return _guard(run)
@@ -395,8 +394,8 @@ def submit_tlx(study_id: StudyId, code: str, body: TlxIn, store: Store) -> dict[
             study_id,
             code,
             body.ratings.model_dump(),
-            comparisons=_comparisons(body.comparisons),
-            started_at=_finite("started_at", body.started_at),
+            comparisons=_comparisons(body.comparisons, body.started_at),
+            started_at=body.started_at,
         )
         return {
             "ratings": sc.ratings,

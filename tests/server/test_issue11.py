@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
+from server.seat_gate import SEAT_HEADER
 from server.settings import ServerSettings, SettingsError
 from tests.server.conftest import make_client, receive_json, receive_until, wait_for
 from tests.server.test_models import _record_demo
@@ -125,10 +126,10 @@ def test_recording_stops_and_is_saved_when_its_driver_leaves(client: TestClient)
     session = client.app.state.bm.session  # type: ignore[attr-defined]
     n_demos = len(client.get("/api/demos").json())
     with client.websocket_connect("/ws/control") as ws:
-        receive_json(ws)
+        seat = {SEAT_HEADER: receive_json(ws)["view_key"]}
         ws.send_text(json.dumps({"type": "claim"}))
         receive_until(ws, lambda m: m["type"] == "driver" and m["you"])
-        assert client.post("/api/recording/start").status_code == 200
+        assert client.post("/api/recording/start", headers=seat).status_code == 200
         time.sleep(0.4)
         assert session.latest().recording
     # the page closed: its control socket is gone

@@ -8,22 +8,24 @@ import time
 import numpy as np
 from fastapi.testclient import TestClient
 
+from server.seat_gate import SEAT_HEADER
 from tests.server.conftest import receive_json, receive_until, wait_for
 
 
 def _record_demo(client: TestClient, v: list[float], seconds: float) -> int:
     client.post("/api/reset", json={"seed": 0})
     with client.websocket_connect("/ws/control") as ws:
-        receive_json(ws)
+        seat = {SEAT_HEADER: receive_json(ws)["view_key"]}  # the driver's REST calls carry it
         ws.send_text(json.dumps({"type": "claim"}))
         receive_until(ws, lambda m: m["type"] == "driver" and m["you"])
         ws.send_text(json.dumps({"type": "mode", "mode": "space_mouse"}))
-        assert client.post("/api/recording/start", json={"operator": "bot"}).status_code == 200
+        r = client.post("/api/recording/start", json={"operator": "bot"}, headers=seat)
+        assert r.status_code == 200, r.text
         t_end = time.monotonic() + seconds
         while time.monotonic() < t_end:
             ws.send_text(json.dumps({"type": "twist", "v": v}))
             time.sleep(0.05)
-        r = client.post("/api/recording/stop")
+        r = client.post("/api/recording/stop", headers=seat)
         ws.send_text(json.dumps({"type": "mode", "mode": "idle"}))
     assert r.status_code == 200, r.text
     return r.json()["id"]

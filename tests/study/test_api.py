@@ -107,7 +107,9 @@ def test_block_flow_and_tlx_validation(client: TestClient) -> None:
     )
     assert client.get(f"{p}/view").json()["step"] == "tlx"  # nothing stored
 
-    r = client.post(f"{p}/tlx", json={"ratings": ratings, "comparisons": comps, "started_at": 5.0})
+    r = client.post(
+        f"{p}/tlx", json={"ratings": ratings, "comparisons": comps, "started_at": 1.7e9}
+    )
     assert r.status_code == 200
     res = r.json()
     assert res["weighted"] == 40.0 and res["raw"] == 40.0 and sum(res["weights"].values()) == 15
@@ -186,7 +188,9 @@ def test_hostile_inputs_are_client_errors(client: TestClient) -> None:
     client.post(f"{p}/demos", json={"demo_id": 1})
     huge = '{"comparisons": [], "started_at": 1e400}'
     r = client.post(f"{p}/weights", content=huge, headers={"content-type": "application/json"})
-    assert r.json() == {"detail": "started_at must be a finite time stamp [s since epoch], got inf"}
+    detail = r.json()["detail"]
+    assert r.status_code == 422 and detail.startswith("started_at must be a time stamp"), detail
+    assert detail.endswith("got inf")
     body = '{"ratings": {"mental": ' + "9" * 400 + "}}"
     r = client.post(f"{p}/tlx", content=body, headers={"content-type": "application/json"})
     assert r.status_code in (409, 422)  # weights are due first; never a server error

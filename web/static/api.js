@@ -33,13 +33,21 @@ function errorText(status, body) {
   return typeof body === "string" && body ? body.slice(0, 200) : `HTTP ${status}`;
 }
 
+// This page's secret seat key (its control hello's view_key): while someone drives, the server
+// lets only the driver's requests change the session (server/seat_gate.py).
+let seatKey = null;
+/** Send `key` as X-Bimanual-Seat on every later request (null: none). */
+export function setSeatKey(key) { seatKey = key || null; }
+
 /** JSON request; on failure shows a toast (unless quiet) and throws ApiError. */
 export async function api(method, path, body = undefined, { quiet = false } = {}) {
   let resp;
+  const headers = body === undefined ? {} : { "Content-Type": "application/json" };
+  if (seatKey) headers["X-Bimanual-Seat"] = seatKey;
   try {
     resp = await fetch(path, {
       method,
-      headers: body === undefined ? {} : { "Content-Type": "application/json" },
+      headers,
       body: body === undefined ? undefined : JSON.stringify(body),
     });
   } catch (err) {

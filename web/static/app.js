@@ -1,6 +1,6 @@
 // Page bootstrap: telemetry and control websockets, driver seat, modes, tabs, monitoring.
 
-import { api, LiveSocket, toast } from "./api.js";
+import { api, LiveSocket, setSeatKey, toast } from "./api.js";
 import { LearnPanel, RecordPanel } from "./panels.js";
 import { PhaseDistPlot, PhasePlot, WrenchPlot } from "./plots.js";
 import { ReplayBar } from "./replay.js";
@@ -38,6 +38,7 @@ const control = new LiveSocket("/ws/control", {
       state.clientId = msg.client_id ?? null;
       state.driver = msg.driver ?? null;
       mountViewer(msg.view_key ?? null);  // a new control link has a new key: remount
+      setSeatKey(msg.view_key ?? null);  // the same key proves to REST that we drive
       state.you = state.clientId !== null && state.driver === state.clientId;
       renderDriver();
     } else if (msg.type === "driver") {
@@ -50,8 +51,13 @@ const control = new LiveSocket("/ws/control", {
       toast(msg.message ?? "server error", "error");
     }
   },
-  onState(open) { if (!open) { state.you = false; state.clientId = null; renderDriver(); } },
+  onState(open) {
+    if (!open) { state.you = false; state.clientId = null; setSeatKey(null); renderDriver(); }
+  },
 });
+// Heartbeat: a page that stops sending it (a frozen tab) loses the seat in seconds
+// (server/heartbeat.py); answered with nothing.
+setInterval(() => control.send({ type: "heartbeat" }), 1000);
 
 function renderDriver() {
   const pill = $("driver");
