@@ -122,7 +122,7 @@ def test_the_driver_and_the_override_pass(client: TestClient) -> None:
 
 
 def test_a_forced_claim_takes_the_seat(client: TestClient) -> None:
-    a, hello_a = _join(client)
+    a, _ = _join(client)
     b, hello_b = _join(client)
     try:
         _claim(a)
