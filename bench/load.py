@@ -3,9 +3,12 @@
 Starts the app in a subprocess (single-arm scene, no 3D view, temporary data folder) with the
 world's control step timed, connects N ``/ws/telemetry`` viewers for a bounded time and samples,
 once per second: telemetry rate per viewer, the sim's real-time factor, control tick time
-percentiles, control ticks stepped vs. due (dropped ticks) and the server's RSS.
+percentiles, control ticks stepped vs. due (dropped ticks) and the server's RSS. With ``--rest N``
+it also sends bursts of N concurrent REST reads (``bench.rest_burst``) back to back during the
+run and reports their latency p50/p99; the machine's load average is printed beside the figures.
 
     python -m bench.load --viewers 1 10 25 --seconds 20
+    python -m bench.load --viewers 10 --rest 200 --seconds 20
 """
 
 from __future__ import annotations
@@ -29,6 +32,8 @@ import httpx
 import numpy as np
 import websockets.asyncio.client as wsc
 
+from bench.rest_burst import BurstStats, burst, client
+
 CONTROL_HZ = 500.0
 """Control tick rate of the benchmarked server [Hz] (the app default)."""
 
@@ -43,6 +48,8 @@ class LoadConfig:
     """Concurrent ``/ws/telemetry`` connections."""
     seconds: float = 30.0
     """Measured duration [s] (after all viewers connected)."""
+    rest: int = 0
+    """Concurrent REST reads per burst (0: none); bursts follow each other during the run."""
     sample_s: float = 1.0
     """Sampling period of rtf, tick times and RSS [s]."""
     startup_timeout_s: float = 90.0
@@ -71,6 +78,7 @@ class LoadResult:
     tick_p99_ms: float = math.nan  # over the whole run
     ticks_stepped: int = 0
     ticks_due: float = 0.0
+    rest: BurstStats = field(default_factory=BurstStats)
 
     @property
     def dropped_ticks(self) -> float:
@@ -231,6 +239,8 @@ async def _run(url: str, pid: int, cfg: LoadConfig) -> LoadResult:
         for s in stats:  # count from here on
             s.frames, s.gaps, s.last_seq = 0, 0, None
         t_start, prev = time.monotonic(), first
+        rest = BurstStats()
+        bursts = asyncio.create_task(_bursts(url, cfg, rest, stop)) if cfg.rest else None
         samples: list[Sample] = []
         all_ticks: list[float] = []
         while (elapsed := time.monotonic() - t_start) < cfg.seconds:
@@ -252,6 +262,8 @@ async def _run(url: str, pid: int, cfg: LoadConfig) -> LoadResult:
             )
             prev = cur
     stop.set()
+    if bursts is not None:
+        await bursts
     await asyncio.gather(*tasks, return_exceptions=True)
     rates = [(s.frames - 1) / (s.last_wall - s.first_wall) if s.frames > 1 else 0.0 for s in stats]
     return LoadResult(
@@ -262,7 +274,14 @@ async def _run(url: str, pid: int, cfg: LoadConfig) -> LoadResult:
         tick_p99_ms=float(np.percentile(all_ticks, 99)) if all_ticks else math.nan,
         ticks_stepped=sum(s.ticks_stepped for s in samples),
         ticks_due=sum(s.ticks_due for s in samples),
+        rest=rest,
     )
+
+
+async def _bursts(url: str, cfg: LoadConfig, stats: BurstStats, stop: asyncio.Event) -> None:
+    async with client(url, cfg.rest) as http:
+        while not stop.is_set():
+            await burst(http, cfg.rest, stats)
 
 
 def run_load(cfg: LoadConfig) -> LoadResult:
@@ -279,6 +298,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m bench.load", description=__doc__.split("\n")[0])
     p.add_argument("--viewers", type=int, nargs="+", default=[1, 10, 25])
     p.add_argument("--seconds", type=float, default=20.0)
+    p.add_argument("--rest", type=int, default=0, help="concurrent REST reads per burst")
     p.add_argument("--serve", type=int, metavar="PORT", help=argparse.SUPPRESS)
     p.add_argument("--data", type=Path, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
@@ -287,7 +307,10 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if not (0 < args.seconds <= 600) or any(not 0 < n <= 200 for n in args.viewers):
         p.error("--seconds must be in (0, 600] and each --viewers in 1..200")
-    results = [run_load(LoadConfig(viewers=n, seconds=args.seconds)) for n in args.viewers]
+    load0 = os.getloadavg()
+    cfgs = [LoadConfig(viewers=n, seconds=args.seconds, rest=args.rest) for n in args.viewers]
+    results = [run_load(c) for c in cfgs]
+    load1 = os.getloadavg()
     print(f"{args.seconds:g} s per run, control {CONTROL_HZ:g} Hz, publish 60 Hz, loopback")
     print(HEADER)
     for r in results:
@@ -295,6 +318,18 @@ def main(argv: list[str] | None = None) -> int:
     print("\nRSS over time [MiB] (one sample per second):")
     for r in results:
         print(f"{r.config.viewers:>4d} viewers: " + " ".join(f"{x:.0f}" for x in r.rss_mib))
+    if args.rest:
+        print(f"\n{args.rest} concurrent REST reads per burst, bursts back to back:")
+        for r in results:
+            b = r.rest
+            print(
+                f"{r.config.viewers:>4d} viewers: {len(b.latencies_s)} reads, "
+                f"p50 {b.percentile_ms(50):.0f} ms, p99 {b.percentile_ms(99):.0f} ms, "
+                f"{b.failures} failed; sim rtf min {min(s.rtf for s in r.samples):.2f} "
+                f"mean {np.mean([s.rtf for s in r.samples]):.2f}"
+            )
+    cores = os.cpu_count()
+    print(f"\nload average (1 min), {cores} cores: {load0[0]:.2f} before, {load1[0]:.2f} after")
     return 0
 
 

@@ -16,10 +16,12 @@ from fastapi.staticfiles import StaticFiles
 from learning.episode import EpisodeSettings
 from learning.errors import LearningError
 from server.catalog import Catalog
+from server.csp import install_csp
 from server.docs import install_docs
 from server.errors import HTTP_STATUS, NotFoundError
 from server.jobs import JobRunner
 from server.limits import install_body_limit
+from server.log_redaction import redact_token_logs
 from server.proxy import viser_proxy_router
 from server.recovery import import_orphans
 from server.replay_routes import replay_router
@@ -52,7 +54,7 @@ def _ui_port(app: FastAPI) -> int | None:
 
 def _driver(app: FastAPI) -> str | None:
     """The current seat holder (None before the app started)."""
-    state: AppState | None = getattr(app.state, "bm", None)
+    state = current_state(app)
     return None if state is None else state.session.driver
 
 
@@ -219,10 +221,12 @@ def create_app(
     install_docs(app)
     install_storage_errors(app)
     _error_handlers(app)
+    install_csp(app)
     install_seat_gate(  # inside the security checks: a refused request never reaches it
         app, driver_of=lambda: _driver(app), key_drives=lambda key: _may_drag(app, key)
     )
     install_security(app, settings)
+    redact_token_logs()  # ?token= never reaches uvicorn's logs
     install_body_limit(app, settings.max_body_bytes)  # added last: runs first
     app.include_router(api_router())
     app.include_router(replay_router())

@@ -15,6 +15,7 @@ from fastapi.openapi.docs import get_swagger_ui_html, get_swagger_ui_oauth2_redi
 from fastapi.responses import HTMLResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 
+from server.csp import with_script_hashes
 from server.errors import ServerError
 
 log = logging.getLogger(__name__)
@@ -79,11 +80,13 @@ def install_docs(app: FastAPI) -> None:
             swagger_favicon_url=f"{ASSETS_URL}/favicon-32x32.png",
             oauth2_redirect_url=oauth_url,
         )
-        return HTMLResponse(_with_standalone_preset(bytes(page.body).decode(), js_url))
+        html = _with_standalone_preset(bytes(page.body).decode(), js_url)
+        return HTMLResponse(html, headers={"Content-Security-Policy": with_script_hashes(html)})
 
     @app.get(oauth_url, include_in_schema=False)
     def oauth2_redirect() -> HTMLResponse:
-        return get_swagger_ui_oauth2_redirect_html()
+        html = bytes(get_swagger_ui_oauth2_redirect_html().body).decode()
+        return HTMLResponse(html, headers={"Content-Security-Policy": with_script_hashes(html)})
 
 
 def _with_standalone_preset(html: str, js_url: str) -> str:

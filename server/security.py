@@ -48,9 +48,11 @@ ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
 
 COOKIE_NAME = "token"
 """Cookie (and query parameter) carrying the token."""
-LOOPBACK_HOST_NAMES = frozenset({"localhost", "testserver"})
-"""Host names accepted as loopback besides loopback IPs; ``testserver`` is the in-process test
-client's host (Starlette/schemathesis), a single-label name no public DNS serves."""
+TEST_HOST = "testserver"
+"""``Host`` of the in-process test clients (Starlette, schemathesis): accepted only from them."""
+TEST_CLIENT = "testclient"
+"""``scope["client"]`` host of those in-process clients; a real peer's is an IP address (the
+server never takes its client address from proxy headers: ``bimanual serve`` turns them off)."""
 UNSAFE_METHODS = frozenset({"POST", "PUT", "PATCH", "DELETE"})
 SECURITY_HEADERS: tuple[tuple[bytes, bytes], ...] = (
     (b"x-content-type-options", b"nosniff"),
@@ -138,7 +140,7 @@ def judge(policy: SecurityPolicy, scope: Scope) -> Verdict:
     host = headers.get("host", "")
     if policy.loopback_only:
         name = _host_name(host)
-        if not (is_loopback(name) or name in LOOPBACK_HOST_NAMES):
+        if not (is_loopback(name) or (name == TEST_HOST and _in_process(scope))):
             return Verdict(Refusal(421, f"host {host!r} not served: this server is loopback-only"))
     origin = headers.get("origin")
     unsafe = scope["type"] == "websocket" or scope.get("method", "GET") in UNSAFE_METHODS
@@ -161,6 +163,12 @@ def judge(policy: SecurityPolicy, scope: Scope) -> Verdict:
             "with ?token=<token>",
         )
     )
+
+
+def _in_process(scope: Scope) -> bool:
+    """True for a request of an in-process test client (no network peer)."""
+    client = scope.get("client")
+    return bool(client) and client[0] == TEST_CLIENT
 
 
 def _bearer(value: str | None) -> str | None:

@@ -107,5 +107,6 @@ def _serve(args: argparse.Namespace) -> int:
         log_level="info",
         ws_ping_interval=settings.ws_ping_s,
         ws_ping_timeout=settings.ws_ping_s,
+        proxy_headers=False,  # the peer's address is the socket's, never X-Forwarded-For
     )
     return 0

@@ -48,7 +48,7 @@ class Hub:
         self.heartbeat_s = heartbeat_s
         """Silence after which a heartbeating driver loses the seat [s] (``server.heartbeat``)."""
         self.dropped = 0  # frames dropped for slow viewers, all clients together
-        self._viewers: set[asyncio.Queue[str]] = set()
+        self._viewers: dict[asyncio.Queue[str], int] = {}  # queue → seq of its newest frame
         self._controls: dict[str, asyncio.Queue[str]] = {}
         self.viewer_keys = ViewerKeys()
         """View keys binding each control client's 3D view to it (``server.viewer_gate``)."""
@@ -68,9 +68,14 @@ class Hub:
                 self.loop.call_soon_threadsafe(self._deliver, frame)
 
     def _deliver(self, frame: Frame) -> None:
-        text = json.dumps({"type": "frame", **frame.to_json()})
-        for q in self._viewers:
-            self.put(q, text)
+        """Queue ``frame`` for every viewer that has not had it or a newer one: a viewer that
+        joined with the latest frame never gets an older one still in flight (seq increases)."""
+        text: str | None = None
+        for q, last in self._viewers.items():
+            if frame.seq > last:
+                text = text or frame_message(frame)
+                self.put(q, text)
+                self._viewers[q] = frame.seq
 
     def put(self, q: asyncio.Queue[str], text: str) -> None:
         if q.full():
@@ -87,13 +92,15 @@ class Hub:
             self.put(q, driver_message(driver, client_id))
 
     # clients
-    def add_viewer(self) -> asyncio.Queue[str]:
+    def add_viewer(self, first: Frame) -> asyncio.Queue[str]:
+        """A viewer's queue, holding ``first`` (the latest frame) to begin with."""
         q: asyncio.Queue[str] = asyncio.Queue(maxsize=self.queue_size)
-        self._viewers.add(q)
+        self.put(q, frame_message(first))
+        self._viewers[q] = first.seq
         return q
 
     def remove_viewer(self, q: asyncio.Queue[str]) -> None:
-        self._viewers.discard(q)
+        self._viewers.pop(q, None)
 
     def add_control(self, client_id: str) -> asyncio.Queue[str]:
         q: asyncio.Queue[str] = asyncio.Queue(maxsize=self.queue_size)
@@ -102,6 +109,11 @@ class Hub:
 
     def remove_control(self, client_id: str) -> None:
         self._controls.pop(client_id, None)
+
+
+def frame_message(frame: Frame) -> str:
+    """``{"type": "frame", ...}`` (``Frame.to_json``)."""
+    return json.dumps({"type": "frame", **frame.to_json()})
 
 
 def driver_message(driver: str | None, client_id: str) -> str:
@@ -194,8 +206,7 @@ def ws_router(hub_of: Callable[[HTTPConnection], Hub]) -> APIRouter:
     async def telemetry(ws: WebSocket) -> None:
         hub = hub_of(ws)
         await ws.accept()
-        q = hub.add_viewer()
-        hub.put(q, json.dumps({"type": "frame", **hub.session.latest().to_json()}))
+        q = hub.add_viewer(hub.session.latest())
         await _serve(ws, q)
         hub.remove_viewer(q)
 

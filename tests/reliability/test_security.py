@@ -217,7 +217,7 @@ def _raw_get(client: TestClient, raw_path: str) -> tuple[int, bytes]:
     scope = {
         "type": "http", "asgi": {"version": "3.0"}, "http_version": "1.1", "method": "GET",
         "scheme": "http", "path": unquote(path), "raw_path": path.encode(), "root_path": "",
-        "query_string": query.encode(), "headers": [(b"host", b"testserver")],
+        "query_string": query.encode(), "headers": [(b"host", b"127.0.0.1")],
         "client": ("127.0.0.1", 5000), "server": ("testserver", 80), "state": {},
     }  # fmt: skip
     out: dict[str, object] = {"body": b""}

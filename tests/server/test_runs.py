@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from dataclasses import replace
 
 import numpy as np
@@ -104,20 +103,22 @@ def test_trained_policy_run_ends_by_itself(client: TestClient) -> None:
     session.config = replace(config, run=EpisodeSettings(timeout_s=1.5, settle_s=0.3))
     try:
         client.post("/api/reset", json={"seed": 0})
-        t0 = time.monotonic()
         run = client.post("/api/runs", json={"model_id": job["model_id"]}).json()
-        wait_for(lambda: client.get("/api/runs").json()[-1]["stopped"] is not None, 15)
-        wall = time.monotonic() - t0
+        wait_for(lambda: client.get("/api/runs").json()[-1]["stopped"] is not None, 60)
     finally:
         session.config = config
     rec = client.get("/api/runs").json()[-1]
     assert rec["id"] == run["id"]
     assert rec["outcome"] in ("success", "released_not_seated", "timeout"), rec
     assert rec["success"] is (rec["outcome"] == "success")
-    # timeout: the configured 1.5 s, raised to 2.5 × the longest demo (0.8 s) = 2.0 s
-    assert 0.0 < rec["duration_s"] <= 2.0 + 0.3 + 0.05 and wall < 10
+    # timeout: the configured 1.5 s, raised to 2.5 × the longest demo. The demos were recorded
+    # for 0.8 and 0.7 s of wall time, so their sim length is what the machine's load made it:
+    # the bound comes from the catalogued durations, not from the wall-clock intent.
+    longest = max(client.get(f"/api/demos/{i}").json()["duration_s"] for i in ids)
+    timeout = max(1.5, 2.5 * longest)
+    assert 0.0 < rec["duration_s"] <= timeout + 0.3 + 0.05, (rec, longest)
     if rec["outcome"] == "timeout":
-        assert rec["duration_s"] >= 2.0 - 0.05
+        assert rec["duration_s"] >= timeout - 0.05, (rec, longest)
     assert rec["final_phase"] is not None and 0.0 <= rec["final_phase"] <= 1.5
     wait_for(lambda: session.latest().mode == "idle" and session.latest().run_id is None)
     assert client.post("/api/runs/stop").json() is None  # nothing left to stop

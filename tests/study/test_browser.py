@@ -20,7 +20,7 @@ from server.study.records import comparison_rows, tlx_rows
 from server.study.store import StudyStore
 from server.study.synth import SynthConfig, create_synthetic_study
 from tests.study.conftest import make_app
-from tests.web.live import CHROMIUM, CHROMIUM_ARGS
+from tests.web.live import CHROMIUM, CHROMIUM_ARGS, FUNCTIONAL
 
 pytestmark = pytest.mark.browser
 
@@ -79,7 +79,7 @@ def test_participant_fills_tlx_forms(served: tuple[str, StudyStore], browser) ->
     store.start_next_block(sid, "P01")
     store.link_demo(sid, "P01", 1)
 
-    page = browser.new_page()
+    page = browser.new_page(**FUNCTIONAL)
     page.set_default_timeout(15_000)
     page.goto(f"{url}/study/{sid}/participant/P01")
     page.wait_for_selector('[data-pair="14"]')
@@ -131,7 +131,7 @@ def test_experimenter_creates_study_and_starts_block(
     served: tuple[str, StudyStore], browser
 ) -> None:
     url, store = served
-    page = browser.new_page()
+    page = browser.new_page(**FUNCTIONAL)
     page.set_default_timeout(15_000)
     page.goto(f"{url}/study/")
     page.fill("#new-name", "browser-exp")
@@ -167,7 +167,7 @@ def test_experimenter_creates_study_and_starts_block(
 def test_experimenter_sees_report(served: tuple[str, StudyStore], browser) -> None:
     url, store = served
     sid = create_synthetic_study(store, "browser-synth", SynthConfig(participants=4, seed=2))
-    page = browser.new_page()
+    page = browser.new_page(**FUNCTIONAL)
     page.set_default_timeout(20_000)
     page.goto(f"{url}/study/")
     page.wait_for_selector(f'#study-select option[value="{sid}"]', state="attached")

@@ -28,6 +28,12 @@ CHROMIUM_ARGS = (
 )
 
 
+FUNCTIONAL = {"bypass_csp": True}
+"""Browser-context options of the functional browser tests: Playwright's ``wait_for_function``
+compiles its predicate with ``eval``, which the page's Content-Security-Policy forbids, so these
+tests bypass it; ``tests/web/test_csp_browser.py`` checks the pages under the policy."""
+
+
 def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from tests.web.live import chromium_browser, running_app
+from tests.web.live import FUNCTIONAL, chromium_browser, running_app
 from tests.web.live import wait_until as _wait
 
 pytestmark = pytest.mark.browser
@@ -43,7 +43,7 @@ def browser() -> Iterator[object]:
 @pytest.fixture(scope="module")
 def page(browser, live) -> Iterator[object]:
     base, _ = live
-    ctx = browser.new_context(viewport={"width": 1100, "height": 700})
+    ctx = browser.new_context(viewport={"width": 1100, "height": 700}, **FUNCTIONAL)
     pg = ctx.new_page()
     errors: list[str] = []
     pg.on("pageerror", lambda e: errors.append(str(e)))

@@ -9,7 +9,7 @@ from collections.abc import Iterator
 
 import pytest
 
-from tests.web.live import chromium_browser, running_app
+from tests.web.live import FUNCTIONAL, chromium_browser, running_app
 from tests.web.live import wait_until as _wait
 
 pytestmark = pytest.mark.browser
@@ -28,7 +28,7 @@ def browser() -> Iterator[object]:
 
 
 def _open(browser, base: str, path: str = "/"):
-    ctx = browser.new_context(viewport={"width": 1100, "height": 700})
+    ctx = browser.new_context(viewport={"width": 1100, "height": 700}, **FUNCTIONAL)
     pg = ctx.new_page()
     pg.goto(base + path)
     if path == "/":
@@ -155,7 +155,7 @@ def test_closing_the_page_while_recording_stops_and_saves(page, browser, live) -
 def test_study_pages_have_a_favicon(browser, live) -> None:
     """Bug 14: the study pages' favicon request was a 404."""
     base, _ = live
-    ctx = browser.new_context()
+    ctx = browser.new_context(**FUNCTIONAL)
     pg = ctx.new_page()
     missing: list[str] = []
     pg.on("response", lambda r: missing.append(r.url) if r.status == 404 else None)
