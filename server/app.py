@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import sys
 from collections.abc import AsyncIterator, Awaitable, Callable
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -164,6 +165,8 @@ def create_app(
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        switch_before = sys.getswitchinterval()
+        sys.setswitchinterval(settings.gil_switch_s)  # no GIL convoy for the sim thread
         catalog = Catalog(settings.data_dir)
         rec = catalog.reconcile()
         if rec.dropped_demos or rec.dropped_models:
@@ -209,6 +212,7 @@ def create_app(
             session.stop()
             state.jobs.shutdown()
             catalog.close()
+            sys.setswitchinterval(switch_before)
 
     app = FastAPI(
         title="Bimanual",

@@ -1,7 +1,10 @@
 """REST routes under ``/api`` (see docs/architecture.md, "Server ⇄ web contract").
 
-Handlers are plain ``def`` so FastAPI runs them on its thread pool: they may wait for the world
-lock without blocking the event loop that serves the websockets.
+Handlers that may wait for the world lock or the catalogue are plain ``def``, so FastAPI runs
+them on its thread pool without blocking the event loop that serves the websockets. Reads of
+published state only (the latest ``Frame``, the session config) are ``async def``: they answer on
+the event loop at once, with no hop through the (40-thread) pool, so a burst of them never queues
+behind the pool or behind each other (``python -m bench.load --rest 200``).
 """
 
 from __future__ import annotations
@@ -9,7 +12,7 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import Annotated
 
-from fastapi import APIRouter, Path
+from fastapi import APIRouter, Depends, Path, Request
 from fastapi.responses import FileResponse
 
 from server import schemas as s
@@ -17,7 +20,7 @@ from server.errors import NotFoundError
 from server.frames import InvalidCommandError
 from server.jobs import ProgressFn
 from server.recording import load_demo, mark_demo_success
-from server.state import State
+from server.state import AppState, State, app_state
 from server.storage import need_space, save_via_temp
 from sim.vocabulary import PUSH_DIRECTIONS
 
@@ -29,12 +32,32 @@ _ERRORS: dict[int | str, dict[str, object]] = {
 }
 
 
+async def _state_on_loop(conn: Request) -> AppState:
+    """``app_state`` as a coroutine: FastAPI runs sync dependencies on the thread pool, which
+    would send the async reads below through it after all."""
+    return app_state(conn)
+
+
+LoopState = Annotated[AppState, Depends(_state_on_loop)]
+"""The app state for ``async def`` handlers, resolved on the event loop."""
+
+
+def _scene_json(st: AppState) -> dict[str, object]:
+    c = st.session.config.scene
+    return {
+        "scene": c.scene,
+        "tolerance_mm": c.resolved_tolerance_mm(),
+        "start_margin_m": c.start_margin_m,
+        "seed": c.seed,
+    }
+
+
 def api_router() -> APIRouter:
     """All REST endpoints."""
     r = APIRouter(prefix="/api", responses=_ERRORS)
 
     @r.get("/health", response_model=s.Health, tags=["session"])
-    def health(st: State) -> dict[str, object]:
+    async def health(st: LoopState) -> dict[str, object]:
         f = st.session.latest()
         return {
             "status": "ok",
@@ -47,14 +70,8 @@ def api_router() -> APIRouter:
         }
 
     @r.get("/scene", response_model=s.Scene, tags=["session"])
-    def get_scene(st: State) -> dict[str, object]:
-        c = st.session.config.scene
-        return {
-            "scene": c.scene,
-            "tolerance_mm": c.resolved_tolerance_mm(),
-            "start_margin_m": c.start_margin_m,
-            "seed": c.seed,
-        }
+    async def get_scene(st: LoopState) -> dict[str, object]:
+        return _scene_json(st)
 
     @r.put("/scene", response_model=s.Scene, tags=["session"])
     def put_scene(body: s.Scene, st: State) -> dict[str, object]:
@@ -68,7 +85,7 @@ def api_router() -> APIRouter:
         )
         scene.validate()
         st.change_scene(scene)
-        return get_scene(st)
+        return _scene_json(st)
 
     @r.post("/reset", response_model=s.Ok, tags=["session"])
     def reset(st: State, body: s.ResetRequest | None = None) -> dict[str, object]:
@@ -191,7 +208,7 @@ def api_router() -> APIRouter:
 
     # ---------------------------------------------------------- disturbance
     @r.get("/disturbance", response_model=s.Disturbances, tags=["disturbance"])
-    def disturbances(st: State) -> dict[str, object]:
+    async def disturbances(st: LoopState) -> dict[str, object]:
         session = st.session
         c = session.config
         return {  # the tighter of the session's limits and the request schema's

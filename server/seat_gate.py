@@ -29,7 +29,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from server.security import UNSAFE_METHODS, ASGIApp, Receive, Scope, Send
-from server.spacemouse_bridge import SPACEMOUSE_CLIENT
+from server.spacemouse import SPACEMOUSE_CLIENT
 
 if TYPE_CHECKING:
     from fastapi import FastAPI

@@ -168,7 +168,7 @@ def judge(policy: SecurityPolicy, scope: Scope) -> Verdict:
 def _in_process(scope: Scope) -> bool:
     """True for a request of an in-process test client (no network peer)."""
     client = scope.get("client")
-    return bool(client) and client[0] == TEST_CLIENT
+    return isinstance(client, tuple | list) and len(client) > 0 and client[0] == TEST_CLIENT
 
 
 def _bearer(value: str | None) -> str | None:

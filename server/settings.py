@@ -76,6 +76,12 @@ class ServerSettings:
     seat_heartbeat_s: float = 3.0
     """A driver that sends heartbeats (the page does, every second) and then falls silent this
     long loses the seat (``server.heartbeat``) [s]."""
+    gil_switch_s: float = 0.0005
+    """Interpreter thread switch interval while the server runs (``sys.setswitchinterval``) [s].
+    The sim thread gives up the GIL at every MuJoCo call and must win it back; with Python's
+    default 5 ms, any busy thread (websocket floods, REST bursts) makes it wait up to 5 ms each
+    time and the sim falls behind real time (GIL convoy). 0.5 ms keeps its pace
+    (``bench.load --rest``)."""
     ws_ping_s: float = 2.0
     """Websocket protocol ping interval of ``bimanual serve``; a client that does not answer
     within as long again is disconnected (and so leaves the driver seat) [s]."""
@@ -111,6 +117,8 @@ class ServerSettings:
             raise SettingsError(f"spacemouse must be 'auto' or 'off', got {self.spacemouse!r}")
         if not (math.isfinite(self.spacemouse_speed) and 0.0 < self.spacemouse_speed <= 2.0):
             raise SettingsError(f"spacemouse_speed must be in (0, 2], got {self.spacemouse_speed}")
+        if not (math.isfinite(self.gil_switch_s) and 1e-5 <= self.gil_switch_s <= 0.1):
+            raise SettingsError(f"gil_switch_s must be in [1e-5, 0.1] s, got {self.gil_switch_s}")
         for name in ("seat_heartbeat_s", "ws_ping_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and 0.1 <= value <= 60.0):
