@@ -121,8 +121,8 @@ def test_twist_moves_bracket_in_commanded_direction(client: TestClient) -> None:
         time.sleep(0.1)
         before = session.latest().bracket.copy()
         v_b = np.array([0.0, 0.05, 0.0])
-        t_end = time.monotonic() + 0.6
-        while time.monotonic() < t_end:
+        t0, deadline = session.latest().t, time.monotonic() + 60
+        while session.latest().t - t0 < 0.6 and time.monotonic() < deadline:  # 0.6 s sim time
             ws.send_text(json.dumps({"type": "twist", "v": [*v_b.tolist(), 0, 0, 0]}))
             time.sleep(0.05)
         after = session.latest().bracket.copy()
