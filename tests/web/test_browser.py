@@ -289,7 +289,8 @@ def _post(base: str, path: str, body: object) -> object:
     req = urllib.request.Request(
         base + path,
         data=json.dumps(body).encode(),
-        headers={"Content-Type": "application/json"},
+        # the test script acts beside the page that drives: the experimenter override
+        headers={"Content-Type": "application/json", "X-Bimanual-Override": "e2e test"},
         method="POST",
     )
     with urllib.request.urlopen(req, timeout=10) as resp:
