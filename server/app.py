@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import sys
 from collections.abc import AsyncIterator, Awaitable, Callable
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -17,14 +18,17 @@ from learning.episode import EpisodeSettings
 from learning.errors import LearningError
 from server.catalog import Catalog
 from server.dataset_routes import dataset_router
+from server.csp import install_csp
 from server.docs import install_docs
 from server.errors import HTTP_STATUS, NotFoundError
 from server.jobs import JobRunner
 from server.limits import install_body_limit
+from server.log_redaction import redact_token_logs
 from server.proxy import viser_proxy_router
 from server.recovery import import_orphans
 from server.replay_routes import replay_router
 from server.routes import api_router
+from server.seat_gate import install_seat_gate
 from server.security import install_security
 from server.session import Session, SessionConfig
 from server.settings import ServerSettings
@@ -51,6 +55,12 @@ def _ui_port(app: FastAPI) -> int | None:
     """The proxy's upstream: the internal viser port, None while no 3D view runs."""
     state = current_state(app)
     return None if state is None else state.ui_port()
+
+
+def _driver(app: FastAPI) -> str | None:
+    """The current seat holder (None before the app started)."""
+    state = current_state(app)
+    return None if state is None else state.session.driver
 
 
 def _may_drag(app: FastAPI, view_key: str | None) -> bool:
@@ -162,6 +172,8 @@ def create_app(
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        switch_before = sys.getswitchinterval()
+        sys.setswitchinterval(settings.gil_switch_s)  # no GIL convoy for the sim thread
         catalog = Catalog(settings.data_dir)
         rec = catalog.reconcile()
         if rec.dropped_demos or rec.dropped_models:
@@ -174,7 +186,12 @@ def create_app(
             log.warning("temp files of interrupted saves deleted: %s", rec.removed_temp_files)
         import_orphans(catalog, rec)
         session = await asyncio.to_thread(Session, _session_config(settings), catalog=catalog)
-        hub = Hub(session, asyncio.get_running_loop(), queue_size=settings.client_queue)
+        hub = Hub(
+            session,
+            asyncio.get_running_loop(),
+            queue_size=settings.client_queue,
+            heartbeat_s=settings.seat_heartbeat_s,
+        )
         state = AppState(
             settings=settings,
             catalog=catalog,
@@ -202,6 +219,7 @@ def create_app(
             session.stop()
             state.jobs.shutdown()
             catalog.close()
+            sys.setswitchinterval(switch_before)
 
     app = FastAPI(
         title="Bimanual",
@@ -214,7 +232,12 @@ def create_app(
     install_docs(app)
     install_storage_errors(app)
     _error_handlers(app)
+    install_csp(app)
+    install_seat_gate(  # inside the security checks: a refused request never reaches it
+        app, driver_of=lambda: _driver(app), key_drives=lambda key: _may_drag(app, key)
+    )
     install_security(app, settings)
+    redact_token_logs()  # ?token= never reaches uvicorn's logs
     install_body_limit(  # added last: runs first
         app,
         settings.max_body_bytes,

@@ -79,6 +79,18 @@ class ServerSettings:
     """Largest request body accepted; bigger ones get 413 before being read (``server.limits``)."""
     max_upload_bytes: int = 256 << 20
     """Largest imported demo or model file (``server.transfer``) [bytes]."""
+    seat_heartbeat_s: float = 3.0
+    """A driver that sends heartbeats (the page does, every second) and then falls silent this
+    long loses the seat (``server.heartbeat``) [s]."""
+    gil_switch_s: float = 0.0005
+    """Interpreter thread switch interval while the server runs (``sys.setswitchinterval``) [s].
+    The sim thread gives up the GIL at every MuJoCo call and must win it back; with Python's
+    default 5 ms, any busy thread (websocket floods, REST bursts) makes it wait up to 5 ms each
+    time and the sim falls behind real time (GIL convoy). 0.5 ms keeps its pace
+    (``bench.load --rest``)."""
+    ws_ping_s: float = 2.0
+    """Websocket protocol ping interval of ``bimanual serve``; a client that does not answer
+    within as long again is disconnected (and so leaves the driver seat) [s]."""
 
     def __post_init__(self) -> None:
         if not 0 <= self.port <= 65535:
@@ -120,6 +132,12 @@ class ServerSettings:
             raise SettingsError(f"spacemouse must be 'auto' or 'off', got {self.spacemouse!r}")
         if not (math.isfinite(self.spacemouse_speed) and 0.0 < self.spacemouse_speed <= 2.0):
             raise SettingsError(f"spacemouse_speed must be in (0, 2], got {self.spacemouse_speed}")
+        if not (math.isfinite(self.gil_switch_s) and 1e-5 <= self.gil_switch_s <= 0.1):
+            raise SettingsError(f"gil_switch_s must be in [1e-5, 0.1] s, got {self.gil_switch_s}")
+        for name in ("seat_heartbeat_s", "ws_ping_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and 0.1 <= value <= 60.0):
+                raise SettingsError(f"{name} must be in [0.1, 60] s, got {value}")
         if self.client_queue < 1:
             raise SettingsError(f"client_queue must be >= 1, got {self.client_queue}")
         check_bind(self.host, self.token)

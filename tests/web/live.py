@@ -28,6 +28,12 @@ CHROMIUM_ARGS = (
 )
 
 
+FUNCTIONAL = {"bypass_csp": True}
+"""Browser-context options of the functional browser tests: Playwright's ``wait_for_function``
+compiles its predicate with ``eval``, which the page's Content-Security-Policy forbids, so these
+tests bypass it; ``tests/web/test_csp_browser.py`` checks the pages under the policy."""
+
+
 def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
@@ -104,7 +110,9 @@ def wait_until(pred: Callable[[], bool], timeout: float, what: str) -> None:
 @contextlib.contextmanager
 def app_page(browser: object, base: str, *, height: int = 700) -> Iterator[object]:
     """The app's page in a fresh context, loaded and live; fails on uncaught page errors."""
-    ctx = browser.new_context(viewport={"width": 1100, "height": height})  # type: ignore[attr-defined]
+    ctx = browser.new_context(  # type: ignore[attr-defined]
+        viewport={"width": 1100, "height": height}, **FUNCTIONAL
+    )
     pg = ctx.new_page()
     errors: list[str] = []
     pg.on("pageerror", lambda e: errors.append(str(e)))

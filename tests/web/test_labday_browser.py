@@ -153,7 +153,9 @@ def test_study_page_links_only_demos_of_the_trials_method(page, browser, live) -
         {"name": "lab day", "conditions": [{"method": "space_mouse"}], "trials_per_condition": 1,
          "practice_per_method": False},
     )  # fmt: skip
-    ctx = browser.new_context(viewport={"width": 1100, "height": 760}, accept_downloads=True)
+    ctx = browser.new_context(
+        viewport={"width": 1100, "height": 760}, accept_downloads=True, **FUNCTIONAL
+    )
     pg = ctx.new_page()
     pg.goto(base + "/study/")
     option = f'#study-select option[value="{study["id"]}"]'

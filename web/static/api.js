@@ -33,13 +33,25 @@ function errorText(status, body) {
   return typeof body === "string" && body ? body.slice(0, 200) : `HTTP ${status}`;
 }
 
+// This page's secret seat key (its control hello's view_key): while someone drives, the server
+// lets only the driver's requests change the session (server/seat_gate.py).
+let seatKey = null;
+/** Send `key` as X-Bimanual-Seat on every later request (null: none). */
+export function setSeatKey(key) { seatKey = key || null; }
+
+/** `headers` plus this page's seat key when it has one. */
+export function withSeat(headers = {}) {
+  return seatKey ? { ...headers, "X-Bimanual-Seat": seatKey } : headers;
+}
+
 /** JSON request; on failure shows a toast (unless quiet) and throws ApiError. */
 export async function api(method, path, body = undefined, { quiet = false } = {}) {
   let resp;
+  const headers = withSeat(body === undefined ? {} : { "Content-Type": "application/json" });
   try {
     resp = await fetch(path, {
       method,
-      headers: body === undefined ? {} : { "Content-Type": "application/json" },
+      headers,
       body: body === undefined ? undefined : JSON.stringify(body),
     });
   } catch (err) {
@@ -61,7 +73,7 @@ export async function api(method, path, body = undefined, { quiet = false } = {}
 /** POST a file's bytes to `path` (`?name=` tells the server what to call it in messages). */
 export async function upload(path, file) {
   const resp = await fetch(`${path}?name=${encodeURIComponent(file.name)}`, {
-    method: "POST", headers: { "Content-Type": "application/octet-stream" }, body: file,
+    method: "POST", headers: withSeat({ "Content-Type": "application/octet-stream" }), body: file,
   }).catch((err) => { throw new ApiError(0, `server unreachable (${err.message})`); });
   const text = await resp.text();
   let data = text;
