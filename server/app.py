@@ -17,8 +17,8 @@ from fastapi.staticfiles import StaticFiles
 from learning.episode import EpisodeSettings
 from learning.errors import LearningError
 from server.catalog import Catalog
-from server.dataset_routes import dataset_router
 from server.csp import install_csp
+from server.dataset_routes import dataset_router
 from server.docs import install_docs
 from server.errors import HTTP_STATUS, NotFoundError
 from server.jobs import JobRunner

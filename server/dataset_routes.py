@@ -51,7 +51,7 @@ def dataset_router() -> APIRouter:
     r = APIRouter(prefix="/api/dataset", tags=["demos"], responses={404: {"model": s.ErrorBody}})
 
     @r.get("", response_model=Dataset)
-    def dataset(request: Request) -> dict:
+    def dataset(request: Request) -> dict[str, object]:
         st = app_state(request)
         rows = _cache(request).rows(st.catalog)
         ok = {d.id: d.success for d in st.catalog.list_demos()}

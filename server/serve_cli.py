@@ -69,11 +69,15 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.set_defaults(func=_serve)
 
 
-def _trim(keep_idle: float | None) -> dict[str, float | None]:
-    """``ServerSettings`` keywords for ``--keep-idle`` (absent: the settings' default)."""
+def _trim_keep(keep_idle: float | None) -> float | None:
+    """``ServerSettings.trim_keep_s`` for ``--keep-idle`` [s] (absent: the settings' default;
+    negative: None, keep every sample)."""
     if keep_idle is None:
-        return {}
-    return {"trim_keep_s": None if keep_idle < 0 else keep_idle}
+        from server.settings import ServerSettings
+
+        default: float | None = ServerSettings.trim_keep_s
+        return default
+    return None if keep_idle < 0 else keep_idle
 
 
 def _token(args: argparse.Namespace) -> str | None:
@@ -101,7 +105,7 @@ def _serve(args: argparse.Namespace) -> int:
             scene=args.scene,
             tolerance_mm=args.tolerance,
             max_recording_s=args.max_recording,
-            **_trim(args.keep_idle),
+            trim_keep_s=_trim_keep(args.keep_idle),
             ui=not args.no_ui,
             spacemouse=args.spacemouse,
             token=_token(args),

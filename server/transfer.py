@@ -88,7 +88,7 @@ def transfer_router() -> APIRouter:
     r = APIRouter(tags=["demos"], responses={c: {"model": s.ErrorBody} for c in (404, 507)})
 
     @r.post(DEMO_IMPORT_PATH, response_model=Imported, status_code=201)
-    async def import_demos(request: Request, name: str = "upload.hdf5") -> dict:
+    async def import_demos(request: Request, name: str = "upload.hdf5") -> dict[str, object]:
         from sim.dataset import load_demos
 
         st = app_state(request)
@@ -96,7 +96,7 @@ def transfer_router() -> APIRouter:
             return {"demo_ids": [store_demo(st.catalog, demo).id for demo in demos]}
 
     @r.post(MODEL_IMPORT_PATH, response_model=s.Model, status_code=201)
-    async def import_model(request: Request, name: str = "upload.npz") -> dict:
+    async def import_model(request: Request, name: str = "upload.npz") -> dict[str, object]:
         from learning.features import OBSERVE_GROUPS
         from learning.registry import load_model
 

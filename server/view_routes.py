@@ -53,11 +53,11 @@ def view_router() -> APIRouter:
     r = APIRouter(prefix="/api/view", tags=["view"])
 
     @r.get("/camera", response_model=CameraState)
-    def get_camera(request: Request) -> dict:
+    def get_camera(request: Request) -> dict[str, object]:
         return _state(request)
 
     @r.put("/camera", response_model=CameraState)
-    def put_camera(body: CameraRequest, request: Request) -> dict:
+    def put_camera(body: CameraRequest, request: Request) -> dict[str, object]:
         ui = app_state(request).ui
         request.app.state.camera_preset = body.preset
         if ui is not None:

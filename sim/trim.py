@@ -65,7 +65,12 @@ def trim_idle(demo: Demo, config: TrimConfig) -> Demo:
     if active.size == 0:
         return demo
     t = np.asarray(demo.obs["time"], dtype=float).ravel()
-    rate = float(demo.attrs.get("rate_hz") or 1.0 / max(np.median(np.diff(t)), 1e-9))
+    rate_hz = demo.attrs.get("rate_hz")
+    rate = (
+        float(rate_hz)
+        if isinstance(rate_hz, (int, float)) and rate_hz > 0
+        else (1.0 / max(float(np.median(np.diff(t))), 1e-9))
+    )
     keep = round(config.keep_s * rate)
     first = max(int(active[0]) - 1 - keep, 0)  # the step into the first active sample starts here
     last = min(int(active[-1]) + keep, n - 1)
@@ -78,10 +83,12 @@ def trim_idle(demo: Demo, config: TrimConfig) -> Demo:
     actions = np.array(demo.actions[cut])
     actions[-1] = 0.0  # no step after the last sample (the demo file's convention)
     attrs = dict(demo.attrs)
-    attrs["t_start"] = float(attrs.get("t_start", 0.0)) + t0
+    t_start = attrs.get("t_start", 0.0)
+    attrs["t_start"] = (float(t_start) if isinstance(t_start, (int, float)) else 0.0) + t0
     attrs["trimmed_s"] = [round(t0, 6), round(float(t[-1] - t[last]), 6)]
-    if "mode_changes" in attrs:
-        attrs["mode_changes"] = [[max(float(c) - t0, 0.0), m] for c, m in attrs["mode_changes"]]
+    changes = attrs.get("mode_changes")
+    if isinstance(changes, list):
+        attrs["mode_changes"] = [[max(float(c) - t0, 0.0), m] for c, m in changes]
     return dataclasses.replace(
         demo, obs=obs, actions=actions, states=np.array(demo.states[cut]), attrs=attrs
     )

@@ -11,10 +11,11 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from typing import Literal, get_args
 
 import numpy as np
+import numpy.typing as npt
 import viser
 import viser.transforms as vtf
 
@@ -30,7 +31,7 @@ class CameraPresetError(ValueError):
     """An unknown camera preset name."""
 
 
-def preset_offset(preset: str, start_offset: Sequence[float]) -> np.ndarray:
+def preset_offset(preset: str, start_offset: npt.ArrayLike) -> np.ndarray:
     """Camera position minus look-at point (3,) [m] of ``preset``; ``start_offset`` is the
     start view's (``ViewConfig.camera_offset``)."""
     start = np.asarray(start_offset, dtype=float)
@@ -48,14 +49,14 @@ def preset_offset(preset: str, start_offset: Sequence[float]) -> np.ndarray:
     return offsets[preset]
 
 
-def screen_right_of_offset(offset: Sequence[float]) -> np.ndarray:
+def screen_right_of_offset(offset: npt.ArrayLike) -> np.ndarray:
     """Unit world-xy (2,) of screen-right for a camera at look-at + ``offset`` with up = +z."""
     forward = -np.asarray(offset, dtype=float)
-    right = np.cross(forward, _UP)[:2]
-    return right / np.linalg.norm(right)
+    right: np.ndarray = np.cross(forward, _UP)[:2]
+    return right / float(np.linalg.norm(right))
 
 
-def screen_right_of_wxyz(wxyz: Sequence[float]) -> np.ndarray | None:
+def screen_right_of_wxyz(wxyz: npt.ArrayLike) -> np.ndarray | None:
     """Unit world-xy (2,) of screen-right for a viser camera orientation (OpenCV axes: x right),
     None when the camera's x axis is (nearly) vertical."""
     right = vtf.SO3(np.asarray(wxyz, dtype=float)).as_matrix()[:2, 0]
@@ -73,8 +74,8 @@ class CameraDirector:
         self,
         server: viser.ViserServer,
         *,
-        look_at: Sequence[float],
-        start_offset: Sequence[float],
+        look_at: npt.ArrayLike,
+        start_offset: npt.ArrayLike,
         bracket_xyz: Callable[[], np.ndarray | None],
     ) -> None:
         self._server = server
@@ -126,8 +127,10 @@ class CameraDirector:
     def _place(client: viser.ClientHandle, target: np.ndarray, offset: np.ndarray) -> None:
         with client.atomic():
             client.camera.up_direction = tuple(_UP)
-            client.camera.position = tuple(float(v) for v in target + offset)
-            client.camera.look_at = tuple(float(v) for v in target)
+            x, y, z = (float(v) for v in target + offset)
+            client.camera.position = (x, y, z)
+            tx, ty, tz = (float(v) for v in target)
+            client.camera.look_at = (tx, ty, tz)
 
     def _on_connect(self, client: viser.ClientHandle) -> None:
         client.camera.on_update(self._on_camera)

@@ -119,7 +119,8 @@ def _check_demo_method(
         return  # the store says what the next step is instead
     cond = store.study(study_id)["config"].conditions[prog.current.condition]
     if mode != cond.method:
-        shown = METHOD_TITLES.get(mode, MODE_TITLES.get(mode, mode))  # type: ignore[arg-type]
+        titles = {str(k): v for k, v in (*MODE_TITLES.items(), *METHOD_TITLES.items())}
+        shown = titles.get(mode, mode)
         raise HTTPException(
             422,
             f"demo {demo_id} was recorded in {shown} mode, but this trial is {cond.title}:"

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.web.live import app_page, running_app
+from tests.web.live import FUNCTIONAL, app_page, running_app
 from tests.web.live import wait_until as _wait
 
 pytestmark = pytest.mark.browser
