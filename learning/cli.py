@@ -12,6 +12,7 @@ from collections.abc import Callable
 
 from learning.episode import POLICY_HZ, EpisodeSettings
 from learning.kinds import MODEL_KINDS, OBSERVE_GROUP_NAMES
+from sim.backends import BackendError, add_backend_arguments
 from sim.vocabulary import LAYOUT_PUSH_DIRECTIONS, SCENE_KINDS
 
 _OBSERVE_HELP = (
@@ -77,6 +78,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
             varied_start=args.varied_start, observe=args.observe, train_path=args.train,
             n_demos=args.n_demos, n_basis=args.n_basis, workers=args.workers,
             policy_hz=args.policy_hz, policy_overrides=overrides,
+            backend=args.backend, ray_address=args.ray_address,
             episode=EpisodeSettings(timeout_s=args.timeout, reference_feedforward=args.feedforward),
         )  # fmt: skip
         if args.push_sweep is not None:
@@ -86,7 +88,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
             print(f"sweep written to {args.out}/sweep.json, sweep.md")
             return 0 if sweep["windows"] else 1
         result = evaluate(config, args.out, progress=not args.no_progress)
-    except LearningError as exc:
+    except (LearningError, BackendError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(f"results written to {args.out}/results.json, results.csv, phase_*.png")
@@ -139,6 +141,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--n-demos", type=int, default=30, help="scripted demos without --train")
     p.add_argument("--n-basis", type=int, default=10, help=_BASIS_HELP)
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    add_backend_arguments(p)
     p.add_argument("--policy-hz", type=float, default=POLICY_HZ, help="policy query rate [Hz]")
     timeout_help = "per-trial timeout [s], raised to 2.5 × the longest training demo"
     p.add_argument("--timeout", type=float, default=EpisodeSettings.timeout_s, help=timeout_help)

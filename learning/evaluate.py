@@ -18,9 +18,7 @@ import os
 import sys
 import time
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass, field
-from multiprocessing import get_context
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -31,6 +29,7 @@ from learning.errors import ConfigError
 from learning.kinds import MODEL_KINDS, ModelKind
 from learning.registry import TrainedModel, load_model, train
 from learning.rollout import RolloutConfig, run_model
+from sim.backends import BACKENDS, BackendConfig, BackendKind, map_unordered
 from sim.disturbance import DisturbanceError, PushSpec
 from sim.vocabulary import (
     LAYOUT_PUSH_DIRECTIONS,
@@ -87,7 +86,14 @@ class EvalConfig:
     n_basis: int = 10
     """Basis functions per dimension."""
     workers: int | None = None
-    """Worker processes (None → all cores)."""
+    """Worker processes (None → all cores); with the Ray backend and no address, the CPUs of
+    the local Ray instance."""
+    backend: BackendKind = "local"
+    """Where trials (and generated training demos) run: ``local`` processes or ``ray`` tasks
+    (``sim.backends``); results do not depend on it."""
+    ray_address: str | None = None
+    """Ray cluster to join (``auto``, ``HOST:6379``, ``ray://HOST:10001``); None → a local
+    Ray instance."""
     policy_hz: float = POLICY_HZ
     """Policy rate [Hz]."""
     episode: EpisodeSettings = field(default_factory=EpisodeSettings)
@@ -100,6 +106,10 @@ class EvalConfig:
         bad = [m for m in self.models if m not in MODEL_KINDS]
         if bad or not self.models:
             raise ConfigError(f"models: expected a non-empty subset of {MODEL_KINDS}, got {bad}")
+        if self.backend not in BACKENDS:
+            raise ConfigError(f"backend: expected one of {BACKENDS}, got {self.backend!r}")
+        if self.ray_address is not None and self.backend != "ray":
+            raise ConfigError(f"ray address: expected backend 'ray', got {self.backend!r}")
         if self.trials < 1:
             raise ConfigError(f"trials: expected >= 1, got {self.trials}")
         if self.disturbance not in ("none", "push"):
@@ -195,6 +205,12 @@ def run_trial(task: dict[str, Any]) -> dict[str, Any]:
 
 
 # --- driver side -----------------------------------------------------------------------------
+def backend_of(config: EvalConfig) -> BackendConfig:
+    """The job backend of ``config`` (``workers`` None → all cores)."""
+    workers = config.workers or os.cpu_count() or 1
+    return BackendConfig(kind=config.backend, workers=workers, ray_address=config.ray_address)
+
+
 def training_demos(config: EvalConfig, out: Path, workers: int) -> list[Any]:
     """Demos from ``config.train_path`` (successful ones) or generated scripted ones (cached)."""
     from sim.dataset import load_demos, save_demos
@@ -218,7 +234,7 @@ def training_demos(config: EvalConfig, out: Path, workers: int) -> list[Any]:
         f"generating {gen.n} scripted {gen.scene} demos at {gen.tolerance_mm:g} mm …",
         file=sys.stderr,
     )
-    demos, _ = generate_demos(gen, workers=workers)
+    demos, _ = generate_demos(gen, backend=replace(backend_of(config), workers=workers))
     save_demos(cache, demos, env_kwargs={"scene": gen.scene, "tolerance_mm": gen.tolerance_mm})
     return [d for d in demos if bool(d.attrs["success"])]
 
@@ -330,17 +346,10 @@ def evaluate(config: EvalConfig, out: str | Path, *, progress: bool = True) -> d
     ]
     records: list[dict[str, Any]] = []
     bar = tqdm(total=len(tasks), desc="trials", unit="trial", file=sys.stderr, disable=not progress)
-    if workers <= 1:
-        for task in tasks:
-            records.append(run_trial(task))
+    with bar:
+        for _, record in map_unordered(run_trial, tasks, config=backend_of(config)):
+            records.append(record)
             bar.update()
-    else:
-        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
-            futures = [pool.submit(run_trial, t) for t in tasks]
-            for fut in as_completed(futures):
-                records.append(fut.result())
-                bar.update()
-    bar.close()
     records.sort(key=lambda r: (config.models.index(r["model"]), r["trial"]))
     summary = summarise(records, config.models)
     cfg = asdict(config)

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sim.backends import BackendError, add_backend_arguments, backend_from_args
 from sim.bench import BenchResult, bench_insertion, format_bench
 from sim.generate import GenerateConfig, generate_demos, record_scripted_demo
 from sim.operator_params import APP_RECORD_HZ
@@ -90,9 +91,14 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     with tqdm(total=config.n, desc="demos", unit="demo", file=sys.stderr) as bar:
-        demos, attempts = generate_demos(
-            config, workers=args.workers, on_done=lambda _d: bar.update()
-        )
+        try:
+            demos, attempts = generate_demos(
+                config, backend=backend_from_args(args, workers=args.workers),
+                on_done=lambda _d: bar.update(),
+            )  # fmt: skip
+        except BackendError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
     n_ok = sum(bool(d.attrs["success"]) for d in demos)
     if not demos:
         print(f"error: all {attempts} attempts diverged; nothing written", file=sys.stderr)
@@ -156,6 +162,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     gen.add_argument("--seed", type=int, default=0, help="master seed of start poses (default 0)")
     gen.add_argument("--out", required=True, metavar="DIR", help="writes DIR/demos.hdf5")
     gen.add_argument("--workers", type=int, default=1, help="worker processes")
+    add_backend_arguments(gen)
     gen.add_argument("--duration", type=float, default=9.0, help="insertion duration [s]")
     gen.add_argument(
         "--duration-jitter", type=float, default=0.0, help="duration spread, fraction [-]"

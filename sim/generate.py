@@ -10,13 +10,13 @@ seed (``SeedSequence([seed, index, attempt])``), so the output does not depend o
 from __future__ import annotations
 
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
-from multiprocessing import get_context
+from functools import partial
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
+from sim.backends import BackendConfig, map_unordered
 from sim.operator_params import Assignment, Modality
 from sim.vocabulary import SceneKind
 
@@ -182,24 +182,19 @@ def generate_demos(
     config: GenerateConfig,
     *,
     workers: int = 1,
+    backend: BackendConfig | None = None,
     on_done: Callable[[Demo | None], None] | None = None,
 ) -> tuple[list[Demo], int]:
     """The demos in index order (one per index unless every attempt diverged) and the total
-    number of attempts; ``on_done`` is called once per index (with None for a lost index)."""
-    results: dict[int, tuple[Demo | None, int]] = {}
+    number of attempts; ``on_done`` is called once per index (with None for a lost index).
 
-    def collect(index: int, demo: Demo | None, attempts: int) -> None:
+    Each index is one job of ``backend`` (default: ``workers`` local processes)."""
+    backend = backend if backend is not None else BackendConfig(workers=workers)
+    results: dict[int, tuple[Demo | None, int]] = {}
+    job = partial(_generate_one, config)
+    for _, (index, demo, attempts) in map_unordered(job, range(config.n), config=backend):
         results[index] = (demo, attempts)
         if on_done is not None:
             on_done(demo)
-
-    if workers <= 1:
-        for i in range(config.n):
-            collect(*_generate_one(config, i))
-    else:
-        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
-            futures = [pool.submit(_generate_one, config, i) for i in range(config.n)]
-            for future in as_completed(futures):
-                collect(*future.result())
     demos = [d for i in range(config.n) if (d := results[i][0]) is not None]
     return demos, sum(results[i][1] for i in range(config.n))
