@@ -16,7 +16,9 @@ if ! command -v /usr/bin/chromium >/dev/null 2>&1; then
   $SUDO apt-get update -qq
   $SUDO env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
 fi
-python -m pip install -q -e ".[dev]"
+# ray, export and lerobot: the scale-out tests (tests/extras.py fails them under CI when missing);
+# lerobot pulls torch (≈ 12 min and 3.5 GB on a fresh machine, see docs/scale_out.md)
+python -m pip install -q -e ".[dev,ray,export,lerobot]"
 python -m ruff check .
 python -m ruff format --check .
 python -m mypy  # the whole project, strict (configured in pyproject.toml)

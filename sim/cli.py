@@ -121,6 +121,31 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     return 0 if n_ok == config.n else 1
 
 
+def _cmd_export(args: argparse.Namespace) -> int:
+    from sim.dataset import DemoFileError, load_demos
+    from sim.lerobot_export import ExportError, export_lerobot
+
+    try:
+        demo_file = load_demos(args.demos)
+        demos = list(demo_file) if args.include_failed else list(demo_file.subset("successful"))
+        images = None
+        if args.camera:
+            from sim.overhead_camera import CameraError, render_demos
+
+            try:
+                images = render_demos(demos, workers=args.workers)
+            except CameraError as exc:
+                print(f"error: --camera: {exc}", file=sys.stderr)
+                return 2
+        done = export_lerobot(demos, args.out, images=images)
+    except (DemoFileError, ExportError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"LeRobot dataset: {done.episodes} episodes, {done.frames} frames at {done.fps} Hz "
+          f"→ {done.root}")  # fmt: skip
+    return 0
+
+
 def _scene_problem(scene: str, tolerance_mm: float, start_margin_m: float) -> str | None:
     """What is wrong with the scene options, named as flags (before any work starts)."""
     from sim.scene import SceneConfig, SceneConfigError
@@ -150,7 +175,7 @@ _SCENE_HELP = "bimanual (UR5 + UR10 carry the bracket) or single (UR5 alone); de
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add ``demos generate`` and ``sim bench`` to the ``bimanual`` parser."""
-    demos = sub.add_parser("demos", help="scripted demonstrations (robomimic HDF5)")
+    demos = sub.add_parser("demos", help="demonstrations (robomimic HDF5): generate, export")
     demos_sub = demos.add_subparsers(dest="demos_command", required=True, metavar="ACTION")
     gen = demos_sub.add_parser("generate", help="record scripted Bézier insertions")
     gen.add_argument("--scene", choices=SCENE_KINDS, default="bimanual", help=_SCENE_HELP)
@@ -198,6 +223,17 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="how demos are shared among the people (--operator human)",
     )  # fmt: skip
     gen.set_defaults(func=_cmd_generate)
+    exp = demos_sub.add_parser("export", help="write demos in another dataset format")
+    exp.add_argument("--demos", required=True, metavar="DEMOS.hdf5", help="robomimic demo file")
+    fmt_help = "lerobot: LeRobot's v3.0 folder, LeRobotDataset(repo_id, root=DIR)"
+    exp.add_argument("--format", choices=("lerobot",), default="lerobot", help=fmt_help)
+    exp.add_argument("--out", required=True, metavar="DIR", help="new dataset folder")
+    cam_help = "add an overhead camera stream rendered offscreen (MUJOCO_GL, default egl)"
+    exp.add_argument("--camera", action="store_true", help=cam_help)
+    exp.add_argument("--workers", type=int, default=1, help="rendering processes (--camera)")
+    exp.add_argument("--include-failed", action="store_true",
+                     help="export every demo, not only mask/successful")  # fmt: skip
+    exp.set_defaults(func=_cmd_export)
     sim = sub.add_parser("sim", help="simulator tools")
     sim_sub = sim.add_subparsers(dest="sim_command", required=True, metavar="ACTION")
     bench = sim_sub.add_parser("bench", help="real-time factor of the insertion loop")
