@@ -111,6 +111,51 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from learning.errors import LearningError
+    from learning.reproduce import ReproduceConfig, reproduce
+    from sim.backends import backend_from_args
+
+    try:
+        config = ReproduceConfig(
+            trials=args.trials, n_demos=args.n_demos, seed=args.seed, eval_seed=args.eval_seed,
+            collections=args.collections, tables=args.tables, timeout_s=args.timeout,
+            backend=backend_from_args(args, workers=args.workers), progress=not args.no_progress,
+        )  # fmt: skip
+        reproduce(config, args.out)
+    except (LearningError, BackendError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"report written to {args.out}/report.md")
+    return 0
+
+
+def _tables(text: str) -> tuple[int, ...]:
+    return tuple(int(t) for t in _csv(("1", "2"))(text))
+
+
+def _register_reproduce(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    import os
+
+    from learning.reproduce import COLLECTIONS
+
+    p = sub.add_parser("reproduce", help="the paper's Tables I and II into one markdown report")
+    p.add_argument("--out", required=True, metavar="DIR", help="datasets, runs and report.md")
+    p.add_argument("--trials", type=int, default=30, help="trials per model and row (paper: 30)")
+    p.add_argument("--n-demos", type=int, default=30, help="demos per training dataset")
+    p.add_argument("--seed", type=int, default=21, help="dataset seed (default 21, held out)")
+    p.add_argument("--eval-seed", type=int, default=31, help="evaluation seed (default 31)")
+    p.add_argument("--collections", type=_csv(COLLECTIONS), default=COLLECTIONS,
+                   help="demo collections, a subset of " + ",".join(COLLECTIONS))  # fmt: skip
+    p.add_argument("--tables", type=_tables, default=(1, 2), help="paper tables: 1,2 (default)")
+    p.add_argument("--timeout", type=float, default=25.0, help="per-trial timeout [s]")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                   help="processes (default: all cores)")  # fmt: skip
+    add_backend_arguments(p)
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.set_defaults(func=_cmd_reproduce)
+
+
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add this package's sub-commands to the ``bimanual`` parser."""
     p = sub.add_parser("eval", help="evaluate learned policies in closed loop (paper Table II)")
@@ -165,6 +210,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--out", required=True, metavar="DIR", help="results.json, results.csv, plots")
     p.set_defaults(func=_cmd_eval)
+    _register_reproduce(sub)
 
     m = sub.add_parser("model", help="learned models")
     msub = m.add_subparsers(dest="model_command", required=True, metavar="ACTION")

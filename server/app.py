@@ -21,6 +21,7 @@ from server.csp import install_csp
 from server.dataset_routes import dataset_router
 from server.docs import install_docs
 from server.errors import HTTP_STATUS, NotFoundError
+from server.export_routes import export_router
 from server.jobs import JobRunner
 from server.limits import install_body_limit
 from server.log_redaction import redact_token_logs
@@ -247,6 +248,7 @@ def create_app(
     app.include_router(api_router())
     app.include_router(replay_router())
     app.include_router(view_router())
+    app.include_router(export_router())
     app.include_router(ws_router(lambda conn: app_state(conn).hub))
     app.include_router(dataset_router())
     app.include_router(transfer_router())

@@ -1,0 +1,273 @@
+"""``bimanual reproduce``: the paper's Tables I and II from one command.
+
+Generates the training datasets (scripted Bézier demos and synthetic people through the page's
+inputs, ``sim.operator``), trains and evaluates every condition of the paper's Table II
+(single arm: ProMP and EnBIP at 5 mm, 5 mm + push, 1 mm) and Table I (both arms, EnBIP: standard
+or extended dataset, with or without F/T, fixed or perturbed start), and writes ``report.md``
+with our numbers beside the paper's and links to every condition's phase figures.
+
+Datasets use ``seed``; evaluations ``eval_seed`` (both held out from every tuning run,
+docs/results.md). All jobs run on one backend (``sim.backends``), Ray connected once.
+"""
+
+from __future__ import annotations
+
+import datetime
+import subprocess
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from learning.errors import ConfigError
+from learning.evaluate import EvalConfig, evaluate
+from sim.backends import BackendConfig, ray_session
+
+Collection = Literal["scripted", "space_mouse", "kinesthetic"]
+COLLECTIONS: tuple[Collection, ...] = ("scripted", "space_mouse", "kinesthetic")
+"""How training demos are made: the planner's Bézier insertions or synthetic people."""
+
+PAPER_TABLE_II: dict[tuple[str, str], float] = {
+    ("promp", "5mm"): 100.0,
+    ("promp", "5mm_push"): 0.0,
+    ("promp", "1mm"): 33.33,
+    ("enbip", "5mm"): 100.0,
+    ("enbip", "5mm_push"): 100.0,
+    ("enbip", "1mm"): 90.0,
+}
+"""Paper's Table II ("Results in simulated experiments"): success [%] by (model, condition)."""
+TABLE_II_CONDITIONS: dict[str, dict[str, Any]] = {
+    "5mm": {"tolerance_mm": 5.0},
+    "5mm_push": {"tolerance_mm": 5.0, "disturbance": "push"},
+    "1mm": {"tolerance_mm": 1.0},
+}
+"""Table II conditions as `EvalConfig` fields (single arm, trained on 1 mm demos)."""
+PAPER_TABLE_I: dict[tuple[str, bool, bool, bool], float] = {
+    ("space_mouse", False, False, False): 100.0,
+    ("space_mouse", False, False, True): 13.33,
+    ("space_mouse", False, True, False): 90.0,
+    ("space_mouse", False, True, True): 20.0,
+    ("space_mouse", True, False, False): 100.0,
+    ("space_mouse", True, False, True): 70.0,
+    ("space_mouse", True, True, False): 93.3,
+    ("space_mouse", True, True, True): 90.0,
+    ("kinesthetic", False, False, False): 100.0,
+    ("kinesthetic", False, False, True): 0.0,
+    ("kinesthetic", True, False, False): 100.0,
+    ("kinesthetic", True, False, True): 73.33,
+}
+"""Paper's Table I (real bimanual robot, EnBIP): success [%] by (collection, extended dataset,
+with F/T data, perturbed start). Kinesthetic rows have no F/T (the paper's sensor read the
+teacher's hands)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReproduceConfig:
+    """What ``bimanual reproduce`` runs."""
+
+    trials: int = 30
+    """Trials per model and condition (paper: 30)."""
+    n_demos: int = 30
+    """Demos per training dataset (paper: 30)."""
+    seed: int = 21
+    """Dataset seed."""
+    eval_seed: int = 31
+    """Evaluation seed (start poses, pushes)."""
+    collections: tuple[Collection, ...] = COLLECTIONS
+    """Demo collections to train on."""
+    tables: tuple[int, ...] = (1, 2)
+    """Paper tables to run."""
+    backend: BackendConfig = field(default_factory=BackendConfig)
+    """Where demos and trials run."""
+    timeout_s: float = 25.0
+    """Per-trial timeout [s] (raised to 2.5 × the longest demo, as ``bimanual eval``)."""
+    progress: bool = True
+    """Progress bars on stderr."""
+
+    def __post_init__(self) -> None:
+        if self.trials < 1 or self.n_demos < 2:
+            raise ConfigError(
+                f"expected trials >= 1 and n_demos >= 2, got {self.trials}, {self.n_demos}"
+            )
+        bad = [c for c in self.collections if c not in COLLECTIONS] + [
+            t for t in self.tables if t not in (1, 2)
+        ]
+        if bad or not self.collections or not self.tables:
+            raise ConfigError(
+                f"expected collections in {COLLECTIONS} and tables in (1, 2), "
+                f"got {self.collections}, {self.tables}"
+            )
+
+
+def table_one_rows(collection: Collection) -> list[tuple[bool, bool, bool]]:
+    """(extended, F/T, perturbed) rows of Table I for a collection (scripted: all eight)."""
+    rows = [(e, f, p) for e in (False, True) for f in (False, True) for p in (False, True)]
+    return [r for r in rows if collection != "kinesthetic" or not r[1]]
+
+
+def dataset(
+    config: ReproduceConfig, out: Path, collection: Collection, scene: str, margin_m: float
+) -> Path:
+    """Generate (or reuse) one training dataset; returns its HDF5 path."""
+    from sim.dataset import save_demos
+    from sim.generate import GenerateConfig, generate_demos
+    from sim.operator_params import APP_RECORD_HZ
+
+    human = collection != "scripted"
+    name = f"{collection}_{scene}_{'extended' if margin_m > 0.01 else 'standard'}"
+    path = out / "datasets" / name / "demos.hdf5"
+    if path.is_file():
+        return path
+    gen = GenerateConfig(
+        scene=scene,
+        tolerance_mm=1.0,
+        n=config.n_demos,
+        seed=config.seed,  # type: ignore[arg-type]
+        start_margin_m=margin_m,
+        operator="human" if human else "scripted",
+        modality="kinesthetic" if collection == "scripted" else collection,
+        rate_hz=APP_RECORD_HZ if human else 100.0,
+    )
+    from tqdm import tqdm
+
+    with tqdm(
+        total=gen.n, desc=name, unit="demo", file=sys.stderr, disable=not config.progress
+    ) as bar:
+        demos, _ = generate_demos(gen, backend=config.backend, on_done=lambda _d: bar.update())
+    env_kwargs = {
+        "scene": scene,
+        "tolerance_mm": 1.0,
+        "start_margin_m": margin_m,
+        "rate_hz": gen.rate_hz,
+    }
+    if human:
+        env_kwargs |= {"operator": "human", "modality": gen.modality}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return save_demos(path, demos, env_kwargs=env_kwargs)
+
+
+def _eval(config: ReproduceConfig, out: Path, **fields: Any) -> dict[str, Any]:
+    b = config.backend
+    cfg = EvalConfig(
+        trials=config.trials,
+        seed=config.eval_seed,
+        timeout_s=config.timeout_s,
+        workers=b.workers,
+        backend=b.kind,
+        ray_address=b.ray_address,
+        **fields,
+    )
+    return evaluate(cfg, out, progress=config.progress)
+
+
+def reproduce(config: ReproduceConfig, out: str | Path) -> dict[str, Any]:
+    """Run every requested condition into ``out``; writes and returns the report's content."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    results: dict[str, Any] = {"table2": {}, "table1": {}}
+    with ray_session(config.backend):
+        for c in config.collections:
+            if 2 in config.tables:
+                train = dataset(config, out, c, "single", 0.01)
+                for cond, fields in TABLE_II_CONDITIONS.items():
+                    res = _eval(
+                        config,
+                        out / "table2" / c / cond,
+                        scene="single",
+                        models=("promp", "enbip"),
+                        train_path=str(train),
+                        **fields,
+                    )
+                    results["table2"][(c, cond)] = res["summary"]
+            if 1 in config.tables:
+                for extended, ft, perturbed in table_one_rows(c):
+                    train = dataset(config, out, c, "bimanual", 0.03 if extended else 0.01)
+                    name = "_".join(
+                        (
+                            ("standard", "extended")[extended],
+                            ("joints", "ft")[ft],
+                            ("fixed", "varied")[perturbed],
+                        )
+                    )
+                    res = _eval(
+                        config,
+                        out / "table1" / c / name,
+                        scene="bimanual",
+                        models=("enbip",),
+                        train_path=str(train),
+                        varied_start=perturbed,
+                        observe=("joints", "ft") if ft else ("joints",),
+                    )
+                    results["table1"][(c, extended, ft, perturbed)] = res["summary"]["enbip"]
+    report = format_report(config, results, command=" ".join(sys.argv))
+    (out / "report.md").write_text(report)
+    return results
+
+
+def _pct(summary: dict[str, Any]) -> str:
+    return f"{summary['success_rate']:.1f} % ({summary['successes']}/{summary['n']})"
+
+
+def _commit() -> str:
+    try:
+        return subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            check=True,
+            cwd=Path(__file__).parent,
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def format_report(config: ReproduceConfig, results: dict[str, Any], *, command: str) -> str:
+    """The markdown report: our success rates beside the paper's, and the phase figures."""
+    now = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    b = config.backend
+    lines = [
+        "# Reproduction of the paper's Tables I and II",
+        "",
+        f"Command: `{command}`  ",
+        f"Date: {now}, commit `{_commit()}`, backend `{b.kind}` "
+        f"({b.ray_address or f'{b.workers} workers'}).  ",
+        f"{config.n_demos} demos per dataset (seed {config.seed}), {config.trials} trials per "
+        f"row (evaluation seed {config.eval_seed}), {config.timeout_s:g} s timeout.",
+        "",
+    ]
+    if results["table2"]:
+        cols = [c for c in config.collections if any(k[0] == c for k in results["table2"])]
+        lines += [
+            "## Table II: simulated single-arm insertion (trained on 1 mm demos)",
+            "",
+            "| model | condition | " + " | ".join(cols) + " | paper |",
+            "| --- | --- | " + " | ".join("---" for _ in cols) + " | --- |",
+        ]
+        for model in ("promp", "enbip"):
+            for cond in TABLE_II_CONDITIONS:
+                cells = [_pct(results["table2"][(c, cond)][model]) for c in cols]
+                paper = f"{PAPER_TABLE_II[(model, cond)]:.1f} %"
+                label = cond.replace("_push", " + push")
+                lines.append(f"| {model} | {label} | " + " | ".join(cells) + f" | {paper} |")
+        lines += ["", "Phase over time (every trial grey, mean red, ±1 std blue):", ""]
+        for c in cols:
+            figs = [
+                f"![{c} {m} {cond}](table2/{c}/{cond}/phase_{m}.png)"
+                for cond in TABLE_II_CONDITIONS
+                for m in ("promp", "enbip")
+            ]
+            lines += [f"{c}: " + " ".join(figs), ""]
+    if results["table1"]:
+        lines += [
+            "## Table I: bimanual insertion, EnBIP (6 mm; paper: real robot)",
+            "",
+            "| collection | extended | F/T | perturbed | ours | paper |",
+            "| --- | --- | --- | --- | --- | --- |",
+        ]
+        for (c, e, f, p), s in results["table1"].items():
+            paper = PAPER_TABLE_I.get((c, e, f, p))
+            ticks = " | ".join("✓" if v else "" for v in (e, f, p))
+            ref = "—" if paper is None else f"{paper:.1f} %"
+            lines.append(f"| {c} | {ticks} | {_pct(s)} | {ref} |")
+        lines += ["", "Figures: `table1/<collection>/<row>/phase_enbip.png`.", ""]
+    return "\n".join(lines) + "\n"
