@@ -21,7 +21,7 @@ from typing import Any, Literal
 
 from learning.errors import ConfigError
 from learning.evaluate import EvalConfig, evaluate
-from sim.backends import BackendConfig, ray_session
+from sim.backends import BackendConfig, backend_session
 
 Collection = Literal["scripted", "space_mouse", "kinesthetic"]
 COLLECTIONS: tuple[Collection, ...] = ("scripted", "space_mouse", "kinesthetic")
@@ -114,19 +114,20 @@ def dataset(
     from sim.operator_params import APP_RECORD_HZ
 
     human = collection != "scripted"
-    name = f"{collection}_{scene}_{'extended' if margin_m > 0.01 else 'standard'}"
+    spread = "extended" if margin_m > 0.01 else "standard"
+    name = f"{collection}_{scene}_{spread}_{config.n_demos}_seed{config.seed}"
     path = out / "datasets" / name / "demos.hdf5"
     if path.is_file():
         return path
     gen = GenerateConfig(
-        scene=scene,
+        scene=scene,  # type: ignore[arg-type]
         tolerance_mm=1.0,
         n=config.n_demos,
-        seed=config.seed,  # type: ignore[arg-type]
+        seed=config.seed,
         start_margin_m=margin_m,
         operator="human" if human else "scripted",
-        modality="kinesthetic" if collection == "scripted" else collection,
         rate_hz=APP_RECORD_HZ if human else 100.0,
+        **({"modality": collection} if human else {}),  # type: ignore[arg-type]
     )
     from tqdm import tqdm
 
@@ -165,7 +166,7 @@ def reproduce(config: ReproduceConfig, out: str | Path) -> dict[str, Any]:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results: dict[str, Any] = {"table2": {}, "table1": {}}
-    with ray_session(config.backend):
+    with backend_session(config.backend):
         for c in config.collections:
             if 2 in config.tables:
                 train = dataset(config, out, c, "single", 0.01)
@@ -199,9 +200,24 @@ def reproduce(config: ReproduceConfig, out: str | Path) -> dict[str, Any]:
                         observe=("joints", "ft") if ft else ("joints",),
                     )
                     results["table1"][(c, extended, ft, perturbed)] = res["summary"]["enbip"]
-    report = format_report(config, results, command=" ".join(sys.argv))
+    report = format_report(config, results, command=command_line(config, out))
     (out / "report.md").write_text(report)
     return results
+
+
+def command_line(config: ReproduceConfig, out: Path) -> str:
+    """The ``bimanual reproduce`` command that runs ``config`` into ``out``."""
+    b = config.backend
+    parts = [
+        f"bimanual reproduce --out {out} --trials {config.trials} --n-demos {config.n_demos}",
+        f"--seed {config.seed} --eval-seed {config.eval_seed}",
+        f"--collections {','.join(config.collections)}",
+        f"--tables {','.join(map(str, config.tables))}",
+        f"--timeout {config.timeout_s:g} --workers {b.workers} --backend {b.kind}",
+    ]
+    if b.ray_address is not None:
+        parts.append(f"--ray-address {b.ray_address}")
+    return " ".join(parts)
 
 
 def _pct(summary: dict[str, Any]) -> str:

@@ -77,19 +77,30 @@ def _indexed(job: tuple[Callable[[Any], Any], int, Any]) -> tuple[int, Any]:
     return i, fn(item)
 
 
+_SESSION_POOL: dict[int, Any] = {}
+"""The process pool kept by `backend_session` (workers → pool), reused by every batch in it."""
+
+
+def _new_pool(workers: int) -> Any:
+    return get_context("spawn").Pool(workers, initializer=_ignore_sigint)
+
+
 def _map_pool(fn: Callable[[T], R], items: Sequence[T], workers: int) -> Iterator[tuple[int, R]]:
-    pool = get_context("spawn").Pool(min(workers, len(items)), initializer=_ignore_sigint)
+    kept = _SESSION_POOL.get(workers)
+    pool = kept if kept is not None else _new_pool(min(workers, len(items)))
     finished = False
     try:
         jobs = [(fn, i, item) for i, item in enumerate(items)]
         yield from pool.imap_unordered(_indexed, jobs)
         finished = True
     finally:
-        if finished:
-            pool.close()
-        else:  # Ctrl-C, a failed job or an abandoned generator: stop the running jobs too
+        if not finished:  # Ctrl-C, a failed job or an abandoned generator: stop the running jobs
             pool.terminate()
-        pool.join()
+            pool.join()
+            _SESSION_POOL.pop(workers, None)
+        elif kept is None:
+            pool.close()
+            pool.join()
 
 
 def _ray() -> Any:
@@ -101,11 +112,22 @@ def _ray() -> Any:
 
 
 @contextlib.contextmanager
-def ray_session(config: BackendConfig) -> Iterator[None]:
-    """Keep one Ray connection for several batches (``bimanual reproduce``); a no-op for the
-    local backend or when Ray is already initialised."""
-    if config.kind != "ray":
-        yield
+def backend_session(config: BackendConfig) -> Iterator[None]:
+    """Keep the workers of ``config`` for several batches (``bimanual reproduce``): one local
+    process pool (worker-side caches survive between batches) or one Ray connection. A no-op
+    for a single local worker or when Ray is already initialised."""
+    if config.kind == "local":
+        if config.workers <= 1 or config.workers in _SESSION_POOL:
+            yield
+            return
+        _SESSION_POOL[config.workers] = _new_pool(config.workers)
+        try:
+            yield
+        finally:
+            pool = _SESSION_POOL.pop(config.workers, None)
+            if pool is not None:
+                pool.terminate()
+                pool.join()
         return
     ray = _ray()
     started = _ray_init(ray, config)

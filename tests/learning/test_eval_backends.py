@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from learning.evaluate import EvalConfig, evaluate
-from sim.backends import BackendConfig, ray_session
+from sim.backends import BackendConfig, backend_session
 from sim.dataset import save_demos
 from sim.generate import GenerateConfig, generate_demos
 from tests.extras import require
@@ -24,7 +24,7 @@ _PER_TRIAL = ("model", "trial", "seed", "outcome", "success", "inserted", "durat
 @pytest.fixture(scope="module")
 def ray_instance() -> Any:
     require("ray", extra="ray")
-    with ray_session(RAY):
+    with backend_session(RAY):
         yield
 
 

@@ -107,3 +107,18 @@ def test_ctrl_c_stops_the_driver_and_every_running_job(kind: str, tmp_path: Path
             break
         subprocess.run(["sleep", "0.1"], check=True)
     assert workers and not any(_alive(p) for p in workers)
+
+
+def _pid(_: int) -> int:
+    return os.getpid()
+
+
+def test_a_session_keeps_one_pool_of_workers_for_every_batch() -> None:
+    from sim.backends import backend_session
+
+    config = BackendConfig(workers=2)
+    with backend_session(config):
+        pids = [p for _ in range(3) for _, p in map_unordered(_pid, list(range(6)), config=config)]
+    assert len(set(pids)) <= 2 and os.getpid() not in pids
+    apart = [p for _ in range(2) for _, p in map_unordered(_pid, list(range(6)), config=config)]
+    assert not set(apart) & set(pids)  # outside a session each batch has its own processes
