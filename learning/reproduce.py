@@ -281,9 +281,9 @@ def format_report(config: ReproduceConfig, results: dict[str, Any], *, command: 
             "| --- | --- | --- | --- | --- | --- |",
         ]
         for (c, e, f, p), s in results["table1"].items():
-            paper = PAPER_TABLE_I.get((c, e, f, p))
+            rate = PAPER_TABLE_I.get((c, e, f, p))
             ticks = " | ".join("✓" if v else "" for v in (e, f, p))
-            ref = "—" if paper is None else f"{paper:.1f} %"
+            ref = "—" if rate is None else f"{rate:.1f} %"
             lines.append(f"| {c} | {ticks} | {_pct(s)} | {ref} |")
         lines += ["", "Figures: `table1/<collection>/<row>/phase_enbip.png`.", ""]
     return "\n".join(lines) + "\n"

@@ -103,7 +103,7 @@ def frame_rate(demos: Sequence[Demo]) -> int:
 def task_of(demo: Demo) -> str:
     """The natural-language task of a demo (one LeRobot task per scene and clearance)."""
     scene = str(demo.attrs.get("scene", "bimanual"))
-    tol = float(demo.attrs.get("tolerance_mm", 0.0))
+    tol = float(np.asarray(demo.attrs.get("tolerance_mm", 0.0)))
     carry = "with both arms" if scene == "bimanual" else "with one arm"
     return f"insert the bracket onto the pegs {carry} ({tol:g} mm clearance)"
 
@@ -192,7 +192,7 @@ def export_lerobot(
         raise ExportError(f"{out}: expected a new folder, it exists (nothing was written)")
     if not demos:
         raise ExportError("expected at least one demo to export, got none")
-    arms_set = {tuple(str(a) for a in d.attrs.get("arms", ())) for d in demos}
+    arms_set = {tuple(str(a) for a in np.asarray(d.attrs.get("arms", ()))) for d in demos}
     if len(arms_set) != 1 or not next(iter(arms_set)):
         raise ExportError(f"expected demos of one arm set (attrs['arms']), got {arms_set}")
     arms = next(iter(arms_set))
@@ -210,7 +210,7 @@ def export_lerobot(
         task_index = tasks.setdefault(task, len(tasks))
         frames = frame_arrays(demo)
         frame_index = np.arange(n)
-        scalars = {
+        scalars: dict[str, np.ndarray] = {
             "timestamp": (frame_index / fps).astype(np.float32),
             "frame_index": frame_index,
             "episode_index": np.full(n, e),
@@ -226,7 +226,8 @@ def export_lerobot(
             "dataset_from_index": start,
             "dataset_to_index": start + n,
         }
-        numeric = {**frames, **{k: v.reshape(n, 1) for k, v in scalars.items()}}
+        numeric: dict[str, np.ndarray] = {**frames}
+        numeric |= {k: np.asarray(v).reshape(n, 1) for k, v in scalars.items()}
         if images is not None:
             stack = np.asarray(images[e])
             if stack.shape[0] != n or stack.dtype != np.uint8 or stack.ndim != 4:
@@ -249,8 +250,8 @@ def export_lerobot(
                 per_feature.setdefault(key, []).append(x)
         for key, x in frames.items():
             columns.setdefault(key, []).append(x)
-        for key, x in scalars.items():
-            columns.setdefault(key, []).append(x)
+        for key, v in scalars.items():
+            columns.setdefault(key, []).append(v)
         row["meta/episodes/chunk_index"] = 0
         row["meta/episodes/file_index"] = 0
         episode_rows.append(row)

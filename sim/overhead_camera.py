@@ -52,12 +52,12 @@ def render_overhead(demo: Demo, camera: OverheadCamera = OverheadCamera()) -> np
     a = demo.attrs
     config = SceneConfig(
         scene=str(a.get("scene", "bimanual")),  # type: ignore[arg-type]
-        tolerance_mm=float(a["tolerance_mm"]) if "tolerance_mm" in a else None,
-        start_margin_m=float(a.get("start_margin_m", 0.01)),
+        tolerance_mm=float(np.asarray(a["tolerance_mm"])) if "tolerance_mm" in a else None,
+        start_margin_m=float(np.asarray(a.get("start_margin_m", 0.01))),
     )
     model = build_scene(config).model
     data = mujoco.MjData(model)
-    spec = int(a.get("state_spec", mujoco.mjtState.mjSTATE_FULLPHYSICS))
+    spec = int(np.asarray(a.get("state_spec", int(mujoco.mjtState.mjSTATE_FULLPHYSICS))))
     size = mujoco.mj_stateSize(model, spec)
     if demo.states.shape[1] != size:
         raise CameraError(
