@@ -12,17 +12,15 @@ import io
 import tempfile
 import zipfile
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal
+from typing import Literal
 
-from fastapi import APIRouter, Request
+from fastapi import APIRouter
 from fastapi.responses import Response
 from pydantic import BaseModel, Field
 
 from server import schemas as s
 from server.frames import InvalidCommandError
-
-if TYPE_CHECKING:
-    from server.app import AppState
+from server.state import State
 
 
 class DemoExport(BaseModel):
@@ -42,11 +40,10 @@ def export_router() -> APIRouter:
         response_class=Response,
         responses={200: {"content": {"application/zip": {}}}, 404: {"model": s.ErrorBody}},
     )
-    def export(body: DemoExport, request: Request) -> Response:
+    def export(body: DemoExport, st: State) -> Response:
         from server.recording import load_demo
         from sim.lerobot_export import ExportError, export_lerobot
 
-        st: AppState = request.app.state.bm
         demos = [load_demo(st.catalog, i) for i in body.demo_ids]  # 404 for an unknown id
         with tempfile.TemporaryDirectory(prefix="bimanual-export-") as tmp:
             root = Path(tmp) / "lerobot"

@@ -24,6 +24,8 @@ from dataclasses import dataclass
 from multiprocessing import get_context
 from typing import Any, Literal, TypeVar
 
+from sim.errors import SimError
+
 BackendKind = Literal["local", "ray"]
 BACKENDS: tuple[BackendKind, ...] = ("local", "ray")
 """Backend names, as ``--backend`` accepts them."""
@@ -32,7 +34,7 @@ T = TypeVar("T")
 R = TypeVar("R")
 
 
-class BackendError(RuntimeError):
+class BackendError(SimError, RuntimeError):
     """A backend that cannot run: unknown name, Ray missing, or a cluster that cannot be reached."""
 
 

@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from sim.dataset import PER_ARM_DIMS, Demo
+from sim.errors import SimError
 
 CODEBASE_VERSION = "v3.0"
 """LeRobot's on-disk format version this module writes (LeRobot 0.4.x)."""
@@ -46,7 +47,7 @@ DATA_FILE = "data/chunk-000/file-000.parquet"
 EPISODES_FILE = "meta/episodes/chunk-000/file-000.parquet"
 
 
-class ExportError(ValueError):
+class ExportError(SimError, ValueError):
     """Demos that cannot become a LeRobot dataset (none, mixed rates, an existing target)."""
 
 
@@ -135,8 +136,14 @@ def feature_stats(x: np.ndarray) -> dict[str, np.ndarray]:
     return stats
 
 
-def _features(arms: Sequence[str], dims: dict[str, int], image_hw: tuple[int, int] | None) -> dict:
-    def vector(d: int, names: list[str] | None = None) -> dict:
+Feature = dict[str, Any]
+"""One entry of ``info.json``'s ``features``: dtype, shape, names."""
+
+
+def _features(
+    arms: Sequence[str], dims: dict[str, int], image_hw: tuple[int, ...] | None
+) -> dict[str, Feature]:
+    def vector(d: int, names: list[str] | None = None) -> Feature:
         return {"dtype": "float32", "shape": [d], "names": names}
 
     features = {
@@ -200,7 +207,7 @@ def export_lerobot(
         raise ExportError(f"expected one image stack per demo, got {len(images)} for {len(demos)}")
     fps = frame_rate(demos)
     tasks: dict[str, int] = {}
-    columns: dict[str, list] = {}
+    columns: dict[str, list[Any]] = {}
     episode_rows: list[dict[str, Any]] = []
     per_feature: dict[str, list[np.ndarray]] = {}
     start = 0
@@ -258,7 +265,7 @@ def export_lerobot(
         start += n
     image_hw = None if images is None else tuple(np.asarray(images[0]).shape[1:3])
     dims = {k: int(v[0].shape[1]) for k, v in columns.items() if k in frames}
-    features = _features(arms, dims, image_hw)  # type: ignore[arg-type]
+    features = _features(arms, dims, image_hw)
 
     tmp = Path(
         tempfile.mkdtemp(

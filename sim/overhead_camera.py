@@ -19,9 +19,10 @@ from multiprocessing import get_context
 import numpy as np
 
 from sim.dataset import Demo
+from sim.errors import SimError
 
 
-class CameraError(RuntimeError):
+class CameraError(SimError, RuntimeError):
     """No offscreen OpenGL context, or a demo whose states do not fit its scene."""
 
 

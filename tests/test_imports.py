@@ -15,8 +15,11 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("sim", "learning", "server", "web")
-DRIVES_SIM = frozenset({"learning.rollout", "learning.evaluate", "learning.episode"})
-"""The learning modules allowed to drive ``sim`` (docs/architecture.md): rollout and evaluation."""
+DRIVES_SIM = frozenset(
+    {"learning.rollout", "learning.evaluate", "learning.episode", "learning.reproduce"}
+)
+"""The learning modules allowed to drive ``sim`` (docs/architecture.md): rollout and evaluation
+(``learning.reproduce`` generates datasets and evaluates through ``learning.evaluate``)."""
 
 
 def module_name(path: Path) -> str:
