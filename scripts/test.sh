@@ -16,9 +16,17 @@ if ! command -v /usr/bin/chromium >/dev/null 2>&1; then
   $SUDO apt-get update -qq
   $SUDO env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
 fi
-# ray, export and lerobot: the scale-out tests (tests/extras.py fails them under CI when missing);
-# lerobot pulls torch (≈ 12 min and 3.5 GB on a fresh machine, see docs/scale_out.md)
-python -m pip install -q -e ".[dev,ray,export,lerobot]"
+# ray and export: the scale-out tests (tests/extras.py fails them under CI when missing)
+python -m pip install -q -e ".[dev,ray,export]"
+# LeRobot (the export's loader test) in its own virtualenv, kept between runs: its pins would
+# downgrade numpy here (opencv-python-headless < 2.3); torch makes the first install ≈ 12 min
+LEROBOT_PIN="$(python -c 'import tomllib; deps = tomllib.load(open("pyproject.toml", "rb"))["project"]["optional-dependencies"]["lerobot"]; print(next(d for d in deps if d.startswith("lerobot==")))')"
+LEROBOT_VENV="${BIMANUAL_LEROBOT_VENV:-$HOME/.cache/bimanual/venv-${LEROBOT_PIN//=/-}}"
+if ! "$LEROBOT_VENV/bin/python" -c "import lerobot.datasets.lerobot_dataset" >/dev/null 2>&1; then
+  python -m venv "$LEROBOT_VENV"
+  "$LEROBOT_VENV/bin/python" -m pip install -q "$LEROBOT_PIN"
+fi
+export BIMANUAL_LEROBOT_PYTHON="$LEROBOT_VENV/bin/python"
 python -m ruff check .
 python -m ruff format --check .
 python -m mypy  # the whole project, strict (configured in pyproject.toml)

@@ -6,6 +6,9 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -93,32 +96,72 @@ def sim_export(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     return tmp / "demos.hdf5", tmp / "lerobot"
 
 
-def test_lerobot_loads_the_export_with_the_hdf5_values_and_camera_frames(sim_export) -> None:
-    lerobot_dataset = require("lerobot.datasets.lerobot_dataset", extra="lerobot")
+_LOADER = """
+import json, sys
+import numpy as np
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+root, out, *picks = sys.argv[1:]
+ds = LeRobotDataset("bimanual/scripted", root=root)
+arrays, items = {}, []
+for i in map(int, picks):
+    item = ds[i]
+    items.append({k: (v if isinstance(v, str) else v.numpy().tolist() if v.ndim == 0 else None)
+                  for k, v in item.items()})
+    for k, v in item.items():
+        if not isinstance(v, str) and v.ndim > 0:
+            arrays[f"{i}/{k}"] = v.numpy()
+arrays["stats/action/min"] = np.asarray(ds.meta.stats["action"]["min"])
+np.savez(out + ".npz", **arrays)
+meta = {"num_episodes": ds.num_episodes, "fps": ds.fps, "len": len(ds), "items": items,
+        "stats": sorted(ds.meta.stats)}
+open(out + ".json", "w").write(json.dumps(meta))
+"""
+
+
+def _lerobot_python() -> str:
+    """The interpreter that has LeRobot: ``BIMANUAL_LEROBOT_PYTHON`` (scripts/test.sh keeps it
+    in its own virtualenv: its pins downgrade numpy), else this one if it has LeRobot."""
+    python = os.environ.get("BIMANUAL_LEROBOT_PYTHON")
+    if python:
+        return python
+    require("lerobot.datasets.lerobot_dataset", extra="lerobot")
+    return sys.executable
+
+
+def test_lerobot_loads_the_export_with_the_hdf5_values_and_camera_frames(
+    sim_export, tmp_path: Path
+) -> None:
+    python = _lerobot_python()
     path, root = sim_export
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("HF_HUB_OFFLINE", "1")  # a local folder: nothing may come from the hub
-        ds = lerobot_dataset.LeRobotDataset("bimanual/scripted", root=root)
     demos = list(load_demos(path))
-    assert ds.num_episodes == len(demos) == 2 and ds.fps == 100
-    assert len(ds) == sum(d.n_samples for d in demos)
-    start = 0
-    for e, demo in enumerate(demos):
-        want = frame_arrays(demo)
-        for i in (0, demo.n_samples // 2, demo.n_samples - 1):
-            item = ds[start + i]
-            assert int(item["episode_index"]) == e and int(item["frame_index"]) == i
-            assert float(item["timestamp"]) == pytest.approx(i / 100, abs=1e-6)
-            assert item["task"] == "insert the bracket onto the pegs with one arm (1 mm clearance)"
-            for key in ("observation.state", "observation.environment_state", "action"):
-                assert tuple(item[key].shape) == want[key].shape[1:]
-                np.testing.assert_array_equal(item[key].numpy(), want[key][i])
-            image = item["observation.images.overhead"]
-            assert tuple(image.shape) == (3, 96, 128) and 0.0 <= float(image.min()) < 1.0
-        first = ds[start]["observation.images.overhead"].numpy()
-        last = ds[start + demo.n_samples - 1]["observation.images.overhead"].numpy()
-        assert np.abs(first - last).mean() > 1e-3  # the arm moved in view
-        start += demo.n_samples
-    assert set(ds.meta.stats) >= {"observation.state", "action", "observation.images.overhead"}
+    starts = np.cumsum([0] + [d.n_samples for d in demos])
+    picks = [(e, int(starts[e]) + i) for e, d in enumerate(demos)
+             for i in (0, d.n_samples // 2, d.n_samples - 1)]  # fmt: skip
+    env = {**os.environ, "HF_HUB_OFFLINE": "1"}  # a local folder: nothing may come from the hub
+    script = tmp_path / "load.py"
+    script.write_text(_LOADER)
+    done = subprocess.run([python, str(script), str(root), str(tmp_path / "loaded"),
+                           *(str(g) for _, g in picks)], env=env, capture_output=True, text=True,
+                          timeout=900)  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    meta = json.loads((tmp_path / "loaded.json").read_text())
+    arrays = np.load(tmp_path / "loaded.npz")
+    assert meta["num_episodes"] == len(demos) == 2 and meta["fps"] == 100
+    assert meta["len"] == sum(d.n_samples for d in demos)
+    for (e, g), item in zip(picks, meta["items"], strict=True):
+        i = g - int(starts[e])
+        want = frame_arrays(demos[e])
+        assert item["episode_index"] == e and item["frame_index"] == i and item["index"] == g
+        assert item["timestamp"] == pytest.approx(i / 100, abs=1e-6)
+        assert item["task"] == "insert the bracket onto the pegs with one arm (1 mm clearance)"
+        for key in ("observation.state", "observation.environment_state", "action"):
+            np.testing.assert_array_equal(arrays[f"{g}/{key}"], want[key][i])
+        image = arrays[f"{g}/observation.images.overhead"]
+        assert image.shape == (3, 96, 128) and 0.0 <= image.min() < 1.0
+    for e in range(len(demos)):  # the arm moved in view between an episode's first and last frame
+        first, _, last = (arrays[f"{g}/observation.images.overhead"] for ee, g in picks if ee == e)
+        assert np.abs(first - last).mean() > 1e-3
+    assert set(meta["stats"]) >= {"observation.state", "action", "observation.images.overhead"}
     action_min = np.concatenate([d.actions for d in demos]).min(0)
-    np.testing.assert_allclose(ds.meta.stats["action"]["min"], action_min, rtol=1e-6)
+    np.testing.assert_allclose(arrays["stats/action/min"], action_min, rtol=1e-6)
