@@ -56,7 +56,7 @@ def test_table_two_has_every_row_with_our_rate_beside_the_paper_s(tmp_path: Path
             label = cond.replace("_push", " + push")
             paper = PAPER_TABLE_II[(model, cond)]
             assert f"| {model} | {label} | {ours[0]} | {ours[1]} | {paper:.1f} % |" in report
-    assert "## Table I" not in report
+    assert "## Table I:" not in report
     assert len(_figures_exist(tmp_path, report)) == 2 * 3 * 2
 
 
