@@ -19,7 +19,7 @@ fi
 # ray and export: the scale-out tests (tests/extras.py fails them under CI when missing)
 python -m pip install -q -e ".[dev,ray,export]"
 # LeRobot (the export's loader test) in its own virtualenv, kept between runs: its pins would
-# downgrade numpy here (opencv-python-headless < 2.3); torch makes the first install ≈ 12 min
+# downgrade numpy here (opencv-python-headless: numpy < 2.3); torch makes the first install 12-19 min
 LEROBOT_PIN="$(python -c 'import tomllib; deps = tomllib.load(open("pyproject.toml", "rb"))["project"]["optional-dependencies"]["lerobot"]; print(next(d for d in deps if d.startswith("lerobot==")))')"
 LEROBOT_VENV="${BIMANUAL_LEROBOT_VENV:-$HOME/.cache/bimanual/venv-${LEROBOT_PIN//=/-}}"
 if ! "$LEROBOT_VENV/bin/python" -c "import lerobot.datasets.lerobot_dataset" >/dev/null 2>&1; then

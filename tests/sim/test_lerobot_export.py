@@ -86,6 +86,7 @@ def test_export_refuses_an_existing_folder_and_mixed_rates(hdf5: Path, tmp_path:
 @pytest.fixture(scope="module")
 def sim_export(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     """Two short scripted single-arm demos and their export with the overhead camera."""
+    require("pyarrow", extra="export")
     tmp = tmp_path_factory.mktemp("sim")
     rc, _, _ = _cli("demos", "generate", "--scene", "single", "--n", "2", "--duration", "4",
                     "--seed", "5", "--workers", "2", "--out", str(tmp))  # fmt: skip
