@@ -19,6 +19,7 @@ _OBSERVE_HELP = (
     "observed modalities, a comma-separated subset of joints,ft,bracket"
     " (e.g. joints or joints,ft; default joints,ft)"
 )
+_TIMEOUT_HELP = "per-trial timeout [s], raised to 2.5 × the longest training demo"
 _BASIS_HELP = "basis functions per dimension (default 10)"
 
 
@@ -148,7 +149,7 @@ def _register_reproduce(sub: argparse._SubParsersAction[argparse.ArgumentParser]
     p.add_argument("--collections", type=_csv(COLLECTIONS), default=COLLECTIONS,
                    help="demo collections, a subset of " + ",".join(COLLECTIONS))  # fmt: skip
     p.add_argument("--tables", type=_tables, default=(1, 2), help="paper tables: 1,2 (default)")
-    p.add_argument("--timeout", type=float, default=25.0, help="per-trial timeout [s]")
+    p.add_argument("--timeout", type=float, default=EpisodeSettings.timeout_s, help=_TIMEOUT_HELP)
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                    help="processes (default: all cores)")  # fmt: skip
     add_backend_arguments(p)
@@ -188,8 +189,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     add_backend_arguments(p)
     p.add_argument("--policy-hz", type=float, default=POLICY_HZ, help="policy query rate [Hz]")
-    timeout_help = "per-trial timeout [s], raised to 2.5 × the longest training demo"
-    p.add_argument("--timeout", type=float, default=EpisodeSettings.timeout_s, help=timeout_help)
+    p.add_argument("--timeout", type=float, default=EpisodeSettings.timeout_s, help=_TIMEOUT_HELP)
     p.add_argument("--lookahead", type=float, default=None, help="control lookahead [s]")
     p.add_argument("--noise-scale", type=float, default=None, help="multiplier of R")
     pn_help = "EnBIP: multiplier of the phase process noise q fitted from the demos"

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+from learning.episode import EpisodeSettings
 from learning.errors import ConfigError
 from learning.evaluate import EvalConfig, evaluate
 from sim.backends import BackendConfig, backend_session
@@ -79,7 +80,7 @@ class ReproduceConfig:
     """Paper tables to run."""
     backend: BackendConfig = field(default_factory=BackendConfig)
     """Where demos and trials run."""
-    timeout_s: float = 25.0
+    timeout_s: float = EpisodeSettings.timeout_s
     """Per-trial timeout [s] (raised to 2.5 × the longest demo, as ``bimanual eval``)."""
     progress: bool = True
     """Progress bars on stderr."""
@@ -152,7 +153,7 @@ def _eval(config: ReproduceConfig, out: Path, **fields: Any) -> dict[str, Any]:
     cfg = EvalConfig(
         trials=config.trials,
         seed=config.eval_seed,
-        timeout_s=config.timeout_s,
+        episode=EpisodeSettings(timeout_s=config.timeout_s),
         workers=b.workers,
         backend=b.kind,
         ray_address=b.ray_address,

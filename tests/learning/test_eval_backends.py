@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from learning.episode import EpisodeSettings
 from learning.evaluate import EvalConfig, evaluate
 from sim.backends import BackendConfig, backend_session
 from sim.dataset import save_demos
@@ -53,7 +54,7 @@ def test_ray_trials_have_the_outcomes_of_local_trials(demos_by_backend, tmp_path
     train = save_demos(tmp_path / "demos.hdf5", demos_by_backend["local"], env_kwargs=env_kwargs)
     base = dict(scene="single", models=("enbip", "promp"), trials=2, seed=3, train_path=str(train),
                 disturbance="push", push_start_s=1.0, push_end_s=2.0, push_mean_n=6.0,
-                n_basis=6, workers=2, timeout_s=6.0)  # fmt: skip
+                n_basis=6, workers=2, episode=EpisodeSettings(timeout_s=6.0))  # fmt: skip
     by = {
         kind: evaluate(EvalConfig(**base, backend=kind), tmp_path / kind, progress=False)
         for kind in ("local", "ray")
