@@ -126,6 +126,7 @@ def _api(base: str, method: str, path: str, body: object = None) -> object:
     data = None if body is None else json.dumps(body).encode()
     req = urllib.request.Request(base + path, data=data, method=method)
     req.add_header("Content-Type", "application/json")
+    req.add_header("X-Bimanual-Override", "lab-day test")  # the page holds the driver seat
     with urllib.request.urlopen(req, timeout=20) as resp:
         return json.loads(resp.read())
 
