@@ -4,12 +4,17 @@ A recording is bound to the first page client that drives while it runs (the har
 bridge, which takes and gives back the seat as it is moved, never binds it). When that client
 stops driving — it closed the page, lost its connection or released the seat — nobody is
 teaching any more, and the recording stops and is saved. A recording also stops at
-``SessionConfig.max_recording_s`` of sim time. ``notice`` says what happened, for the page.
+``SessionConfig.max_recording_s`` of sim time, and, when it was started with ``stop_on_success``,
+once the bracket has stayed seated and released for ``SUCCESS_HOLD_S``. ``notice`` says what
+happened, for the page.
 """
 
 from __future__ import annotations
 
 from server.spacemouse import SPACEMOUSE_CLIENT
+
+SUCCESS_HOLD_S = 0.5
+"""How long the bracket must stay seated and released before ``stop_on_success`` stops [s]."""
 
 
 class RecordingGuard:
@@ -22,10 +27,15 @@ class RecordingGuard:
         """The page client the current recording is bound to, or None."""
         self.notice: str | None = None
         """How the last recording stopped by itself (and where it went), or None."""
+        self.stop_on_success = False
+        """Whether the current recording stops by itself once it is a success."""
+        self._success_since: float | None = None  # recording time success began [s], or None
 
-    def started(self, driver: str | None) -> None:
-        """A recording starts while ``driver`` drives."""
+    def started(self, driver: str | None, *, stop_on_success: bool = False) -> None:
+        """A recording starts while ``driver`` drives; ``stop_on_success``: see ``succeeded``."""
         self.driver = None
+        self.stop_on_success = bool(stop_on_success)
+        self._success_since = None
         self.bind(driver)
 
     def bind(self, driver: str | None) -> None:
@@ -38,6 +48,19 @@ class RecordingGuard:
         if self.driver is not None and holder != self.driver:
             return f"its driver {self.driver!r} left the driver seat (page closed or released)"
         self.bind(holder)
+        return None
+
+    def succeeded(self, success: bool, duration_s: float) -> str | None:
+        """Why the recording must stop with the world's ``success`` (seated and released) at
+        recording time ``duration_s`` [s]: success held ``SUCCESS_HOLD_S`` with
+        ``stop_on_success`` on (None: it goes on)."""
+        if not (self.stop_on_success and success):
+            self._success_since = None
+            return None
+        if self._success_since is None:
+            self._success_since = duration_s
+        if duration_s - self._success_since >= SUCCESS_HOLD_S:
+            return "the bracket is seated and released (stop on success)"
         return None
 
     def too_long(self, duration_s: float) -> str | None:

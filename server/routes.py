@@ -131,7 +131,8 @@ def api_router() -> APIRouter:
     @r.post("/recording/start", response_model=s.RecordingState, tags=["recording"])
     def start_recording(st: State, body: s.RecordingStart | None = None) -> dict[str, object]:
         session = st.session
-        session.start_recording(None if body is None else body.operator)
+        body = body or s.RecordingStart()
+        session.start_recording(body.operator, stop_on_success=body.stop_on_success)
         f = session.latest()
         return {"recording": True, "n_samples": f.n_samples, "rec_duration": f.rec_duration}
 

@@ -75,6 +75,10 @@ class DemoPatch(_Strict):
 
 class RecordingStart(_Strict):
     operator: str | None = Field(default=None, min_length=1, max_length=64, pattern=r"^[\w .@+-]+$")
+    stop_on_success: bool = Field(
+        default=False,
+        description="Stop and save by itself once the bracket stays seated and released",
+    )
 
 
 class RecordingState(BaseModel):

@@ -60,9 +60,11 @@ class RecordingService:
             return
         self._rec_ticks += n
         rec.tick()
-        too_long = self.guard.too_long(rec.duration)
-        if too_long is not None:
-            self._auto_stop_locked(too_long)
+        why = self.guard.too_long(rec.duration)
+        if why is None and self.guard.stop_on_success:
+            why = self.guard.succeeded(w.success(), rec.duration)
+        if why is not None:
+            self._auto_stop_locked(why)
 
     def _discard_for_reset(self) -> None:
         self.recorder.discard()
@@ -71,8 +73,11 @@ class RecordingService:
         self.recorder.close()
         self.recorder = Recorder(world, rate_hz=self.host.config.record_hz)
 
-    def start_recording(self, operator: str | None = None) -> None:
-        """Start sampling the world at ``record_hz``."""
+    def start_recording(
+        self, operator: str | None = None, *, stop_on_success: bool = False
+    ) -> None:
+        """Start sampling the world at ``record_hz``; ``stop_on_success``: stop and save by itself
+        once the bracket stays seated and released (``server.autostop``)."""
         with self.lock:
             if self.recorder.recording:
                 raise SessionStateError("already recording; stop or discard first")
@@ -80,7 +85,7 @@ class RecordingService:
                 raise SessionStateError(self._unsaved_message())
             self.recorder.start(operator=operator or "", **scene_attrs(self.host.config.scene))
             self._rec_ticks = 0
-            self.guard.started(self.seat.holder)
+            self.guard.started(self.seat.holder, stop_on_success=stop_on_success)
             self.guard.notice = None
 
     def discard_recording(self) -> None:

@@ -172,6 +172,7 @@ def test_keyboard_demo_inserts_releases_and_downloads_as_a_success(page, live, t
     page.screenshot(path=str(shot))
     done = _after_sim(page, 0.5, "half a second released on the pegs")
     assert done["success"] and done["t"] - t_start < SIM_BUDGET_S, done["t"] - t_start
+    assert session.latest().recording  # stop on success is off: it records on
     n = len(catalog.list_demos())
     page.locator("h1").click()
     page.keyboard.press("Space")  # stop and save
@@ -195,3 +196,37 @@ def test_keyboard_demo_inserts_releases_and_downloads_as_a_success(page, live, t
         assert bool(group.attrs["success"]) is True
         successful = [n.decode() if isinstance(n, bytes) else n for n in h5["mask/successful"][()]]
         assert successful == names
+
+
+def test_stop_and_save_on_success_ends_the_recording_by_itself(page, live) -> None:
+    """With "Stop & save on success" ticked, a recording stops and saves itself once the bracket
+    is seated and released (here: grasped again on the pegs, recorded, released with G)."""
+    app = live[1]
+    catalog = app.state.bm.catalog
+    session = app.state.bm.session
+    page.evaluate("window.bimanual.showTab('teleop')")
+    page.locator("h1").click()
+    page.keyboard.press("g")  # grasp the seated bracket again
+    page.wait_for_function(
+        "document.getElementById('gripState').textContent === 'held · seated'", timeout=20000
+    )
+    page.check("#autoStop")
+    page.locator("h1").click()
+    n = len(catalog.list_demos())
+    page.keyboard.press("Space")  # record
+    _wait(lambda: session.latest().recording, 20, "the recording to start")
+    _after_sim(page, 1.0, "a second of recording while held")
+    assert session.latest().recording and not session.latest().success
+    page.keyboard.press("g")  # release: seated and released is a success
+    _wait(lambda: not session.latest().recording, 60, "the recording to stop by itself")
+    _wait(lambda: len(catalog.list_demos()) == n + 1, 30, "the stopped demo to be saved")
+    record = catalog.list_demos()[-1]
+    assert record.success, record
+    page.wait_for_function(
+        "document.getElementById('toasts').innerText.includes('stop on success')", timeout=20000
+    )
+    page.wait_for_function("document.getElementById('recPill').textContent === 'not recording'")
+    page.evaluate("window.bimanual.showTab('record')")
+    row = page.locator(f'#demoTable tbody tr[data-id="{record.id}"]')
+    row.wait_for()
+    assert row.locator("input[data-ok]").is_checked()

@@ -37,7 +37,9 @@ export class RecordPanel {
 
   async start() {
     const operator = $("operator").value.trim();
-    await api("POST", "/api/recording/start", operator ? { operator } : {}).catch(() => null);
+    const body = { stop_on_success: $("autoStop").checked };
+    if (operator) body.operator = operator;
+    await api("POST", "/api/recording/start", body).catch(() => null);
   }
 
   async stop() {
