@@ -1,7 +1,8 @@
 """Issue 11, done-when 1: a keyboard demo in the page from start to file. The test drives the
 space-mouse keys only (world-frame axes), steering by the page's own offset readout, until the
 header says seated; it releases with G, stops with Space, finds the demo auto-marked ok in the
-list, downloads it and reads ``success=True`` and ``mask/successful`` from the HDF5.
+list, downloads it and reads ``success=True`` and ``mask/successful`` from the HDF5. Then the
+optional "Stop & save on success": a recording that stops and saves itself on release.
 
 Single-arm scene, its default 5 mm clearance, start pose of seed 0 (deterministic); the real
 app without its 3D view (to spare the two cores) and headless Chromium. Every wait counts sim
