@@ -26,6 +26,7 @@ import numpy as np
 from fastapi.testclient import TestClient
 
 from server.app import create_app
+from server.seat_gate import SEAT_HEADER
 from server.settings import ServerSettings
 from sim.vocabulary import PUSH_DIRECTIONS, PUSH_TARGETS
 
@@ -78,12 +79,14 @@ def record(
     session = client.app.state.bm.session
     client.post("/api/reset", json={"seed": seed})
     with client.websocket_connect("/ws/control") as ws:
-        json.loads(ws.receive_text())
+        hello = json.loads(ws.receive_text())
+        seat = {SEAT_HEADER: hello["view_key"]}  # REST from the driver carries its seat key
         ws.send_text(json.dumps({"type": "claim"}))
         ws.send_text(json.dumps({"type": "mode", "mode": mode}))
         time.sleep(0.2)
         targets = _waypoints(session.world)
-        assert client.post("/api/recording/start", json={"operator": "P01"}).status_code == 200
+        started = client.post("/api/recording/start", json={"operator": "P01"}, headers=seat)
+        assert started.status_code == 200, started.text
         k, t_end = 0, session.latest().t + seconds + pause_s  # sim time: holds on a busy machine
         wall_end = time.monotonic() + 4.0 * (seconds + pause_s)
         pause_until = None
@@ -123,7 +126,7 @@ def record(
                 break
         if mode == "kinesthetic":
             ws.send_text(json.dumps({"type": "drag", "pose": None}))
-        r = client.post("/api/recording/stop")
+        r = client.post("/api/recording/stop", headers=seat)
         ws.send_text(json.dumps({"type": "mode", "mode": "idle"}))
     r.raise_for_status()
     demo = r.json()

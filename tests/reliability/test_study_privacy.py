@@ -8,9 +8,13 @@ from pathlib import Path
 
 import pytest
 
+from server.seat_gate import OVERRIDE_HEADER
 from server.study.api import study_wiring
 from server.study.export import export_study
 from tests.reliability.conftest import make_client
+
+EXPERIMENTER = {OVERRIDE_HEADER: "experimenter"}
+"""REST from the test client while the session's driver seat is held (server/seat_gate.py)."""
 
 OPERATOR = "Jane Doe"  # free text typed at recording time; must not reach the study export
 
@@ -31,9 +35,9 @@ def test_export_holds_codes_not_names(tmp_path: Path) -> None:
         session = c.app.state.bm.session
         session.claim_driver("experimenter")
         session.set_mode("experimenter", "kinesthetic")  # the trial's method (checked)
-        c.post("/api/recording/start", json={"operator": OPERATOR})
+        c.post("/api/recording/start", json={"operator": OPERATOR}, headers=EXPERIMENTER)
         time.sleep(0.3)
-        demo = c.post("/api/recording/stop").json()
+        demo = c.post("/api/recording/stop", headers=EXPERIMENTER).json()
         assert demo["operator"] == OPERATOR  # kept in the demo catalogue (experimenter's field)
         r = c.post(
             "/api/studies",

@@ -146,7 +146,7 @@ def test_recording_stops_and_is_saved_when_its_driver_leaves(client: TestClient)
 
 def test_recording_stops_at_the_maximum_length(tmp_path) -> None:
     """Bug 8: a recording had no length limit (936 s, 46,822 samples)."""
-    with make_client(tmp_path, max_recording_s=1.0) as client:
+    with make_client(tmp_path, max_recording_s=1.0, trim_keep_s=None) as client:  # no trimming
         session = client.app.state.bm.session  # type: ignore[attr-defined]
         assert client.post("/api/recording/start").status_code == 200
         wait_for(lambda: not session.latest().recording, 10)
