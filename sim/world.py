@@ -15,7 +15,7 @@ from __future__ import annotations
 import contextlib
 import math
 from collections.abc import Callable
-from typing import Literal, get_args
+from typing import get_args
 
 import mujoco
 import numpy as np
@@ -28,7 +28,6 @@ from sim.admittance import (
     deadband_wrench,
     default_params,
 )
-from sim.batched import index_view
 from sim.bracket import (
     ExternalForces,
     Push,
@@ -38,41 +37,17 @@ from sim.bracket import (
     obstruction_hidden_pos,
     start_pose,
 )
-from sim.errors import SimError
-from sim.grasp import grasp_tcp_poses
+from sim.divergence import DivergenceCheck
 from sim.grippers import Grippers, WristSensors
 from sim.ik import DifferentialIK
-from sim.observation import Observation, observation_size, observation_sources
+from sim.observation import Observation
+from sim.pregrasp import nominal_pregrasp_joints, pregrasp_joints, pregrasp_tcp_poses
+from sim.readout import WorldReadout
 from sim.reference_ff import ReferenceFeedForward
 from sim.scene import SceneConfig, build_scene
+from sim.servo_lead import ServoLead
 from sim.vocabulary import PushTarget
-
-InputMode = Literal["idle", "space_mouse", "kinesthetic", "policy", "scripted"]
-
-MAX_QVEL = 100.0
-"""Any |qvel| above this [rad/s or m/s] counts as divergence."""
-
-
-class WorldError(SimError, ValueError):
-    """A command to the world was malformed (wrong shape, non-finite, unknown name)."""
-
-
-def _finite(x: np.ndarray, shape: tuple[int, ...], what: str) -> np.ndarray:
-    """``x`` as a new float array of ``shape`` with only finite entries, else ``WorldError``."""
-    arr = np.array(x, dtype=float)
-    if arr.shape != shape:
-        raise WorldError(f"expected {what} of shape {shape}, got {arr.shape}")
-    if not math.isfinite(arr.sum()):
-        raise WorldError(f"expected finite {what}, got {arr.tolist()}")
-    return arr
-
-
-def _unit_quats(poses: np.ndarray) -> np.ndarray:
-    """Normalise the quaternion part of poses (7,) or (n, 7) in place and return them."""
-    for q in poses.reshape(-1, 7)[:, 3:]:
-        if not mujoco.mju_normalize4(q) > 1e-9:
-            raise WorldError("expected non-zero quaternions in poses, got a zero quaternion")
-    return poses
+from sim.world_inputs import InputMode, WorldError, finite_array, unit_quats
 
 
 class World:
@@ -117,7 +92,6 @@ class World:
         self.seed: int = config.seed
         n = len(self.arms)
         self._qa = s.qpos_adr.ravel()
-        self._da = s.dof_adr.ravel()
         self._act = s.act_ids.ravel()
         self.grippers = Grippers(
             self.model,
@@ -148,45 +122,18 @@ class World:
             self.data, bodies=np.array([self._b_body, *s.gripper_body]), bracket_body=self._b_body
         )
         self._obstruction = False
-        T_nominal = grasp_tcp_poses(s.layout, start_pose(s.layout, 0.0, 0))
-        T_nominal[:, 2] += 0.06
-        q_home = np.tile([0.0, -1.9, 1.9, -1.57, -1.57, 0.0], (n, 1))  # elbow up, tool down
-        self._q_nominal, _ = self.ik.solve(q_home, T_nominal, iterations=400, tol=1e-9)
-        W = mujoco.mjtWarning
-        self._warn = [
-            self.data.warning[int(w)]
-            for w in (W.mjWARN_BADQACC, W.mjWARN_BADQVEL, W.mjWARN_BADQPOS)
-        ]
-        kp = np.maximum(self.model.actuator_gainprm[self._act, 0], 1e-9)
-        self._servo_lead = (-self.model.actuator_biasprm[self._act, 2] / kp).reshape(n, 6)
-        """kv/kp per arm joint, shape (n, 6) [s]."""
-        # Strided views of the buffers the tick touches (no fancy-index copies per tick).
-        self._ctrl_arm = index_view(self.data.ctrl, s.act_ids)  # (n, 6) arm servo targets
-        self._qvel = self.data.qvel
-        self._q_arm = index_view(self.data.qpos, s.qpos_adr)  # (n, 6) [rad]
-        self._dq_arm = index_view(self.data.qvel, s.dof_adr)  # (n, 6) [rad/s]
-        self._tcp_pos = index_view(self.data.site_xpos, s.tcp_site)  # (n, 3) [m]
-        self._tcp = np.zeros((n, 7))  # measured TCP poses (``_measure_tcp``)
-        self._tcp_quat_mat = [
-            (self._tcp[k, 3:], self.data.site_xmat[i]) for k, i in enumerate(s.tcp_site)
-        ]
-        self._wrench_w = np.zeros((n, 6))  # sensor-frame wrench rotated to the world frame
-        self._obs_size = observation_size(n)
-        self._b_pose = self.data.qpos[self._b_q : self._b_q + 7]  # view of the bracket's pose
-        # What ``observe`` copies, in the observation's order (the arrays are updated in place).
-        self._obs_sources = observation_sources(
-            q=self._q_arm,
-            dq=self._dq_arm,
-            wrench=self.sensors.wrench_s,
-            tcp=self._tcp,
+        self._q_nominal = nominal_pregrasp_joints(self.ik, s.layout)
+        self._divergence = DivergenceCheck(self.data)
+        self._servo = ServoLead(self.model, self.data, s.act_ids)
+        self._readout = WorldReadout(
+            s,
+            self.data,
+            sensors=self.sensors,
             ref=self.admittance.ref,
-            wrench_w=self._wrench_w,
-            bracket=self._b_pose,
             twist_cmd=self._twist_b,
             user_wrench=self.forces.user_wrench_w,
         )
-        self._qd_ff = np.zeros((n, 6, 1))  # J⁺ ṗ_d per arm (servo feed-forward)
-        self._ff = np.zeros((n, 6))
+        self._b_pose = self._readout.bracket  # view of the bracket's pose
         self._t_before = 0.0
         self._reset_state(self.seed)
 
@@ -212,14 +159,8 @@ class World:
         mujoco.mj_resetData(m, d)
         T_wb = start_pose(s.layout, self.config.start_margin_m, seed)
         d.qpos[self._b_q : self._b_q + 7] = T_wb
-        T_pre = grasp_tcp_poses(s.layout, T_wb)
-        T_pre[:, 2] += 0.06
-        # Warm start from the nominal pre-grasp solution: fast, and the same for the same seed;
-        # the IK's scratch state is cleared so nothing of earlier resets or ticks carries over.
-        self.ik.reset()
-        q, err = self.ik.solve(self._q_nominal, T_pre, iterations=200, tol=1e-7)
-        if err > 1e-4:
-            raise WorldError(f"expected the pre-grasp pose to be reachable, IK error {err:.3g}")
+        T_pre = pregrasp_tcp_poses(s.layout, T_wb)
+        q = pregrasp_joints(self.ik, self._q_nominal, T_pre)
         d.qpos[self._qa] = q.ravel()
         d.ctrl[self._act] = q.ravel()
         self.grippers.release()
@@ -241,7 +182,7 @@ class World:
             self._ref_ff.reset()
         self.phase_gt = math.nan
         self.mode = "idle"
-        self._warn_counts = [w.number for w in self._warn]
+        self._divergence.rearm()
 
     def reset(
         self, seed: int | None = None, *, pick_up: Callable[[World], None] | None = None
@@ -273,16 +214,9 @@ class World:
                 cb(reason)
 
     # ------------------------------------------------------------------ measurements
-    def _measure_tcp(self) -> np.ndarray:
-        """Measured TCP poses into the world's buffer (n_arms, 7), returned."""
-        self._tcp[:, :3] = self._tcp_pos
-        for q, R in self._tcp_quat_mat:
-            mujoco.mju_mat2Quat(q, R)  # (its sign convention: recorded demos keep it)
-        return self._tcp
-
     def tcp_poses(self) -> np.ndarray:
         """Measured TCP poses, shape (n_arms, 7)."""
-        return self._measure_tcp().copy()
+        return self._readout.measure_tcp().copy()
 
     def joint_targets(self) -> np.ndarray:
         """Joint position targets sent to the servos (IK output), shape (n_arms, 6) [rad]."""
@@ -322,21 +256,21 @@ class World:
 
     def command_twist(self, twist_b: np.ndarray) -> None:
         """Space-mouse twist on the bracket frame, shape (6,) [m/s, rad/s]."""
-        self._twist_b[:] = _finite(twist_b, (6,), "twist")
+        self._twist_b[:] = finite_array(twist_b, (6,), "twist")
 
     def apply_user_wrench(self, wrench_w: np.ndarray) -> None:
         """Kinesthetic user wrench at the bracket frame origin, world frame, (6,) [N, N m]."""
-        self.forces.user_wrench_w[:] = _finite(wrench_w, (6,), "user wrench")
+        self.forces.user_wrench_w[:] = finite_array(wrench_w, (6,), "user wrench")
         self.forces.active = True
 
     def set_references(self, poses: np.ndarray) -> None:
         """Admittance reference poses p_d per arm, shape (n_arms, 7)."""
-        p = _unit_quats(_finite(poses, (len(self.arms), 7), "reference poses"))
+        p = unit_quats(finite_array(poses, (len(self.arms), 7), "reference poses"))
         self.admittance.ref[:] = p
 
     def set_bracket_reference(self, pose: np.ndarray) -> None:
         """Bracket reference (7,); each arm's reference follows via its grasp transform."""
-        T_wb = _unit_quats(_finite(pose, (7,), "bracket pose"))
+        T_wb = unit_quats(finite_array(pose, (7,), "bracket pose"))
         self.bracket_ref.set(T_wb)
 
     def bracket_reference(self) -> np.ndarray:
@@ -356,7 +290,7 @@ class World:
             names[f"{a}_gripper"] = int(self.scene.gripper_body[i])
         if target not in names:
             raise WorldError(f"expected push target in {sorted(names)}, got {target!r}")
-        f = _finite(force_w, (3,), "push force")
+        f = finite_array(force_w, (3,), "push force")
         if not t_end > t_start:
             raise WorldError(f"expected t_end > t_start, got t_start={t_start}, t_end={t_end}")
         push = Push(body=names[target], force_w=f, t_start=float(t_start), t_end=float(t_end))
@@ -427,42 +361,19 @@ class World:
             adm.set_readout(self.ik.J_pinv_blk)
         else:  # resolved rate with the cached pseudo-inverse: the pose moved by dt ṗ
             np.add(self._q_cmd_flat, adm.readout, out=self._q_cmd_flat)  # Δq = dt J⁺ ṗ
-        if adm._moving_ref:
-            # Servo velocity feed-forward of ṗ_d: a position servo kp (q_t − q) − kv q̇ tracks
-            # a joint ramp q̇_d with lag (kv/kp) q̇_d; the target q_t + (kv/kp) q̇_d removes it.
-            np.matmul(self.ik.J_pinv, adm.ref_vel[..., None], out=self._qd_ff)
-            np.multiply(self._servo_lead, self._qd_ff[..., 0], out=self._ff)
-            np.add(q_cmd, self._ff, out=self._ctrl_arm)
+        if adm._moving_ref:  # servo velocity feed-forward of ṗ_d (sim/servo_lead.py)
+            self._servo.track(q_cmd, self.ik.J_pinv, adm.ref_vel)
         else:
-            self._ctrl_arm[:] = q_cmd
+            self._servo.hold(q_cmd)
         self._t_before = self.data.time
         mujoco.mj_step(self.model, self.data, self.n_substeps)
-
-    def _divergence(self) -> str | None:
-        """Reason string if the physics diverged during the last tick, else None."""
-        d = self.data
-        if d.time < self._t_before:  # MuJoCo's own NaN/inf guard reset the data
-            for w, n0, name in zip(
-                self._warn, self._warn_counts, ("qacc", "qvel", "qpos"), strict=True
-            ):
-                if w.number != n0:
-                    return f"diverged: NaN/inf in {name} at t={self._t_before:.3f} s"
-            return f"diverged: simulator reset itself at t={self._t_before:.3f} s"
-        qvel = self._qvel
-        if mujoco.mju_norm(qvel) < MAX_QVEL:  # (false for NaN/inf) then every |qvel_i| is below
-            return None
-        if not (qvel.max() < MAX_QVEL and qvel.min() > -MAX_QVEL):
-            vmax = float(np.abs(qvel).max())
-            what = "NaN in qvel" if math.isnan(vmax) else f"|qvel| {vmax:.3g} > {MAX_QVEL:g}"
-            return f"diverged: {what} at t={d.time:.3f} s"
-        return None
 
     def step(self, n: int = 1) -> None:
         """Advance ``n`` control ticks; on divergence or an internal error, reset and stop early."""
         for _ in range(int(n)):
             try:
                 self._tick()
-                reason = self._divergence()
+                reason = self._divergence.reason(self._t_before)
             except Exception as exc:  # never let an exception escape the sim loop
                 reason = f"error: {type(exc).__name__}: {exc} at t={self.data.time:.3f} s"
             if reason is not None:
@@ -479,12 +390,7 @@ class World:
     # ------------------------------------------------------------------ observation
     def observe(self) -> Observation:
         """Snapshot of the current state (one copy of the world's buffers)."""
-        values = np.empty(self._obs_size)
-        self._measure_tcp()
-        self.sensors.wrench_w(out=self._wrench_w)
-        np.concatenate(self._obs_sources, axis=None, out=values)
-        n, d = len(self.arms), self.data
-        return Observation(values, n, d.time, self.mode, self.grippers.grasped, self.phase_gt)
+        return self._readout.observe(self.mode, self.grippers.grasped, self.phase_gt)
 
     def grommet_offsets(self) -> np.ndarray:
         """Per grommet [dx, dy, plate-bottom height above the fixture], shape (n_holes, 3) [m]."""
