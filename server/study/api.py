@@ -10,32 +10,58 @@ links to demos the catalogue does not have, or that were not recorded with the t
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any, Literal, TypeVar
+from typing import Annotated, Any, TypeVar
 
 from fastapi import APIRouter, Depends, FastAPI, HTTPException, Request, Response
 from fastapi import Path as PathParam
 from fastapi.responses import FileResponse
-from pydantic import BaseModel, ConfigDict, Field
-from pydantic.config import JsonDict
 
 from server.schemas import ErrorBody
 from server.study import forms, tlx
 from server.study.analysis import summary
-from server.study.demo_stats import DemoStats, DemoStatsError, demo_stats, load_bracket_path
+from server.study.bodies import (
+    BlockIn,
+    DemoLinkIn,
+    ParticipantIn,
+    StudyIn,
+    StudyInvalidBody,
+    TlxIn,
+    WeightsIn,
+    tlx_comparisons,
+)
+from server.study.demo_stats import DemoStatsError
 from server.study.design import (
     METHOD_TITLES,
     Condition,
-    Method,
     StudyConfig,
     StudyDesignError,
-    Variant,
 )
 from server.study.errors import StudyError
 from server.study.report import FigureName, render_png, table_rows
 from server.study.store import StudyStore
-from server.study.timestamps import ImplausibleTimestampError, check_form
+from server.study.wiring import (
+    DemoStatsLoader,
+    Store,
+    StudyWiring,
+    catalog_stats_loader,
+    get_demo_stats_loader,
+    get_study_store,
+    install_study,
+    study_wiring,
+)
+
+__all__ = [  # the wiring names are re-exported: mount by hand from this one module
+    "StudyWiring",
+    "api",
+    "catalog_stats_loader",
+    "get_study_store",
+    "install_study",
+    "mount_study",
+    "pages",
+    "router",
+    "study_wiring",
+]
 
 STATIC_DIR = Path(__file__).parent / "static"
 STATIC_FILES = {
@@ -43,62 +69,7 @@ STATIC_FILES = {
     "participant.js": "text/javascript",
     "study.css": "text/css",
 }
-DemoStatsLoader = Callable[[int], DemoStats]
 T = TypeVar("T")
-
-
-WIRING_ATTR = "study"
-"""The ``app.state`` attribute holding the ``StudyWiring`` (read only through ``study_wiring``)."""
-
-
-@dataclass
-class StudyWiring:
-    """What the study routes need from the app that hosts them."""
-
-    store: StudyStore
-    """The study tables (the catalogue's SQLite file in the app)."""
-    demo_stats: DemoStatsLoader | None = None
-    """``demo_id -> DemoStats`` of a linked demo; None: demos are linked without statistics."""
-    demo_mode: Callable[[int], str | None] | None = None
-    """The input mode a catalogue demo was recorded in (None: no such demo); None: any id may
-    be linked, unchecked."""
-
-
-def install_study(app: FastAPI, wiring: StudyWiring) -> None:
-    """Give ``app``'s study routes their store and demo lookups."""
-    setattr(app.state, WIRING_ATTR, wiring)
-
-
-def study_wiring(app: FastAPI) -> StudyWiring | None:
-    """The app's ``StudyWiring``; None before ``install_study``."""
-    wiring = getattr(app.state, WIRING_ATTR, None)
-    return wiring if isinstance(wiring, StudyWiring) else None
-
-
-def get_study_store(request: Request) -> StudyStore:
-    """The app's ``StudyStore``; override in tests if you like."""
-    wiring = study_wiring(request.app)
-    if wiring is None:
-        raise HTTPException(
-            500, "study store not configured: install_study(app, StudyWiring(store=...))"
-        )
-    return wiring.store
-
-
-def get_demo_stats_loader(request: Request) -> DemoStatsLoader | None:
-    """Optional ``demo_id -> DemoStats`` callable (``StudyWiring.demo_stats``)."""
-    wiring = study_wiring(request.app)
-    return None if wiring is None else wiring.demo_stats
-
-
-def catalog_stats_loader(demo_path: Callable[[int], Path]) -> DemoStatsLoader:
-    """A stats loader reading the demo file that ``demo_path(demo_id)`` names (robomimic HDF5)."""
-
-    def load(demo_id: int) -> DemoStats:
-        pos, t = load_bracket_path(demo_path(demo_id))
-        return demo_stats(pos, t)
-
-    return load
 
 
 def mount_study(
@@ -132,118 +103,8 @@ MODE_TITLES = {"idle": "Idle", "policy": "Policy", "scripted": "Scripted"}
 """Page names of the demo modes that are no teaching method (see ``METHOD_TITLES``)."""
 
 
-Store = Annotated[StudyStore, Depends(get_study_store)]
 StudyId = Annotated[int, PathParam(ge=1, le=2**63 - 1, description="study id")]
 DemoId = Annotated[int, PathParam(ge=0, le=2**63 - 1, description="catalogue demo id")]
-
-# ---- request bodies ---------------------------------------------------------------------------
-BODY_CONFIG = ConfigDict(extra="forbid", strict=True)
-"""Every request body: no unknown fields, no coercion ("50" is not 50, false is not 0)."""
-_RATING_SCHEMA: JsonDict = {"minimum": 0, "maximum": 100, "multipleOf": 5}
-
-
-class ConditionIn(BaseModel):
-    model_config = BODY_CONFIG
-    method: Method = Field(description="teaching method")
-    variant: Variant = Field("standard", description="dataset variant")
-
-
-class StudyIn(BaseModel):
-    model_config = BODY_CONFIG
-    name: str = Field(min_length=1, max_length=100, description="unique study name")
-    description: str = Field("", max_length=500, description="free text, no e-mail addresses")
-    conditions: list[ConditionIn] = Field(
-        default_factory=lambda: [
-            ConditionIn(method="space_mouse"),
-            ConditionIn(method="kinesthetic"),
-        ],
-        min_length=1,
-        max_length=8,
-    )
-    trials_per_condition: int = Field(3, ge=1, le=100, description="recorded demos per condition")
-    practice_per_method: bool = Field(True, description="one unrecorded practice run per method")
-    weights_mode: Literal["once", "per_condition"] = Field(
-        "once", description="pairwise comparisons once per participant, or with every condition"
-    )
-    performance_scale: tlx.PerformanceScale = Field(
-        "good_to_poor", description="Performance endpoints: 0 = Good (standard) or 0 = Poor"
-    )
-    seed: int = Field(0, ge=0, le=2**31 - 1, description="seeds the comparison order")
-
-
-class ParticipantIn(BaseModel):
-    model_config = BODY_CONFIG
-    # The pattern is documented, and enforced by ``check_code`` with a clearer message.
-    code: str = Field(
-        min_length=1,
-        max_length=32,
-        description="pseudonym such as P01 (letters, digits, '-', '_'; never an e-mail)",
-        json_schema_extra={"pattern": "^[A-Za-z0-9][A-Za-z0-9_-]*$"},
-    )
-
-
-class BlockIn(BaseModel):
-    model_config = BODY_CONFIG
-    new_session: bool = Field(False, description="close the open session and start a new one")
-
-
-class DemoLinkIn(BaseModel):
-    model_config = BODY_CONFIG
-    demo_id: int = Field(ge=0, le=2**63 - 1, description="demo id in the catalogue")
-
-
-class ComparisonIn(BaseModel):
-    model_config = BODY_CONFIG
-    left: tlx.Subscale
-    right: tlx.Subscale
-    winner: tlx.Subscale
-    answered_at: float | None = Field(None, description="client time [s since epoch], finite")
-
-
-class RatingsIn(BaseModel):
-    model_config = BODY_CONFIG
-    mental: int | float | None = Field(None, json_schema_extra=_RATING_SCHEMA)
-    physical: int | float | None = Field(None, json_schema_extra=_RATING_SCHEMA)
-    temporal: int | float | None = Field(None, json_schema_extra=_RATING_SCHEMA)
-    performance: int | float | None = Field(None, json_schema_extra=_RATING_SCHEMA)
-    effort: int | float | None = Field(None, json_schema_extra=_RATING_SCHEMA)
-    frustration: int | float | None = Field(None, json_schema_extra=_RATING_SCHEMA)
-
-
-class WeightsIn(BaseModel):
-    model_config = BODY_CONFIG
-    comparisons: list[ComparisonIn] = Field(max_length=30)
-    started_at: float | None = Field(
-        None, description="when the form was shown [s since epoch], finite"
-    )
-
-
-class TlxIn(BaseModel):
-    model_config = BODY_CONFIG
-    ratings: RatingsIn
-    comparisons: list[ComparisonIn] | None = Field(
-        None, max_length=30, description="only in per_condition studies"
-    )
-    started_at: float | None = Field(
-        None, description="when the form was shown [s since epoch], finite"
-    )
-
-
-def _comparisons(
-    items: list[ComparisonIn] | None, started_at: float | None
-) -> list[tlx.Comparison] | None:
-    """The comparisons as ``tlx`` records, once their and the form's time stamps are plausible
-    (checked here: FastAPI cannot echo inf in a 422 body)."""
-    try:
-        check_form(started_at, [c.answered_at for c in items or ()])
-    except ImplausibleTimestampError as exc:
-        raise HTTPException(422, str(exc)) from None
-    if items is None:
-        return None
-    return [
-        tlx.Comparison(left=c.left, right=c.right, winner=c.winner, answered_at=c.answered_at)
-        for c in items
-    ]
 
 
 def _guard(fn: Callable[[], T]) -> T:
@@ -291,12 +152,6 @@ def _study_json(store: StudyStore, study_id: int) -> dict[str, Any]:
 
 
 # ---- API routes -------------------------------------------------------------------------------
-class StudyInvalidBody(BaseModel):
-    """422 body: a message from the study rules, or the request-validation error list."""
-
-    detail: str | list[dict[str, Any]]
-
-
 _ERRORS: dict[int | str, dict[str, Any]] = {
     404: {"model": ErrorBody, "description": "unknown study, participant or demo"},
     409: {"model": ErrorBody, "description": "the request does not fit the study's state"},
@@ -415,7 +270,7 @@ def participant_view(study_id: StudyId, code: str, store: Store) -> dict[str, An
 @api.post("/{study_id}/participants/{code}/weights")
 def submit_weights(study_id: StudyId, code: str, body: WeightsIn, store: Store) -> dict[str, Any]:
     def run() -> dict[str, Any]:
-        comps = _comparisons(body.comparisons, body.started_at) or []
+        comps = tlx_comparisons(body.comparisons, body.started_at) or []
         weights = forms.submit_weights(store, study_id, code, comps, started_at=body.started_at)
         return {"weights": weights}
 
@@ -430,7 +285,7 @@ def submit_tlx(study_id: StudyId, code: str, body: TlxIn, store: Store) -> dict[
             study_id,
             code,
             body.ratings.model_dump(),
-            comparisons=_comparisons(body.comparisons, body.started_at),
+            comparisons=tlx_comparisons(body.comparisons, body.started_at),
             started_at=body.started_at,
         )
         return {
