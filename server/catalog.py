@@ -16,12 +16,24 @@ import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
 from pathlib import Path
 
+from server.catalog_records import DemoRecord, ModelRecord, Reconciliation, RunRecord
 from server.data_layout import CATALOG_FILE
 from server.errors import ConflictError, NotFoundError, ServerError
 from server.storage import StorageFullError, is_disk_full
+
+__all__ = [  # the records (server/catalog_records.py) are re-exported with their catalogue
+    "TEMP_DEMO_GLOB",
+    "TEMP_MODEL_GLOB",
+    "Catalog",
+    "CatalogError",
+    "DemoRecord",
+    "ModelRecord",
+    "Reconciliation",
+    "RunRecord",
+    "UnsafePathError",
+]
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS demos (
@@ -69,86 +81,6 @@ class UnsafePathError(ConflictError):
 
 class CatalogError(ServerError, RuntimeError):
     """The catalogue file cannot be used (e.g. it is not a SQLite database); names the file."""
-
-
-@dataclass(frozen=True, kw_only=True)
-class DemoRecord:
-    """One demo row; ``file`` is relative to the data folder."""
-
-    id: int
-    file: str
-    created: float  # UNIX time [s]
-    operator: str | None
-    scene: str
-    tolerance_mm: float | None
-    mode: str
-    n_samples: int
-    duration_s: float  # [s]
-    success: bool
-
-    def to_json(self) -> dict[str, object]:
-        """API view: everything except the file path."""
-        d = dict(self.__dict__)
-        d.pop("file")
-        return d
-
-
-@dataclass(frozen=True, kw_only=True)
-class ModelRecord:
-    """One trained-model row; ``file`` is relative to the data folder."""
-
-    id: int
-    file: str
-    created: float
-    kind: str
-    observe: tuple[str, ...]
-    demo_ids: tuple[int, ...]
-
-    def to_json(self) -> dict[str, object]:
-        """API view: everything except the file path."""
-        return {
-            "id": self.id,
-            "created": self.created,
-            "kind": self.kind,
-            "observe": list(self.observe),
-            "demo_ids": list(self.demo_ids),
-        }
-
-
-@dataclass(frozen=True, kw_only=True)
-class RunRecord:
-    """One policy run; ``stopped``/``outcome`` and the outcome figures stay None while it runs."""
-
-    id: int
-    model_id: int
-    started: float
-    stopped: float | None
-    outcome: str | None
-    success: bool | None = None
-    duration_s: float | None = None  # policy time in the sim [s]
-    final_phase: float | None = None  # last phase estimate (None for phase-less models)
-
-    @classmethod
-    def from_row(cls, row: sqlite3.Row) -> RunRecord:
-        d = dict(row)
-        if d.get("success") is not None:
-            d["success"] = bool(d["success"])
-        return cls(**d)
-
-    def to_json(self) -> dict[str, object]:
-        """API view."""
-        return dict(self.__dict__)
-
-
-@dataclass(frozen=True, kw_only=True)
-class Reconciliation:
-    """What start-up found when comparing catalogue rows with files on disk."""
-
-    dropped_demos: tuple[int, ...]  # rows whose file was gone (removed from the catalogue)
-    dropped_models: tuple[int, ...]
-    orphan_demo_files: tuple[str, ...]  # files under demos/ no row points to (relative paths)
-    orphan_model_files: tuple[str, ...]
-    removed_temp_files: tuple[str, ...] = ()  # leftovers of interrupted saves, deleted
 
 
 class Catalog:
@@ -285,13 +217,13 @@ class Catalog:
             row = self._db.execute("SELECT * FROM demos WHERE id = ?", (demo_id,)).fetchone()
         if row is None:
             raise NotFoundError(f"no demo with id {demo_id}")
-        return _demo(row)
+        return DemoRecord.from_row(row)
 
     def list_demos(self) -> list[DemoRecord]:
         """All demos, oldest first."""
         with self._lock:
             rows = self._db.execute("SELECT * FROM demos ORDER BY id").fetchall()
-        return [_demo(r) for r in rows]
+        return [DemoRecord.from_row(r) for r in rows]
 
     def set_demo_success(self, demo_id: int, success: bool) -> DemoRecord:
         """Mark a demo successful or not."""
@@ -345,13 +277,13 @@ class Catalog:
             row = self._db.execute("SELECT * FROM models WHERE id = ?", (model_id,)).fetchone()
         if row is None:
             raise NotFoundError(f"no model with id {model_id}")
-        return _model(row)
+        return ModelRecord.from_row(row)
 
     def list_models(self) -> list[ModelRecord]:
         """All models, oldest first."""
         with self._lock:
             rows = self._db.execute("SELECT * FROM models ORDER BY id").fetchall()
-        return [_model(r) for r in rows]
+        return [ModelRecord.from_row(r) for r in rows]
 
     def forget_model(self, model_id: int) -> None:
         """Remove a model row only (its file was never written)."""
@@ -451,24 +383,6 @@ class Catalog:
                     p.unlink(missing_ok=True)
                     removed.append(f"{sub}/{p.name}")
         return tuple(removed)
-
-
-def _demo(row: sqlite3.Row) -> DemoRecord:
-    d = dict(row)
-    d["success"] = bool(d["success"])
-    return DemoRecord(**d)
-
-
-def _model(row: sqlite3.Row) -> ModelRecord:
-    d = dict(row)
-    return ModelRecord(
-        id=d["id"],
-        file=d["file"],
-        created=d["created"],
-        kind=d["kind"],
-        observe=tuple(json.loads(d["observe"])),
-        demo_ids=tuple(int(i) for i in json.loads(d["demo_ids"])),
-    )
 
 
 def _remove(path: Path) -> None:
