@@ -4,7 +4,7 @@ Every write the server makes (demo files, model files, the SQLite catalogue) may
 (``ENOSPC``, ``EDQUOT``, SQLite's "database or disk is full"). Those become `StorageFullError`,
 answered 507 with ``{"detail": ...}`` naming what could not be written and what to do; other
 storage errors are a JSON 500 naming the operation. Nothing is ever left half-written: demo and
-model files are written atomically (``sim.dataset.write_file_atomic``).
+model files are written atomically (``sim.atomic_write.write_file_atomic``).
 """
 
 from __future__ import annotations
@@ -56,7 +56,7 @@ def free_bytes(folder: Path) -> int:
 
 def need_space(folder: Path, n_bytes: int, what: str) -> None:
     """Raise `StorageFullError` unless ``folder`` has room for ``n_bytes`` plus a margin."""
-    from sim.dataset import WRITE_MARGIN_BYTES
+    from sim.atomic_write import WRITE_MARGIN_BYTES
 
     free = free_bytes(folder)
     if free < n_bytes + WRITE_MARGIN_BYTES:

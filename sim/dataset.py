@@ -18,12 +18,10 @@ imports MuJoCo.
 
 from __future__ import annotations
 
-import errno
 import io
 import json
 import os
 import re
-import secrets
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,6 +29,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from sim.atomic_write import write_file_atomic
 from sim.demo_actions import (
     DEFAULT_ACTION_BOUNDS,
     ActionBounds,
@@ -39,6 +38,7 @@ from sim.demo_actions import (
 )
 from sim.demo_confine import check_file, check_path
 from sim.demo_errors import DemoFileError, InvalidDemoError
+from sim.demo_schema import FIXED_DIMS, OBS_KEYS, PER_ARM_DIMS, schema_problem
 
 __all__ = [
     "DEFAULT_ACTION_BOUNDS", "FIXED_DIMS", "OBS_KEYS", "PER_ARM_DIMS", "ActionBounds", "Demo",
@@ -46,23 +46,9 @@ __all__ = [
     "load_demos", "reference_actions", "save_demos", "state_qpos", "write_file_atomic",
 ]  # fmt: skip
 
-OBS_KEYS: tuple[str, ...] = (
-    "joint_pos", "joint_vel", "ft", "tcp_pose", "bracket_pose",
-    "ref_pose", "twist_cmd", "user_wrench", "phase", "time",
-)  # fmt: skip
-"""Observation keys every demo holds (extra keys are allowed and kept)."""
-PER_ARM_DIMS: dict[str, int] = {
-    "joint_pos": 6, "joint_vel": 6, "ft": 6, "tcp_pose": 7, "ref_pose": 7,
-}  # fmt: skip
-"""Columns per arm of the multi-arm keys (arms concatenated in ``World.arms`` order)."""
-FIXED_DIMS: dict[str, int] = {
-    "bracket_pose": 7, "twist_cmd": 6, "user_wrench": 6, "phase": 1, "time": 1,
-}  # fmt: skip
-REQUIRED_ATTRS: dict[str, type] = {"mode": str, "operator": str, "success": bool}
 ENV_NAME = "BimanualInsertion"
 ENV_TYPE = 101
 """`env_args["type"]`: deliberately no robomimic ``EnvType`` (robomimic reads, cannot rebuild)."""
-_RESERVED_ATTRS = ("num_samples", "json_attrs")
 _DEMO_NAME = re.compile(r"demo_(\d+)")
 
 
@@ -95,7 +81,7 @@ class Demo:
 
     def validate(self) -> None:
         """Raise `InvalidDemoError` naming the first schema violation."""
-        problem = _schema_problem(self.obs, self.actions, self.states, self.attrs)
+        problem = schema_problem(self.obs, self.actions, self.states, self.attrs)
         if problem is not None:
             raise InvalidDemoError(problem)
 
@@ -139,59 +125,6 @@ def state_qpos(demo: Demo) -> np.ndarray:
     if not isinstance(nq, int) or demo.states.shape[1] < 1 + nq:
         raise InvalidDemoError(f"demo needs attr nq (int) and states with > nq columns, got {nq!r}")
     return demo.states[:, 1 : 1 + nq]
-
-
-# --- schema --------------------------------------------------------------------------------------
-
-
-def _schema_problem(
-    obs: Mapping[str, np.ndarray],
-    actions: np.ndarray,
-    states: np.ndarray,
-    attrs: Mapping[str, object],
-) -> str | None:
-    """The first schema violation of a demo's arrays and attrs, or None."""
-    missing = [k for k in OBS_KEYS if k not in obs]
-    if missing:
-        return f"obs is missing keys {missing} (expected {list(OBS_KEYS)})"
-    jp = np.shape(obs["joint_pos"])
-    if len(jp) != 2 or jp[1] not in (6, 12):
-        return f"obs/joint_pos must have shape (N, 6) or (N, 12), got {jp}"
-    n, n_arms = jp[0], jp[1] // 6
-    if n < 1:
-        return "demo has no samples (N = 0)"
-    dims = {k: d * n_arms for k, d in PER_ARM_DIMS.items()} | FIXED_DIMS
-    for key, value in obs.items():
-        width = dims.get(key)
-        shape = np.shape(value)
-        if len(shape) != 2 or shape[0] != n or (width is not None and shape[1] != width):
-            return f"obs/{key} must have shape ({n}, {width or 'D'}), got {shape}"
-        if np.asarray(value).dtype != np.float32:
-            return f"obs/{key} must be float32, got {np.asarray(value).dtype}"
-    t = np.asarray(obs["time"])[:, 0]
-    if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
-        return "obs/time must be finite and strictly increasing"
-    a_width = 7 * n_arms
-    if np.shape(actions) != (n, a_width) or np.asarray(actions).dtype != np.float32:
-        return f"actions must be float32 shape ({n}, {a_width}), got {_describe(actions)}"
-    if not np.all(np.abs(actions) <= 1.0):
-        return "actions must be finite and within [-1, 1]"
-    if np.ndim(states) != 2 or np.shape(states)[0] != n or np.asarray(states).dtype != np.float64:
-        return f"states must be float64 shape ({n}, S), got {_describe(states)}"
-    for key, kind in REQUIRED_ATTRS.items():
-        if not isinstance(attrs.get(key), kind):
-            return f"attr {key!r} must be {kind.__name__}, got {attrs.get(key)!r}"
-    for key in ("action_scale", "action_offset"):
-        if np.asarray(attrs.get(key)).shape != (a_width,):
-            return f"attr {key!r} must have shape ({a_width},), got {_describe(attrs.get(key))}"
-    if not np.all(np.asarray(attrs["action_scale"]) > 0):
-        return "attr 'action_scale' must be positive"
-    bad = [k for k in attrs if k in _RESERVED_ATTRS]
-    return f"attrs {bad} are reserved (written by save_demos)" if bad else None
-
-
-def _describe(value: object) -> str:
-    return f"{getattr(value, 'dtype', type(value).__name__)} shape {np.shape(value)}"  # type: ignore[call-overload]
 
 
 # --- writing -------------------------------------------------------------------------------------
@@ -273,7 +206,7 @@ def encode_demos(
     if not demos:
         raise InvalidDemoError("save_demos needs at least one demo, got 0")
     for i, demo in enumerate(demos):
-        problem = _schema_problem(demo.obs, demo.actions, demo.states, demo.attrs)
+        problem = schema_problem(demo.obs, demo.actions, demo.states, demo.attrs)
         if problem is not None:
             raise InvalidDemoError(f"demo {i}: {problem}")
     if env_kwargs is None:
@@ -300,52 +233,6 @@ def encode_demos(
         for key, indices in all_masks.items():
             _dataset(mask, key, np.array([names[i].encode() for i in indices], dtype="S16"))
     return buffer.getvalue()
-
-
-WRITE_MARGIN_BYTES = 1 << 20
-"""Free space left over after a write (for the catalogue and logs) that `write_file_atomic`
-insists on [bytes]."""
-
-
-def write_file_atomic(path: str | os.PathLike[str], content: bytes) -> Path:
-    """Write ``content`` to ``path`` atomically: temp file in the same folder, fsync,
-    ``os.replace``, fsync of the folder. Checks free space first.
-
-    Raises:
-        OSError: ``errno.ENOSPC`` naming the bytes needed and free when the disk cannot hold
-            ``content`` plus `WRITE_MARGIN_BYTES`; any write error. The target is then untouched
-            and the temp file removed.
-    """
-    path = Path(path)
-    st = os.statvfs(path.parent)
-    free = st.f_bavail * st.f_frsize
-    if free < len(content) + WRITE_MARGIN_BYTES:
-        raise OSError(
-            errno.ENOSPC,
-            f"not enough free space to write {path.name}: need {len(content)} bytes"
-            f" + {WRITE_MARGIN_BYTES} spare, {free} free",
-            str(path),
-        )
-    tmp = path.parent / f".{path.name}.{secrets.token_hex(6)}.tmp"
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o666)  # umask
-    try:
-        try:
-            view = memoryview(content)
-            while view:
-                view = view[os.write(fd, view) :]
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    dir_fd = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(dir_fd)
-    finally:
-        os.close(dir_fd)
-    return path
 
 
 def _write_demo(group: h5py.Group, demo: Demo) -> None:
@@ -461,7 +348,7 @@ def _read_demo(path: Path, group: h5py.Group, name: str) -> Demo:
         _need(path, ok, f"missing group 'data/{name}/{sub}'")
     obs = {key: array(f"obs/{key}") for key in group["obs"]}
     demo = Demo(obs=obs, actions=array("actions"), states=array("states"), attrs=_read_attrs(group))
-    problem = _schema_problem(demo.obs, demo.actions, demo.states, demo.attrs)
+    problem = schema_problem(demo.obs, demo.actions, demo.states, demo.attrs)
     _need(path, problem is None, f"data/{name}: {problem}")
     n = demo.n_samples
     ok = group.attrs.get("num_samples") == n
