@@ -8,9 +8,9 @@ from collections import deque
 
 import numpy as np
 
-from sim.admittance import wrench_to_world as rotate_wrench
 from sim.ik import quat_to_mat
 from sim.teleop import drag_wrench
+from sim.wrench import wrench_to_world as rotate_wrench
 
 __all__ = ["RealTimeClock", "drag_wrench", "wrench_to_world"]
 

@@ -20,14 +20,7 @@ from typing import get_args
 import mujoco
 import numpy as np
 
-from sim.admittance import (
-    KINESTHETIC_DEADBAND,
-    AdmittanceController,
-    AdmittanceParams,
-    BracketReference,
-    deadband_wrench,
-    default_params,
-)
+from sim.admittance import AdmittanceController, AdmittanceParams, default_params
 from sim.bracket import (
     ExternalForces,
     Push,
@@ -37,6 +30,7 @@ from sim.bracket import (
     obstruction_hidden_pos,
     start_pose,
 )
+from sim.bracket_reference import BracketReference
 from sim.divergence import DivergenceCheck
 from sim.grippers import Grippers, WristSensors
 from sim.ik import DifferentialIK
@@ -48,6 +42,7 @@ from sim.scene import SceneConfig, build_scene
 from sim.servo_lead import ServoLead
 from sim.vocabulary import PushTarget
 from sim.world_inputs import InputMode, WorldError, finite_array, unit_quats
+from sim.wrench import KINESTHETIC_DEADBAND, deadband_wrench
 
 
 class World:
