@@ -11,14 +11,11 @@ import json
 import sqlite3
 import time
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from server.study.demo_stats import DemoStats
-from server.study.design import Step, StudyConfig, condition_order, describe_step, plan
+from server.study.design import Step, StudyConfig, condition_order, describe_step
 from server.study.errors import (
     SCHEMA,
     StudyConflictError,
@@ -27,26 +24,9 @@ from server.study.errors import (
     check_code,
     check_text,
 )
+from server.study.progress import Progress, read_progress
 
-
-@dataclass(frozen=True, kw_only=True)
-class Progress:
-    """Where a participant stands in their plan."""
-
-    code: str
-    """Participant code."""
-    order: list[int]
-    """Condition indices in the participant's counterbalanced order."""
-    steps_done: int
-    """Completed steps."""
-    steps_total: int
-    """All steps of the plan."""
-    current: Step | None
-    """Next step, None when finished."""
-    block_started: bool
-    """Whether the block of ``current`` has been started by the experimenter."""
-    presentation_seed: int
-    """Seed of the pairwise-comparison order for the current form."""
+__all__ = ["Progress", "StudyStore"]  # Progress lives in server/study/progress.py
 
 
 def _stats_values(stats: DemoStats | None) -> tuple[object, ...]:
@@ -208,60 +188,7 @@ class StudyStore:
 
     def progress_in(self, con: sqlite3.Connection, study_id: int, code: str) -> Progress:
         cfg = self.config_in(con, study_id)
-        p = self.participant_row(con, study_id, code)
-        order = json.loads(p["condition_order"])
-        blocks = {
-            r["position"]: r
-            for r in con.execute("SELECT * FROM study_blocks WHERE participant_id=?", (p["id"],))
-        }
-        trials = {
-            r["block_id"]: r["n"]
-            for r in con.execute(
-                "SELECT block_id, COUNT(*) AS n FROM study_demos WHERE participant_id=? "
-                "GROUP BY block_id",
-                (p["id"],),
-            )
-        }
-        tlx_blocks = {
-            r[0]
-            for r in con.execute(
-                "SELECT block_id FROM study_tlx WHERE participant_id=?", (p["id"],)
-            )
-        }
-        has_weights = bool(
-            con.execute(
-                "SELECT 1 FROM study_weightsets WHERE participant_id=?", (p["id"],)
-            ).fetchone()
-        )
-        steps = plan(cfg, order)
-        done = 0
-        for step in steps:
-            b = blocks.get(step.block)
-            if b is None:
-                break
-            finished = {
-                "practice": b["practice_done_at"] is not None,
-                "trial": trials.get(b["id"], 0) >= step.trial,
-                "weights": has_weights,
-                "tlx": b["id"] in tlx_blocks,
-            }[step.kind]
-            if not finished:
-                break
-            done += 1
-        current = steps[done] if done < len(steps) else None
-        seed_block = current.block if current else 0
-        seed = int(
-            np.random.SeedSequence([cfg.seed, p["position"], seed_block]).generate_state(1)[0]
-        )
-        return Progress(
-            code=code,
-            order=order,
-            steps_done=done,
-            steps_total=len(steps),
-            current=current,
-            block_started=current is not None and current.block in blocks,
-            presentation_seed=seed,
-        )
+        return read_progress(con, cfg, self.participant_row(con, study_id, code), code)
 
     def progress(self, study_id: int, code: str) -> Progress:
         """Current state of a participant."""
