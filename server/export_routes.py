@@ -21,12 +21,13 @@ from pydantic import BaseModel, Field
 from server import schemas as s
 from server.frames import InvalidCommandError
 from server.state import State
+from server.transfer import MAX_EXPORT_DEMOS
 
 
 class DemoExport(BaseModel):
     """Which demos to export, and how."""
 
-    demo_ids: list[s.CatalogId] = Field(min_length=1, max_length=10_000,
+    demo_ids: list[s.CatalogId] = Field(min_length=1, max_length=MAX_EXPORT_DEMOS,
                                         description="catalogue ids, in episode order")  # fmt: skip
     format: Literal["lerobot"] = Field("lerobot", description="dataset format")
 
@@ -44,7 +45,8 @@ def export_router() -> APIRouter:
         from server.recording import load_demo
         from sim.lerobot_export import ExportError, export_lerobot
 
-        demos = [load_demo(st.catalog, i) for i in body.demo_ids]  # 404 for an unknown id
+        ids = list(dict.fromkeys(body.demo_ids))  # each episode once, as the robomimic export
+        demos = [load_demo(st.catalog, i) for i in ids]  # 404 for an unknown id
         with tempfile.TemporaryDirectory(prefix="bimanual-export-") as tmp:
             root = Path(tmp) / "lerobot"
             try:
