@@ -347,7 +347,11 @@ def test_replay_bar_loads_demo_and_scrubs(page, live) -> None:
     target = round(0.6 * status["duration"], 2)
     page.locator("#replayScrub").fill(str(target))
     _wait(lambda: abs(_get(base, "/api/replay")["t"] - target) < 0.011, 5, "the seek to arrive")
-    assert f"{target:.2f} /" in page.locator("#replayTime").inner_text()
+    # The page learns the new cursor from its next status poll: wait for it, do not race it.
+    page.wait_for_function(
+        f"document.getElementById('replayTime').textContent.includes('{target:.2f} /')",
+        timeout=10000,
+    )
     assert app.state.bm.ui.replay.cursor == pytest.approx(target, abs=0.011)
     _shot(page, "03b_replay")
     page.select_option("#replaySpeed", "4")
@@ -411,6 +415,10 @@ def test_train_and_run_policy_updates_phase_plot(page, live) -> None:
     page.click(".tabs button[data-tab=learn]")
     page.wait_for_function(
         "document.getElementById('runStatus').textContent.includes('stopped in')", timeout=10000
+    )
+    page.wait_for_function(
+        "document.querySelector('#runTable tbody tr[data-id]')?.textContent.includes('stopped')",
+        timeout=10000,
     )
     row = page.locator("#runTable tbody tr[data-id]").first
     assert "stopped" in row.inner_text() and " s" in row.inner_text()

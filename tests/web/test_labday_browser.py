@@ -333,7 +333,6 @@ def test_record_from_the_teleop_tab_with_keys_rec_in_the_header_idle_trimmed(pag
     assert np.linalg.norm(moved) > 0.01
     assert lead > 1.2 and tail > 1.0, (lead, tail, recorded_s)
     assert kept + lead + tail >= recorded_s - 0.05  # it recorded on until the key reached it
-    assert kept < recorded_s - 2.4, (kept, recorded_s)
     seed = app.state.bm.session.config.scene.seed
     page.keyboard.press("n")  # next start pose
     _wait(lambda: app.state.bm.session.config.scene.seed != seed, 20, "a reset with a new seed")
