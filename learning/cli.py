@@ -122,6 +122,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
             trials=args.trials, n_demos=args.n_demos, seed=args.seed, eval_seed=args.eval_seed,
             collections=args.collections, tables=args.tables, timeout_s=args.timeout,
             backend=backend_from_args(args, workers=args.workers), progress=not args.no_progress,
+            resume=args.resume,
         )  # fmt: skip
         reproduce(config, args.out)
     except (LearningError, BackendError) as exc:
@@ -154,6 +155,11 @@ def _register_reproduce(sub: argparse._SubParsersAction[argparse.ArgumentParser]
                    help="processes (default: all cores)")  # fmt: skip
     add_backend_arguments(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="reuse conditions evaluated into DIR with the same settings",
+    )
     p.set_defaults(func=_cmd_reproduce)
 
 

@@ -29,6 +29,7 @@ from learning.errors import ConfigError
 from learning.kinds import MODEL_KINDS, ModelKind
 from learning.registry import TrainedModel, load_model, train
 from learning.rollout import RolloutConfig, run_model
+from sim.atomic_write import write_file_atomic
 from sim.backends import BACKENDS, BackendConfig, BackendKind, map_unordered
 from sim.disturbance import DisturbanceError, PushSpec
 from sim.vocabulary import (
@@ -355,7 +356,6 @@ def evaluate(config: EvalConfig, out: str | Path, *, progress: bool = True) -> d
     cfg = asdict(config)
     result = {"config": cfg, "n_demos": len(demos), "train_s": t_train, "summary": summary,
               "feedforward": feedforward, "trials": records}  # fmt: skip
-    (out / "results.json").write_text(json.dumps(result, indent=1))
     with (out / "results.csv").open("w", newline="") as fh:
         cols = ["model", "trial", "seed", "outcome", "success", "inserted", "duration_s",
                 "release_t", "push_n", "wall_s", "error"]  # fmt: skip
@@ -366,5 +366,8 @@ def evaluate(config: EvalConfig, out: str | Path, *, progress: bool = True) -> d
         tol = config.tolerance_mm if config.tolerance_mm is not None else "default"
         title = f"{kind}: {config.scene}, {tol} mm, disturbance={config.disturbance}"
         phase_figure(records, kind, out / f"phase_{kind}.png", title)
+    # Last and atomically: a results.json on disk means the whole evaluation (figures included)
+    # finished, which `bimanual reproduce --resume` relies on.
+    write_file_atomic(out / "results.json", json.dumps(result, indent=1).encode())
     print(format_table(summary, config))
     return result

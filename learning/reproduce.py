@@ -13,9 +13,10 @@ docs/results.md). All jobs run on one backend (``sim.backends``), Ray connected 
 from __future__ import annotations
 
 import datetime
+import json
 import subprocess
 import sys
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
@@ -84,6 +85,10 @@ class ReproduceConfig:
     """Per-trial timeout [s] (raised to 2.5 × the longest demo, as ``bimanual eval``)."""
     progress: bool = True
     """Progress bars on stderr."""
+    resume: bool = False
+    """Reuse every condition whose ``results.json`` in the output folder was written with the
+    same evaluation settings (execution settings such as workers and backend aside), so a run
+    cut short goes on where it stopped. Datasets found in the folder are always reused."""
 
     def __post_init__(self) -> None:
         if self.trials < 1 or self.n_demos < 2:
@@ -148,7 +153,27 @@ def dataset(
     return save_demos(path, demos, env_kwargs=env_kwargs)
 
 
-def _eval(config: ReproduceConfig, out: Path, **fields: Any) -> dict[str, Any]:
+EXECUTION_FIELDS = frozenset({"workers", "backend", "ray_address"})
+"""`EvalConfig` fields that say where trials run, not what they measure (ignored by resume)."""
+
+
+def _settings(config: dict[str, Any]) -> dict[str, Any]:
+    """What an evaluation measures, as JSON would store it (tuples as lists)."""
+    plain: dict[str, Any] = json.loads(json.dumps(config))
+    return {k: v for k, v in plain.items() if k not in EXECUTION_FIELDS}
+
+
+def _finished(out: Path, cfg: EvalConfig) -> dict[str, Any] | None:
+    """The results of an earlier evaluation in ``out`` with ``cfg``'s settings, if any."""
+    try:
+        earlier = json.loads((out / "results.json").read_text())
+        same = _settings(earlier["config"]) == _settings(asdict(cfg))
+    except (OSError, ValueError, KeyError, TypeError):
+        return None  # none, unreadable or from another version: evaluate again
+    return earlier if same else None
+
+
+def _eval(config: ReproduceConfig, out: Path, reused: list[str], **fields: Any) -> dict[str, Any]:
     b = config.backend
     cfg = EvalConfig(
         trials=config.trials,
@@ -159,6 +184,9 @@ def _eval(config: ReproduceConfig, out: Path, **fields: Any) -> dict[str, Any]:
         ray_address=b.ray_address,
         **fields,
     )
+    if config.resume and (earlier := _finished(out, cfg)) is not None:
+        reused.append(str(out))
+        return earlier
     return evaluate(cfg, out, progress=config.progress)
 
 
@@ -166,7 +194,7 @@ def reproduce(config: ReproduceConfig, out: str | Path) -> dict[str, Any]:
     """Run every requested condition into ``out``; writes and returns the report's content."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    results: dict[str, Any] = {"table2": {}, "table1": {}}
+    results: dict[str, Any] = {"table2": {}, "table1": {}, "reused": []}
     with backend_session(config.backend):
         for c in config.collections:
             if 2 in config.tables:
@@ -175,6 +203,7 @@ def reproduce(config: ReproduceConfig, out: str | Path) -> dict[str, Any]:
                     res = _eval(
                         config,
                         out / "table2" / c / cond,
+                        results["reused"],
                         scene="single",
                         models=("promp", "enbip"),
                         train_path=str(train),
@@ -194,6 +223,7 @@ def reproduce(config: ReproduceConfig, out: str | Path) -> dict[str, Any]:
                     res = _eval(
                         config,
                         out / "table1" / c / name,
+                        results["reused"],
                         scene="bimanual",
                         models=("enbip",),
                         train_path=str(train),
@@ -218,6 +248,8 @@ def command_line(config: ReproduceConfig, out: Path) -> str:
     ]
     if b.ray_address is not None:
         parts.append(f"--ray-address {b.ray_address}")
+    if config.resume:
+        parts.append("--resume")
     return " ".join(parts)
 
 
@@ -252,6 +284,13 @@ def format_report(config: ReproduceConfig, results: dict[str, Any], *, command: 
         f"row (evaluation seed {config.eval_seed}), {config.timeout_s:g} s timeout.",
         "",
     ]
+    if results.get("reused"):
+        lines += [
+            f"Resumed: {len(results['reused'])} conditions were evaluated by an earlier run into "
+            "this folder with the same settings and reused (their results.json keeps that run's "
+            "timings).",
+            "",
+        ]
     if results["table2"]:
         cols = [c for c in config.collections if any(k[0] == c for k in results["table2"])]
         lines += [

@@ -12,10 +12,13 @@ import contextlib
 import io
 import json
 import re
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 
+from learning.evaluate import EvalConfig
 from learning.reproduce import PAPER_TABLE_I, PAPER_TABLE_II, TABLE_II_CONDITIONS, table_one_rows
 from server.cli import main
 
@@ -79,3 +82,51 @@ def test_table_one_has_the_paper_s_kinesthetic_rows(tmp_path: Path) -> None:
     assert "## Table II" not in report
     names = sorted(p.name for p in (tmp_path / "datasets").iterdir())
     assert names == [f"kinesthetic_bimanual_{s}_3_seed21" for s in ("extended", "standard")]
+
+
+def _fake_evaluate(calls: list[Path]) -> Callable[..., dict[str, Any]]:
+    """An `evaluate` that writes results.json as the real one does, without running trials."""
+    from dataclasses import asdict
+
+    def fake(cfg: EvalConfig, out: Path, *, progress: bool = True) -> dict[str, Any]:
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        calls.append(out)
+        n = cfg.trials
+        summary = {m: {"success_rate": 100.0, "successes": n, "n": n} for m in cfg.models}
+        result = {"config": asdict(cfg), "summary": summary}
+        (out / "results.json").write_text(json.dumps(result))
+        return result
+
+    return fake
+
+
+def test_resume_reuses_only_conditions_evaluated_with_the_same_settings(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``--resume`` skips a condition whose results.json has the same evaluation settings
+    (workers aside), evaluates again when a setting differs or the file is unreadable, and the
+    report says how many it reused."""
+    import learning.reproduce as rp
+
+    calls: list[Path] = []
+    monkeypatch.setattr(rp, "evaluate", _fake_evaluate(calls))
+    monkeypatch.setattr(rp, "dataset", lambda config, out, *a: out / "datasets" / "d.hdf5")
+    base = ("--collections", "scripted", "--tables", "2", "--trials", "3", "--no-progress")
+
+    def run(*more: str) -> int:
+        return main(["reproduce", "--out", str(tmp_path), *base, *more])
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert run("--workers", "1") == 0
+        assert len(calls) == 3 and "Resumed" not in (tmp_path / "report.md").read_text()
+        assert run("--workers", "2") == 0  # no --resume: everything again
+        assert len(calls) == 6
+        (tmp_path / "table2" / "scripted" / "1mm" / "results.json").write_text("{trunc")
+        assert run("--workers", "2", "--resume") == 0
+        assert calls[6:] == [tmp_path / "table2" / "scripted" / "1mm"]
+        report = (tmp_path / "report.md").read_text()
+        assert "Resumed: 2 conditions" in report and report.rstrip().endswith("png)")
+        assert "--resume" in report.split("\n")[2]
+        assert run("--resume", "--eval-seed", "32") == 0  # another setting: nothing reused
+        assert len(calls) == 10
