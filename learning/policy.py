@@ -12,6 +12,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from learning.basis import BasisEvaluator
 from learning.enbip import EnBIP, EnBIPFilter, PhaseEstimate
 from learning.errors import ConfigError, ShapeError
 from learning.features import key_names
@@ -116,6 +117,9 @@ class EnBIPPolicy:
         self.last_hold = 1.0
         """The phase-stopping factor of the last step (1: not held)."""
         self.last_estimate: PhaseEstimate | None = None
+        # Φ(φ) each step without building an evaluator per step (``BasisSpec.evaluate`` does)
+        self._basis = BasisEvaluator(model.spec, 1)
+        self._phi1, self._Phi = np.empty(1), np.empty((1, model.spec.n_basis))
         self.reset(seed=seed)
 
     def reset(self, *, seed: int) -> None:
@@ -141,6 +145,7 @@ class EnBIPPolicy:
         est = self._filter.step(y[:m], dt, hold=hold)
         self.last_estimate = est
         phi = est.phase_mean + self._dphi
-        Phi = self.model.spec.evaluate(min(max(phi, 0.0), 1.0))[0]
+        self._phi1[0] = min(max(phi, 0.0), 1.0)
+        Phi = self._basis(self._phi1, self._Phi)[0]
         control = est.weights[self._ctrl] @ Phi + self.model.offset[self._ctrl]
         return PolicyOutput(control=control, phase_mean=est.phase_mean, phase_var=est.phase_var)

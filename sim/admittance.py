@@ -24,6 +24,7 @@ the quaternion manifold (q ← exp(dt ω) q). Wrenches are [force [N], torque [N
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -138,18 +139,27 @@ class AdmittanceController:
     """Stacked admittance controllers, one per arm, integrated at ``dt`` [s].
 
     State per arm: commanded pose ``pose`` (n, 7) and velocity ``vel`` (n, 6); the reference p_d
-    is ``ref`` (n, 7). ``update(f_ext)`` advances one tick. ``readout_rows`` > 0 adds a linear
-    read-out y = dt W ṗ of the new velocity (``set_readout``), computed in the same product as ṗ
-    (the world's resolved-rate IK step Δq = dt J⁺ ṗ).
+    is ``ref`` (n, 7). ``update(f_ext)`` advances one tick. ``readout_rows`` > 0 adds a read-out
+    that integrates a linear map of the new velocity, y ← y + dt W ṗ (``set_readout``), in the
+    same product as ṗ (the world's joint targets: q ← q + dt J⁺ ṗ, the resolved-rate IK step);
+    ``readout_shape`` (default (readout_rows,)) is the shape ``readout`` is given in.
     """
 
     def __init__(
-        self, params: Sequence[AdmittanceParams], dt: float, *, readout_rows: int = 0
+        self,
+        params: Sequence[AdmittanceParams],
+        dt: float,
+        *,
+        readout_rows: int = 0,
+        readout_shape: tuple[int, ...] | None = None,
     ) -> None:
         if dt <= 0:
             raise AdmittanceError(f"expected a positive control period dt, got {dt}")
         if readout_rows < 0:
             raise AdmittanceError(f"expected readout_rows >= 0, got {readout_rows}")
+        shape = (readout_rows,) if readout_shape is None else tuple(readout_shape)
+        if math.prod(shape) != readout_rows:
+            raise AdmittanceError(f"expected a readout_shape of {readout_rows}, got {shape}")
         self.params = tuple(params)
         self.dt = float(dt)
         n, m = len(self.params), int(readout_rows)
@@ -180,23 +190,27 @@ class AdmittanceController:
         self._ref_vel_prev_s = np.zeros(6 * n)
         self._moving_ref = False  # skip the feed-forward arithmetic while ṗ_d stays 0
         # One buffer [y_odd (m) | v_even (6n) | f (6n) | p̃ (6n) | v_odd (6n) | y_even (m)]: the
-        # product reads [v; f; p̃] and writes the new S ṗ and y next to it, alternating between
-        # two column orders of G so that no velocity is copied back (``_phases``).
+        # product reads [y; v; f; p̃] and writes the new S ṗ and y next to it, alternating between
+        # two column orders of G so that nothing is copied back (``_phases``).
         buf = np.zeros(24 * n + 2 * m)
         v0, f, e, v1 = (buf[m + 6 * n * k : m + 6 * n * (k + 1)] for k in range(4))
         self.f_ext = f.reshape(n, 6)
         """Input wrench buffer (n, 6) [N, N m]: ``update(f_ext)`` copies into it unless given it."""
         self._err = e
-        self._G_even = np.zeros((6 * n + m, 18 * n))  # rows [ṗ; y], columns [v; f; p̃]
-        self._G_odd = np.zeros((6 * n + m, 18 * n))  # rows [y; ṗ], columns [f; p̃; v]
-        self._G_even[: 6 * n] = self._G
-        self._G_odd[m:] = np.roll(self._G, -6 * n, axis=1)
-        # y = dt W ṗ = W (dt S G) [v; f; p̃]: the read-out rows are W times these (both orders).
+        self._G_even = np.zeros((6 * n + m, m + 18 * n))  # rows [ṗ; y], columns [y; v; f; p̃]
+        self._G_odd = np.zeros((m + 6 * n, 18 * n + m))  # rows [y; ṗ], columns [f; p̃; v; y]
+        self._G_even[: 6 * n, m:] = self._G
+        self._G_odd[m:, : 18 * n] = np.roll(self._G, -6 * n, axis=1)
+        self._G_even[6 * n :, :m] = np.eye(m)  # y ← y + …
+        self._G_odd[:m, 18 * n :] = np.eye(m)
+        # dt W ṗ = W (dt S G) [v; f; p̃]: the read-out rows are W times these (both orders).
         self._SG_even = dt * self._G * np.tile(SIGN_ROT, n)[:, None]
         self._SG_odd = np.roll(self._SG_even, -6 * n, axis=1)
+        self._WSG = np.zeros((m, 18 * n))
+        y_odd, y_even = buf[:m].reshape(shape), buf[24 * n + m :].reshape(shape)
         self._phases = (  # (matrix, input, output, old velocity, new velocity, read-out)
-            (self._G_even, buf[m : m + 18 * n], buf[m + 18 * n :], v0, v1, buf[24 * n + m :]),
-            (self._G_odd, buf[m + 6 * n : m + 24 * n], buf[: m + 6 * n], v1, v0, buf[:m]),
+            (self._G_even, buf[: m + 18 * n], buf[m + 18 * n :], v0, v1, y_even),
+            (self._G_odd, buf[m + 6 * n :], buf[: m + 6 * n], v1, v0, y_odd),
         )
         self._phase = 0
         self._W = np.zeros((m, 6 * n))  # the read-out's W
@@ -206,9 +220,11 @@ class AdmittanceController:
         shape (7 n,): the integrated state."""
         self._pose_c7 = self.pose_conj.reshape(n, 7)
         self._ref_c = np.zeros(7 * n)
-        self._ref_c7 = self._ref_c.reshape(n, 7)
+        self._ref_flat = self.ref.reshape(-1)  # (a view: ``ref`` is only written in place)
+        self._conj_n = np.tile(CONJ, n)
         self._tmp = np.zeros(6 * n)
-        self._tmp_m = np.zeros(m)
+        self._tmp_m = np.zeros(shape)
+        self._tmp_m_flat = self._tmp_m.reshape(-1)
         self.reset(self.ref)
 
     @property
@@ -230,8 +246,15 @@ class AdmittanceController:
 
     @property
     def readout(self) -> np.ndarray:
-        """y = W ṗ of the last ``update`` (``set_readout``), shape (readout_rows,)."""
+        """The integrated read-out y after the last ``update`` (``set_readout``), in
+        ``readout_shape``: a view of the state (fetch it anew after each update; what is written
+        into it is what the next update adds to)."""
         return self._phases[self._phase ^ 1][5]
+
+    @property
+    def readout_before(self) -> np.ndarray:
+        """The read-out y before the last ``update``, in ``readout_shape`` (a view)."""
+        return self._phases[self._phase][5]
 
     def reset(self, pose: np.ndarray) -> None:
         """Set commanded pose and reference to ``pose`` (n, 7), velocity (and read-out) to zero."""
@@ -243,21 +266,26 @@ class AdmittanceController:
         for phase in self._phases:
             phase[2][:] = 0.0
         self._phase = 0  # the same column order after every reset: history-free rounding
-        self.set_readout(np.zeros_like(self._W))
+        self.set_readout(np.zeros_like(self._W))  # (and y = 0)
         self.ref_vel[:] = 0.0
         self._ref_vel_s[:] = 0.0
         self._ref_vel_prev_s[:] = 0.0
         self._moving_ref = False
 
     def set_readout(self, W: np.ndarray) -> None:
-        """From the next ``update`` on, ``readout`` = dt W ṗ for W (readout_rows, 6n), the change
-        over one tick of a quantity whose rate is W ṗ (W is read now)."""
+        """From the next ``update`` on, ``readout`` integrates W ṗ for W (readout_rows, 6n):
+        each update adds dt W ṗ (W is read now)."""
         W_mine = self._W
         if W.shape != W_mine.shape:
             raise AdmittanceError(f"expected a read-out of shape {W_mine.shape}, got {W.shape}")
         W_mine[:] = W
-        np.dot(W_mine, self._SG_even, out=self._G_even[self._G.shape[0] :])
-        np.dot(W_mine, self._SG_odd, out=self._G_odd[: len(W_mine)])
+        m, n6 = len(W_mine), self._G.shape[0]
+        self._G_even[n6:, m:] = np.dot(W_mine, self._SG_even, out=self._WSG)
+        self._G_odd[:m, : 3 * n6] = np.dot(W_mine, self._SG_odd, out=self._WSG)
+
+    def set_readout_value(self, y: np.ndarray) -> None:
+        """Set the read-out's current value y (``readout_shape``), which the next update adds to."""
+        self.readout[...] = y
 
     def set_target_velocity(self, vel: np.ndarray | None) -> None:
         """Target velocity ṗ_d (n, 6) world frame [m/s, rad/s] from the next tick; None → 0."""
@@ -284,15 +312,15 @@ class AdmittanceController:
             v_old -= self._ref_vel_prev_s  # error velocity p̃' = ṗ − ṗ_d
         if f_ext is not self.f_ext:
             self.f_ext[:] = f_ext
-        np.multiply(self.ref, CONJ, out=self._ref_c7)  # p_d as set from outside this tick
+        np.multiply(self._ref_flat, self._conj_n, self._ref_c)  # p_d as set from outside
         self._space.difference(self._err, self._ref_c, self.pose_conj)  # S (p − p_d)
         if moving:  # p̃ₙ against p_d at the start of the tick (p_d already moved by ṗ_d dt)
             np.multiply(self._ref_vel_s, self.dt, out=self._tmp)
             self._err += self._tmp
-        np.dot(G, x, out=y)  # backward Euler of eq. 9 (and the read-out)
+        np.dot(G, x, y)  # backward Euler of eq. 9 (and the read-out)
         if moving:
             v_new += self._ref_vel_s  # ṗ = ṗ_d + p̃'
-            np.dot(self._W, self.ref_vel.reshape(-1), out=self._tmp_m)
+            np.dot(self._W, self.ref_vel.reshape(-1), out=self._tmp_m_flat)
             self._tmp_m *= self.dt
             r += self._tmp_m
             self._ref_vel_prev_s[:] = self._ref_vel_s

@@ -247,19 +247,21 @@ class WristSensors:
         R9 = index_view(data.site_xmat, self.ft_site)  # (n, 9) rows of R_ws
         self._r2 = R9[:, 6:9]  # third rows of R_ws: gravity is −9.81 r₂ in the sensor frame
         self._R_t = R9.reshape(n, 3, 3).transpose(0, 2, 1)  # R_wsᵀ
-        self.wrench_s = np.zeros((n, 6))
+        # One product gives [S wrench_s (about the TCP); wrench_s] of all arms (``read``).
+        self._w = np.zeros(12 * n)
+        self.wrench_s = self._w[6 * n :].reshape(n, 6)
         """External wrench on each tool, sensor frame about the site, shape (n, 6) [N, N m], as
-        of the last ``read`` (computed by ``wrench_w``: the tick needs only ``f_tcp_w``)."""
+        of the last ``read`` (or ``set_payload``)."""
         self.f_tcp_w = np.zeros((n, 6)) if f_out is None else f_out
         """The same, world frame about the TCP (admittance input), shape (n, 6) [N, N m]."""
         self._ft23 = self.f_tcp_w.reshape(n, 2, 3)  # (a view: f_out is C-contiguous)
-        # Work buffers/views for ``read``: x = [r₂, reading] per arm, wrench = B x.
+        # Work buffers/views for ``read``: x = [r₂, reading] per arm, both wrenches = B x for
+        # all arms in one product of the block-diagonal B (12 n, 9 n) with x (9 n,).
         self._x = np.zeros((n, 9))
-        self._x_col = self._x[..., None]
-        self._ws_col = self.wrench_s[..., None]
+        self._x_flat = self._x.reshape(-1)
         self._ws23 = self.wrench_s.reshape(n, 2, 3)
-        self._wt_col = np.zeros((n, 6, 1))
-        self._wt23 = self._wt_col.reshape(n, 2, 3)
+        self._wt23 = self._w[: 6 * n].reshape(n, 2, 3)
+        self._B_blk = np.zeros((12 * n, 9 * n))
         self.set_payload(np.zeros(n), np.zeros((n, 3)))
 
     def set_payload(self, extra_mass: np.ndarray, extra_com_w: np.ndarray) -> None:
@@ -286,22 +288,25 @@ class WristSensors:
             P[i, :3] = mass[i] * np.eye(3)
             P[i, 3:] = mass[i] * _skew(com_s[i])
         # wrench_s = [9.81 P | −I] x, and about the TCP S wrench_s = [9.81 S P | −S] x.
-        self._C = np.concatenate((9.81 * P, -np.tile(np.eye(6), (n, 1, 1))), axis=2)
-        self._B = np.concatenate((self._S @ (9.81 * P), -self._S), axis=2)
+        C = np.concatenate((9.81 * P, -np.tile(np.eye(6), (n, 1, 1))), axis=2)
+        B = np.concatenate((self._S @ (9.81 * P), -self._S), axis=2)
+        for i in range(n):
+            self._B_blk[6 * i : 6 * i + 6, 9 * i : 9 * i + 9] = B[i]
+            self._B_blk[6 * (n + i) : 6 * (n + i) + 6, 9 * i : 9 * i + 9] = C[i]
+        np.dot(self._B_blk, self._x_flat, self._w)  # ``wrench_s`` of the new payload
 
     def read(self) -> None:
         """Update ``f_tcp_w`` from the current sensor data (hot path)."""
         np.concatenate((self._r2, self._reading), axis=1, out=self._x)
-        np.matmul(self._B, self._x_col, out=self._wt_col)  # about the TCP, sensor frame
-        np.matmul(self._wt23, self._R_t, out=self._ft23)  # R f, R τ
+        np.dot(self._B_blk, self._x_flat, self._w)  # [about the TCP; about the site], sensor frame
+        np.matmul(self._wt23, self._R_t, self._ft23)  # R f, R τ
 
     def wrench_w(self, *, out: np.ndarray | None = None) -> np.ndarray:
-        """Update ``wrench_s`` and return it rotated to the world frame (about the sensor site),
-        shape (n, 6); written into ``out`` (n, 6), C-contiguous, if given."""
+        """``wrench_s`` rotated to the world frame (about the sensor site), shape (n, 6); written
+        into ``out`` (n, 6), C-contiguous, if given."""
         n = len(self.ft_site)
         out = np.empty((n, 6)) if out is None else out
-        np.matmul(self._C, self._x_col, out=self._ws_col)
-        np.matmul(self._ws23, self._R_t, out=out.reshape(n, 2, 3))
+        np.matmul(self._ws23, self._R_t, out.reshape(n, 2, 3))
         return out
 
     def clear(self) -> None:

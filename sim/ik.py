@@ -5,6 +5,9 @@ helpers broadcast over leading axes, shape (..., 4). The IK works on its own scr
 so it evaluates the kinematics at the *commanded* joint positions, not the measured ones.
 
 DLS step (Wampler / Nakamura): Δq = Jᵀ (J Jᵀ + λ² I)⁻¹ e, with e = [p_t − p, log(q_t q⁻¹)].
+All arms are solved at once: their site Jacobians stacked, (6 n, nv), make J Jᵀ + λ² I block
+diagonal (each arm moves only its own dofs), so one Cholesky solve (LAPACK ``dposv``) gives every
+arm's (J Jᵀ + λ² I)⁻¹ J.
 Between full steps the world uses the resolved-rate form Δq = J⁺ ṗ dt with the cached
 pseudo-inverse J⁺ (the admittance pose moves by exactly ṗ dt per tick); the next full step
 refreshes J⁺ and removes the (second-order) drift.
@@ -16,7 +19,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
-from numpy.linalg import _umath_linalg  # the ufuncs behind np.linalg
+from scipy.linalg import lapack
 
 from sim.batched import CONJ, SIGN_ROT, PoseSpace, index_view
 from sim.errors import SimError
@@ -26,13 +29,14 @@ class IKError(SimError, ValueError):
     """Bad input to the IK (wrong shapes or non-finite targets)."""
 
 
-def _inv_spd(A: np.ndarray) -> np.ndarray:
-    """Inverses of stacked symmetric positive-definite matrices (..., k, k): NumPy's LAPACK
-    inverse without ``np.linalg.inv``'s Python wrapper (its singular-matrix check through
-    ``np.errstate`` costs as much as the inversion at 6 × 6; J Jᵀ + λ² I with λ > 0 is never
-    singular). Same routine, same values."""
-    inv: np.ndarray = _umath_linalg.inv(A, signature="d->d")
-    return inv
+def _chain_dofs(model: mujoco.MjModel, body: int) -> set[int]:
+    """Dofs of ``body`` and its ancestors: the only nonzero columns of its Jacobians."""
+    dofs: set[int] = set()
+    while body > 0:
+        start, count = int(model.body_dofadr[body]), int(model.body_dofnum[body])
+        dofs.update(range(start, start + count))
+        body = int(model.body_parentid[body])
+    return dofs
 
 
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -168,7 +172,6 @@ class DifferentialIK:
             shape=(n, 6, nj),
             strides=(self._jac.strides[0] + step * 8, nv * 8, 8),
         )
-        self._Jt = self._J.transpose(0, 2, 1)
         arm, row = np.arange(n)[:, None, None], np.arange(6)[:, None]
         picked = self._jac[arm, row, self.dof_adr[:, None]]
         if not np.array_equal(self._J, picked):
@@ -176,16 +179,22 @@ class DifferentialIK:
         self._jacp_jacr = [
             (self._jac[i, :3], self._jac[i, 3:], int(sid)) for i, sid in enumerate(self.site_ids)
         ]
-        self._lam2I = self.params.damping**2 * np.eye(6)
-        self._A = np.zeros((n, 6, 6))
+        for sid, dofs in zip(self.site_ids, self.dof_adr, strict=True):
+            chain = _chain_dofs(model, int(model.site_bodyid[sid]))
+            if chain != set(dofs.tolist()):
+                raise IKError(f"expected site {sid} moved by its arm's dofs {dofs}, got {chain}")
+        self._J_stack = self._jac.reshape(6 * n, nv)  # zero outside each arm's own dofs
+        self._lam2I = self.params.damping**2 * np.eye(6 * n)
+        self._A = np.zeros((6 * n, 6 * n))  # block diagonal: J_i J_jᵀ = 0 for i ≠ j
+        self._dofs = self.dof_adr.ravel()
         self._e = np.zeros(6 * n)  # S e: [p_t − p, −log(q_t q⁻¹)] per arm (``PoseSpace``)
-        self._e_col = self._e.reshape(n, 6, 1)
+        self._sign = np.tile(SIGN_ROT, n)
+        self._e_w = np.zeros(6 * n)  # e = S (S e)
         self._space = PoseSpace(n)
         self._T_c = np.zeros(7 * n)  # site poses, conjugate form
         self._Tt_c = np.zeros(7 * n)  # target poses, conjugate form
         self._T_c7, self._Tt_c7 = self._T_c.reshape(n, 7), self._Tt_c.reshape(n, 7)
         self._dq = np.zeros((n, nj))
-        self._dq_col = self._dq[..., None]
         self._dq_flat = self._dq.reshape(-1)
         self._abs = np.zeros((n, nj))
         self._tmp = np.zeros(n * nj)
@@ -196,14 +205,15 @@ class DifferentialIK:
         # otherwise it comes from the site frame matrix per arm.
         unrotated = np.allclose(model.site_quat[self.site_ids], [1.0, 0.0, 0.0, 0.0])
         self._xquat = index_view(d.xquat, model.site_bodyid[self.site_ids]) if unrotated else None
-        self.J_pinv_blk = np.zeros((n * nj, 6 * n))
+        self._X_d = np.zeros((6 * n, n * nj))  # ((J Jᵀ + λ² I)⁻¹ J) at the arms' dofs
+        self.J_pinv_blk = self._X_d.T
         """DLS pseudo-inverses of all arms from the last full step as one block-diagonal matrix,
-        shape (n nj, 6 n): Δq = J⁺ ṗ dt for the stacked twists (``rate_step``)."""
+        shape (n nj, 6 n) (a transposed view): Δq = J⁺ ṗ dt for the stacked twists
+        (``rate_step``)."""
         self.J_pinv = np.lib.stride_tricks.as_strided(
-            self.J_pinv_blk, shape=(n, nj, 6), strides=((nj * 6 * n + 6) * 8, 6 * n * 8, 8)
+            self._X_d, shape=(n, nj, 6), strides=((6 * n * nj + nj) * 8, 8, n * nj * 8)
         )
         """The same per arm, shape (n, nj, 6): a view of the blocks of ``J_pinv_blk``."""
-        self._JS = np.zeros((n, nj, 6))  # J⁺ S: acts on the S e that ``PoseSpace`` gives
 
     def reset(self) -> None:
         """Forget all state of earlier calls (scratch kinematics, cached J⁺ and target views)."""
@@ -300,12 +310,15 @@ class DifferentialIK:
             Tt_c = self._Tt_c
             np.multiply(T_target, CONJ, out=self._Tt_c7)
         self._space.difference(self._e, self._T_c, Tt_c)  # S [p_t − p, log(q_t q⁻¹)]
-        Jt = self._Jt
-        A = np.matmul(self._J, Jt, out=self._A)
+        J = self._J_stack
+        A = np.dot(J, J.T, self._A)
         A += self._lam2I
-        np.matmul(Jt, _inv_spd(A), out=self.J_pinv)  # DLS pseudo-inverse Jᵀ (J Jᵀ + λ² I)⁻¹
-        np.multiply(self.J_pinv, SIGN_ROT, out=self._JS)
-        np.matmul(self._JS, self._e_col, out=self._dq_col)
+        _, X, info = lapack.dposv(A, J)  # X = (J Jᵀ + λ² I)⁻¹ J, so J⁺ = Xᵀ (A symmetric)
+        if info:  # (not positive definite: only with non-finite joint positions)
+            X.fill(np.nan)
+        np.take(X, self._dofs, axis=1, out=self._X_d)
+        np.multiply(self._e, self._sign, self._e_w)
+        np.dot(self._e_w, self._X_d, self._dq_flat)  # Δq = J⁺ e
         dq, max_step = self._dq, self.params.max_step_rad
         if mujoco.mju_norm(self._dq_flat) > max_step:  # |Δq| bounds every |Δq_i|: mostly done
             step = float(np.abs(dq, out=self._abs).max())

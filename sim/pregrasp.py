@@ -7,6 +7,8 @@ the same for the same seed.
 
 from __future__ import annotations
 
+from collections.abc import Hashable
+
 import numpy as np
 
 from sim.bracket import BracketLayout, start_pose
@@ -28,11 +30,28 @@ def pregrasp_tcp_poses(layout: BracketLayout, T_wb: np.ndarray) -> np.ndarray:
     return T_pre
 
 
-def nominal_pregrasp_joints(ik: DifferentialIK, layout: BracketLayout) -> np.ndarray:
-    """Joints over the bracket at its nominal start, shape (n_arms, 6) [rad]."""
+_NOMINAL: dict[Hashable, np.ndarray] = {}
+
+
+def nominal_pregrasp_joints(
+    ik: DifferentialIK, layout: BracketLayout, *, cache_key: Hashable | None = None
+) -> np.ndarray:
+    """Joints over the bracket at its nominal start, shape (n_arms, 6) [rad].
+
+    ``cache_key`` (e.g. the ``SceneConfig`` the model was built from) names the model: the solve
+    (≈0.1 s, a tenth of a trial) then runs once per key and process, and later calls return a
+    copy of its result, the same numbers the solve gives (it starts from ``Q_HOME`` every time).
+    """
+    key = None if cache_key is None else (cache_key, layout)
+    if key in _NOMINAL:
+        return _NOMINAL[key].copy()
     T_nominal = pregrasp_tcp_poses(layout, start_pose(layout, 0.0, 0))
     q_home = np.tile(Q_HOME, (len(T_nominal), 1))
     q, _ = ik.solve(q_home, T_nominal, iterations=400, tol=1e-9)
+    if key is not None:
+        if len(_NOMINAL) >= 16:  # a few scenes per process
+            _NOMINAL.clear()
+        _NOMINAL[key] = q.copy()
     return q
 
 

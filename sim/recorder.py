@@ -101,6 +101,7 @@ class Recorder:
         self._k_next = 0
         self._modes: list[tuple[float, str]] = []
         self._state_size = mujoco.mj_stateSize(world.model, STATE_SPEC)
+        self._model, self._data = world.model, world.data
         world.on_reset.append(self._on_world_reset)
 
     @property
@@ -139,7 +140,7 @@ class Recorder:
         """Sample if a sample is due; no-op when not recording. Returns True if it sampled."""
         if not self._recording:
             return False
-        elapsed = float(self.world.time) - self._t_start
+        elapsed = self._data.time - self._t_start  # (the world's time: its data's)
         if elapsed * self.rate_hz + _EPS_SAMPLES < self._k_next:
             return False
         self._sample()
@@ -151,7 +152,7 @@ class Recorder:
             self._modes.append((obs.t - self._t_start, obs.mode))
         self._samples.append(obs)
         state = np.empty(self._state_size)
-        mujoco.mj_getState(self.world.model, self.world.data, state, STATE_SPEC)
+        mujoco.mj_getState(self._model, self._data, state, STATE_SPEC)
         self._states.append(state)
         elapsed = obs.t - self._t_start
         # the next due sample index strictly after the current time

@@ -79,6 +79,7 @@ class World:
             [params[a] for a in self.arms],
             self.control_dt,
             readout_rows=self.ik.J_pinv_blk.shape[0],
+            readout_shape=s.qpos_adr.shape,  # the joint targets q_cmd (n_arms, 6) [rad]
         )
         self.on_reset: list[Callable[[str], None]] = []
         self.last_reset_reason: str | None = None
@@ -106,8 +107,6 @@ class World:
             sensor_adr=s.ft_sensor_adr,
             f_out=self.admittance.f_ext,  # the sensors write the admittance input
         )
-        self._q_cmd = np.zeros((n, 6))
-        self._q_cmd_flat = self._q_cmd.reshape(-1)
         self.bracket_ref = BracketReference(self.admittance.ref)
         self._twist_b = np.zeros(6)
         self._ref_twists = np.zeros((n, 6))
@@ -117,7 +116,7 @@ class World:
             self.data, bodies=np.array([self._b_body, *s.gripper_body]), bracket_body=self._b_body
         )
         self._obstruction = False
-        self._q_nominal = nominal_pregrasp_joints(self.ik, s.layout)
+        self._q_nominal = nominal_pregrasp_joints(self.ik, s.layout, cache_key=config)
         self._divergence = DivergenceCheck(self.data)
         self._servo = ServoLead(self.model, self.data, s.act_ids)
         self._readout = WorldReadout(
@@ -165,10 +164,10 @@ class World:
             else obstruction_hidden_pos(s.layout)
         )
         mujoco.mj_forward(m, d)
-        self._q_cmd[:] = q
         self._ik_countdown = 0
         self.sensors.set_payload(np.zeros(len(self.arms)), np.zeros((len(self.arms), 3)))
         self.admittance.reset(self.tcp_poses())
+        self.admittance.set_readout_value(q)
         self.bracket_ref.set_grasp(T_wb, T_pre)
         self._twist_b[:] = 0.0
         self.forces.clear()
@@ -215,7 +214,7 @@ class World:
 
     def joint_targets(self) -> np.ndarray:
         """Joint position targets sent to the servos (IK output), shape (n_arms, 6) [rad]."""
-        return self._q_cmd.copy()
+        return self.admittance.readout.copy()
 
     def bracket_pose(self) -> np.ndarray:
         """Bracket pose, shape (7,)."""
@@ -348,14 +347,12 @@ class World:
             f_tcp[:] = measured  # the sensors' reading stays what they measured
         else:
             adm.update(f_tcp)
-        q_cmd = self._q_cmd
+        q_cmd = adm.readout  # q + dt J⁺ ṗ: resolved rate with the last pseudo-inverse
         self._ik_countdown -= 1
-        if self._ik_countdown <= 0:  # full DLS step: fresh Jacobian, drift removed
+        if self._ik_countdown <= 0:  # full DLS step from q instead: fresh J, drift removed
             self._ik_countdown = self.ik.params.refresh_every
-            self.ik.step_unchecked(q_cmd, adm.pose_conj, out=q_cmd, conjugate=True)
+            self.ik.step_unchecked(adm.readout_before, adm.pose_conj, out=q_cmd, conjugate=True)
             adm.set_readout(self.ik.J_pinv_blk)
-        else:  # resolved rate with the cached pseudo-inverse: the pose moved by dt ṗ
-            np.add(self._q_cmd_flat, adm.readout, out=self._q_cmd_flat)  # Δq = dt J⁺ ṗ
         if adm._moving_ref:  # servo velocity feed-forward of ṗ_d (sim/servo_lead.py)
             self._servo.track(q_cmd, self.ik.J_pinv, adm.ref_vel)
         else:

@@ -160,8 +160,9 @@ def test_target_velocity_removes_the_ramp_lag_and_zero_is_the_papers_form() -> N
 
 
 @pytest.mark.parametrize("moving", [False, True])
-def test_readout_is_dt_W_times_the_new_velocity(moving: bool) -> None:
-    """The read-out rows give dt W ṗ of each update, with and without a target velocity."""
+def test_readout_integrates_dt_W_times_the_new_velocity(moving: bool) -> None:
+    """Each update adds dt W ṗ to the read-out, with and without a target velocity, from the
+    value it was set to."""
     params = [DEFAULT_PARAMS["ur5"], DEFAULT_PARAMS["ur10"]]
     c = AdmittanceController(params, DT, readout_rows=12)
     second = IDENTITY_POSE.copy()
@@ -169,11 +170,18 @@ def test_readout_is_dt_W_times_the_new_velocity(moving: bool) -> None:
     c.reset(np.vstack([IDENTITY_POSE, second]))
     W = np.random.default_rng(0).standard_normal((12, 12))
     c.set_readout(W)
+    y = np.linspace(-1.0, 1.0, 12)
+    c.set_readout_value(y)
     f = np.array([[3.0, -2.0, 5.0, 0.2, -0.1, 0.15], [0.0, 1.0, -4.0, 0.0, 0.3, 0.0]])
     for k in range(7):  # both column orders of the alternating product
         if moving:
             c.set_target_velocity(np.full((2, 6), 0.01 * (k % 3)))
+        before = c.readout.copy()
         c.update(f)
-        np.testing.assert_allclose(c.readout, DT * W @ c.vel.reshape(-1), rtol=1e-12, atol=1e-15)
+        np.testing.assert_array_equal(c.readout_before, before)
+        y = y + DT * W @ c.vel.reshape(-1)
+        np.testing.assert_allclose(c.readout, y, rtol=0, atol=1e-14)
+    c.reset(np.vstack([IDENTITY_POSE, second]))
+    np.testing.assert_array_equal(c.readout, np.zeros(12))
     with pytest.raises(AdmittanceError, match="read-out of shape"):
         c.set_readout(np.zeros((6, 12)))
