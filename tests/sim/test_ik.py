@@ -102,3 +102,42 @@ def test_rate_step_follows_a_twist_to_first_order(ik: DifferentialIK) -> None:
     q1 = ik.rate_step(q0, twist, dt)
     moved = pose_error(ik.forward(q1), T0)
     np.testing.assert_allclose(moved, twist * dt, atol=2e-6)  # O(dt²) residual
+
+
+def test_ik_refuses_a_site_not_moved_by_its_arms_dofs() -> None:
+    """The stacked-Jacobian solve needs each TCP to move only with its own arm's dofs."""
+    s = build_scene(SceneConfig(scene="bimanual"))
+    wrong = s.dof_adr.copy()
+    wrong[0] = s.dof_adr[0] + 1  # each arm one dof off its own (still evenly spaced)
+    wrong[1] = s.dof_adr[1] + 1
+    with pytest.raises(IKError, match="moved by its arm's dofs"):
+        DifferentialIK(s.model, s.tcp_site, s.qpos_adr, wrong)
+
+
+def test_ik_step_matches_the_dls_formula_per_arm(ik: DifferentialIK) -> None:
+    """The block-diagonal solve gives each arm its own Jᵀ (J Jᵀ + λ² I)⁻¹, the other arm's zero."""
+    q0 = np.tile(Q_HOME, (2, 1))
+    T = ik.forward(q0)
+    T[:, 0] += 0.01
+    ik.step(q0, T)
+    J = ik.jacobian(q0)
+    lam2 = ik.params.damping**2
+    for i in range(2):
+        expected = J[i].T @ np.linalg.inv(J[i] @ J[i].T + lam2 * np.eye(6))
+        np.testing.assert_allclose(ik.J_pinv[i], expected, rtol=1e-9, atol=1e-12)
+    off = ik.J_pinv_blk.copy()
+    off[:6, :6] = off[6:, 6:] = 0.0
+    np.testing.assert_array_equal(off, 0.0)
+
+
+def test_cached_nominal_pregrasp_is_the_solve_and_a_copy() -> None:
+    """The per-config cache of the nominal pre-grasp solve returns the solve's numbers, copied."""
+    from sim.pregrasp import nominal_pregrasp_joints
+
+    cfg = SceneConfig(scene="single", tolerance_mm=3.0)
+    s = build_scene(cfg)
+    ik = DifferentialIK(s.model, s.tcp_site, s.qpos_adr, s.dof_adr)
+    solved = nominal_pregrasp_joints(ik, s.layout)
+    first = nominal_pregrasp_joints(ik, s.layout, cache_key=cfg)
+    first += 1.0  # the caller's copy
+    np.testing.assert_array_equal(nominal_pregrasp_joints(ik, s.layout, cache_key=cfg), solved)
