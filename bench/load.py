@@ -1,14 +1,17 @@
-"""Load benchmark: N concurrent telemetry viewers on loopback against a running server.
+"""Load benchmark: N concurrent telemetry viewers and bursts of REST reads against a server.
 
-Starts the app in a subprocess (single-arm scene, no 3D view, temporary data folder) with the
-world's control step timed, connects N ``/ws/telemetry`` viewers for a bounded time and samples,
-once per second: telemetry rate per viewer, the sim's real-time factor, control tick time
-percentiles, control ticks stepped vs. due (dropped ticks) and the server's RSS. With ``--rest N``
-it also sends bursts of N concurrent REST reads (``bench.rest_burst``) back to back during the
-run and reports their latency p50/p99; the machine's load average is printed beside the figures.
+Starts the app in a subprocess (single-arm scene, no 3D view, temporary data folder, the
+uvicorn options of ``bimanual serve``) with the world's control step timed, connects N
+``/ws/telemetry`` viewers for a bounded time and samples, once per second: telemetry rate per
+viewer, the sim's real-time factor, control tick time percentiles, control ticks stepped vs. due
+(dropped ticks) and the server's RSS. With ``--rest N`` a second client process
+(``bench.rest_burst``) sends bursts of N concurrent REST reads back to back during the run; their
+latency p50/p95/p99 and the sim's real-time factor (sim time / wall time over the run) are
+judged against the targets (:data:`TARGET_P99_MS`, :data:`TARGET_RTF`): PASS or FAIL. The
+machine's load average is printed beside the figures.
 
-    python -m bench.load --viewers 1 10 25 --seconds 20
-    python -m bench.load --viewers 10 --rest 200 --seconds 20
+    python -m bench.load                       # 10 viewers, 200 concurrent reads, 20 s: PASS/FAIL
+    python -m bench.load --viewers 1 10 25 --rest 0 --seconds 20
 """
 
 from __future__ import annotations
@@ -32,10 +35,14 @@ import httpx
 import numpy as np
 import websockets.asyncio.client as wsc
 
-from bench.rest_burst import BurstStats, burst, client
+from bench.rest_burst import BurstStats
 
 CONTROL_HZ = 500.0
 """Control tick rate of the benchmarked server [Hz] (the app default)."""
+TARGET_P99_MS = 500.0
+"""Target: p99 latency of the concurrent REST reads [ms] (issue 12)."""
+TARGET_RTF = 0.95
+"""Target: the sim's real-time factor over the run while the reads and viewers load it."""
 
 
 class LoadBenchError(RuntimeError):
@@ -77,6 +84,8 @@ class LoadResult:
     samples: list[Sample] = field(default_factory=list)
     tick_p99_ms: float = math.nan  # over the whole run
     ticks_stepped: int = 0
+    loop_cpu_s: float = 0.0  # CPU time of the event-loop thread over the run [s]
+    sim_cpu_s: float = 0.0  # CPU time of the sim thread in World.step over the run [s]
     ticks_due: float = 0.0
     rest: BurstStats = field(default_factory=BurstStats)
 
@@ -84,6 +93,36 @@ class LoadResult:
     def dropped_ticks(self) -> float:
         """Control ticks that were due but not stepped (the sim fell behind wall time)."""
         return max(0.0, self.ticks_due - self.ticks_stepped)
+
+    @property
+    def rtf(self) -> float:
+        """The sim's real-time factor over the run: ticks stepped / ticks due (sim / wall time)."""
+        return self.ticks_stepped / self.ticks_due if self.ticks_due > 0 else math.nan
+
+    @property
+    def passed(self) -> bool:
+        """Both targets met: REST p99 and the sim's real-time factor (no failed read)."""
+        return (
+            self.rest.percentile_ms(99) <= TARGET_P99_MS
+            and self.rtf >= TARGET_RTF
+            and self.rest.failures == 0
+        )
+
+    def verdict(self) -> str:
+        """The REST figures, the sim's real-time factor and PASS/FAIL against the targets."""
+        b, rtf = self.rest, [s.rtf for s in self.samples]
+        loop_ms = self.loop_cpu_s * 1e3 / max(1, len(b.latencies_s))
+        sim_ms = self.sim_cpu_s * 1e3 / max(1, self.ticks_stepped)
+        return (
+            f"{self.config.viewers:>4d} viewers, {self.config.rest} concurrent reads x {b.bursts}"
+            f" bursts ({len(b.latencies_s)} reads, {b.failures} failed): p50"
+            f" {b.percentile_ms(50):.0f} ms, p95 {b.percentile_ms(95):.0f} ms, p99"
+            f" {b.percentile_ms(99):.0f} ms; sim rtf {self.rtf:.3f} over the run (1-s windows"
+            f" min {min(rtf):.2f}) -> {'PASS' if self.passed else 'FAIL'}"
+            f" (targets: p99 <= {TARGET_P99_MS:g} ms, rtf >= {TARGET_RTF:g})\n"
+            f"      CPU: event loop {loop_ms:.3f} ms per read (telemetry included), sim"
+            f" {sim_ms:.3f} ms per tick; wall time less CPU time is waiting for the GIL or a core"
+        )
 
     @property
     def rss_mib(self) -> list[float]:
@@ -108,26 +147,28 @@ HEADER = (
 
 
 # ------------------------------------------------------------------ instrumented server
-def _serve_instrumented(port: int, data: Path) -> None:
+def _serve_instrumented(port: int, data: Path, log_level: str) -> None:
     """Run the app with ``World.step`` timed; ``GET /bench/ticks`` drains the timings."""
     import uvicorn
 
     import sim.world
     from server.app import create_app
+    from server.http_options import uvicorn_config
     from server.settings import ServerSettings
 
     lock = threading.Lock()
     per_tick: deque[float] = deque(maxlen=100_000)  # seconds per tick of each step() call
-    counts = {"ticks": 0}
+    counts = {"ticks": 0, "sim_cpu_s": 0.0}
     original = sim.world.World.step
 
     def timed_step(self: sim.world.World, n: int = 1) -> None:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         original(self, n)
-        dt = time.perf_counter() - t0
+        dt, dc = time.perf_counter() - t0, time.thread_time() - c0
         with lock:
             per_tick.append(dt / max(1, int(n)))
             counts["ticks"] += int(n)
+            counts["sim_cpu_s"] += dc
 
     sim.world.World.step = timed_step  # type: ignore[method-assign]
     settings = ServerSettings(
@@ -136,18 +177,20 @@ def _serve_instrumented(port: int, data: Path) -> None:
     app = create_app(settings)
 
     @app.get("/bench/ticks", include_in_schema=False)
-    def ticks() -> dict:
+    async def ticks() -> dict:  # async: on the event loop, whose CPU time it reports
         with lock:
             values = np.array(per_tick) * 1e3
             per_tick.clear()
-            total = counts["ticks"]
+            total, sim_cpu = counts["ticks"], counts["sim_cpu_s"]
         return {
             "ticks": total,
+            "loop_cpu_s": time.thread_time(),
+            "sim_cpu_s": sim_cpu,
             "wall": time.monotonic(),
             "values_ms": values.round(4).tolist(),
         }
 
-    uvicorn.run(app, host="127.0.0.1", port=port, log_level="warning")
+    uvicorn.Server(uvicorn_config(app, settings, log_level=log_level)).run()
 
 
 def _free_port() -> int:
@@ -167,11 +210,12 @@ def rss_mib(pid: int) -> float:
 class BenchServer:
     """The instrumented server subprocess (killed on exit)."""
 
-    def __init__(self, data: Path, startup_timeout_s: float) -> None:
+    def __init__(self, data: Path, startup_timeout_s: float, log_level: str = "info") -> None:
         self.port = _free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         self.log = data.parent / "bench-server.log"
         cmd = [sys.executable, "-m", "bench.load", "--serve", str(self.port), "--data", str(data)]
+        cmd += ["--log-level", log_level]
         env = {k: v for k, v in os.environ.items() if k != "BIMANUAL_TOKEN"}
         with self.log.open("wb") as log:
             self.proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
@@ -239,8 +283,7 @@ async def _run(url: str, pid: int, cfg: LoadConfig) -> LoadResult:
         for s in stats:  # count from here on
             s.frames, s.gaps, s.last_seq = 0, 0, None
         t_start, prev = time.monotonic(), first
-        rest = BurstStats()
-        bursts = asyncio.create_task(_bursts(url, cfg, rest, stop)) if cfg.rest else None
+        bursts = asyncio.create_task(_bursts(url, cfg)) if cfg.rest else None
         samples: list[Sample] = []
         all_ticks: list[float] = []
         while (elapsed := time.monotonic() - t_start) < cfg.seconds:
@@ -262,8 +305,7 @@ async def _run(url: str, pid: int, cfg: LoadConfig) -> LoadResult:
             )
             prev = cur
     stop.set()
-    if bursts is not None:
-        await bursts
+    rest = BurstStats() if bursts is None else await bursts
     await asyncio.gather(*tasks, return_exceptions=True)
     rates = [(s.frames - 1) / (s.last_wall - s.first_wall) if s.frames > 1 else 0.0 for s in stats]
     return LoadResult(
@@ -273,15 +315,22 @@ async def _run(url: str, pid: int, cfg: LoadConfig) -> LoadResult:
         samples=samples,
         tick_p99_ms=float(np.percentile(all_ticks, 99)) if all_ticks else math.nan,
         ticks_stepped=sum(s.ticks_stepped for s in samples),
+        loop_cpu_s=prev["loop_cpu_s"] - first["loop_cpu_s"],
+        sim_cpu_s=prev["sim_cpu_s"] - first["sim_cpu_s"],
         ticks_due=sum(s.ticks_due for s in samples),
         rest=rest,
     )
 
 
-async def _bursts(url: str, cfg: LoadConfig, stats: BurstStats, stop: asyncio.Event) -> None:
-    async with client(url, cfg.rest) as http:
-        while not stop.is_set():
-            await burst(http, cfg.rest, stats)
+async def _bursts(url: str, cfg: LoadConfig) -> BurstStats:
+    """``bench.rest_burst`` in a process of its own for the run: its CPU is not the viewers'."""
+    cmd = [sys.executable, "-m", "bench.rest_burst", "--url", url, "--rest", str(cfg.rest)]
+    cmd += ["--seconds", f"{cfg.seconds:g}", "--json"]
+    proc = await asyncio.create_subprocess_exec(*cmd, stdout=asyncio.subprocess.PIPE)
+    out, _ = await proc.communicate()
+    if proc.returncode != 0:
+        raise LoadBenchError(f"bench.rest_burst exited with {proc.returncode}")
+    return BurstStats.from_json(json.loads(out))
 
 
 def run_load(cfg: LoadConfig) -> LoadResult:
@@ -296,14 +345,17 @@ def run_load(cfg: LoadConfig) -> LoadResult:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m bench.load", description=__doc__.split("\n")[0])
-    p.add_argument("--viewers", type=int, nargs="+", default=[1, 10, 25])
+    p.add_argument("--viewers", type=int, nargs="+", default=[10])
     p.add_argument("--seconds", type=float, default=20.0)
-    p.add_argument("--rest", type=int, default=0, help="concurrent REST reads per burst")
+    p.add_argument(
+        "--rest", type=int, default=200, help="concurrent REST reads per burst (0: none)"
+    )
     p.add_argument("--serve", type=int, metavar="PORT", help=argparse.SUPPRESS)
     p.add_argument("--data", type=Path, help=argparse.SUPPRESS)
+    p.add_argument("--log-level", default="info", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.serve is not None:
-        _serve_instrumented(args.serve, args.data)
+        _serve_instrumented(args.serve, args.data, args.log_level)
         return 0
     if not (0 < args.seconds <= 600) or any(not 0 < n <= 200 for n in args.viewers):
         p.error("--seconds must be in (0, 600] and each --viewers in 1..200")
@@ -321,16 +373,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.rest:
         print(f"\n{args.rest} concurrent REST reads per burst, bursts back to back:")
         for r in results:
-            b = r.rest
-            print(
-                f"{r.config.viewers:>4d} viewers: {len(b.latencies_s)} reads, "
-                f"p50 {b.percentile_ms(50):.0f} ms, p99 {b.percentile_ms(99):.0f} ms, "
-                f"{b.failures} failed; sim rtf min {min(s.rtf for s in r.samples):.2f} "
-                f"mean {np.mean([s.rtf for s in r.samples]):.2f}"
-            )
+            print(r.verdict())
     cores = os.cpu_count()
     print(f"\nload average (1 min), {cores} cores: {load0[0]:.2f} before, {load1[0]:.2f} after")
-    return 0
+    return 0 if not args.rest or all(r.passed for r in results) else 1
 
 
 if __name__ == "__main__":

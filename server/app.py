@@ -24,6 +24,7 @@ from server.errors import HTTP_STATUS, NotFoundError
 from server.export_routes import export_router
 from server.jobs import JobRunner
 from server.limits import install_body_limit
+from server.listings import CatalogListings
 from server.log_redaction import redact_token_logs
 from server.proxy import viser_proxy_router
 from server.recovery import import_orphans
@@ -200,6 +201,7 @@ def create_app(
             jobs=JobRunner(),
             hub=hub,
             reconciliation=rec,
+            listings=CatalogListings(catalog),
             view_secret=view_secret,
         )
         install_state(app, state)

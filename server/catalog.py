@@ -91,6 +91,8 @@ class Catalog:
         (self.data_dir / "demos").mkdir(parents=True, exist_ok=True)
         (self.data_dir / "models").mkdir(parents=True, exist_ok=True)
         self._lock = threading.Lock()
+        self.generation = 0
+        """Committed write transactions so far (``server.listings`` re-reads after each)."""
         self.file = self.data_dir / CATALOG_FILE
         self._db = sqlite3.connect(self.file, check_same_thread=False, isolation_level=None)
         try:
@@ -133,6 +135,7 @@ class Catalog:
                         self._db.execute("ROLLBACK")
                     raise
                 self._db.execute("COMMIT")
+                self.generation += 1
             except sqlite3.OperationalError as exc:
                 if self._db.in_transaction:
                     with contextlib.suppress(sqlite3.Error):

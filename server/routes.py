@@ -1,10 +1,12 @@
 """REST routes under ``/api`` (see docs/architecture.md, "Server ⇄ web contract").
 
 Handlers that may wait for the world lock or the catalogue are plain ``def``, so FastAPI runs
-them on its thread pool without blocking the event loop that serves the websockets. Reads of
-published state only (the latest ``Frame``, the session config) are ``async def``: they answer on
-the event loop at once, with no hop through the (40-thread) pool, so a burst of them never queues
-behind the pool or behind each other (``python -m bench.load --rest 200``).
+them on its thread pool without blocking the event loop that serves the websockets. The reads the
+page polls are ``async def`` and need neither: published state (the latest ``Frame``, the session
+config) and the catalogue's lists as cached JSON (``server.listings``). They answer on the event
+loop at once, with no hop through the (40-thread) pool, whose threads would also take the GIL from
+the sim thread; so a burst of them neither queues nor slows the sim
+(``python -m bench.load --rest 200``).
 """
 
 from __future__ import annotations
@@ -13,12 +15,13 @@ from dataclasses import replace
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, Path, Request
-from fastapi.responses import FileResponse
+from fastapi.responses import FileResponse, Response
 
 from server import schemas as s
 from server.errors import NotFoundError
 from server.frames import InvalidCommandError
 from server.jobs import ProgressFn
+from server.listings import Listing
 from server.recording import load_demo, mark_demo_success
 from server.state import AppState, State, app_state
 from server.storage import need_space, save_via_temp
@@ -50,6 +53,12 @@ def _scene_json(st: AppState) -> dict[str, object]:
         "start_margin_m": c.start_margin_m,
         "seed": c.seed,
     }
+
+
+async def _listing(st: AppState, listing: Listing) -> Response:
+    """A catalogue list from the cache (``server.listings``): no thread, no per-request
+    encoding; the bytes are the route's ``response_model`` output."""
+    return Response(await st.listings.body(listing), media_type="application/json")
 
 
 def api_router() -> APIRouter:
@@ -94,8 +103,8 @@ def api_router() -> APIRouter:
 
     # ---------------------------------------------------------------- demos
     @r.get("/demos", response_model=list[s.Demo], tags=["demos"])
-    def list_demos(st: State) -> list[dict[str, object]]:
-        return [d.to_json() for d in st.catalog.list_demos()]
+    async def list_demos(st: LoopState) -> Response:
+        return await _listing(st, "demos")
 
     @r.get("/demos/{demo_id}", response_model=s.Demo, tags=["demos"])
     def get_demo(demo_id: Id, st: State) -> dict[str, object]:
@@ -147,8 +156,8 @@ def api_router() -> APIRouter:
 
     # --------------------------------------------------------------- models
     @r.get("/models", response_model=list[s.Model], tags=["models"])
-    def list_models(st: State) -> list[dict[str, object]]:
-        return [m.to_json() for m in st.catalog.list_models()]
+    async def list_models(st: LoopState) -> Response:
+        return await _listing(st, "models")
 
     @r.post("/models", response_model=s.JobRef, status_code=202, tags=["models"])
     def train_model(body: s.TrainRequest, st: State) -> dict[str, object]:
@@ -204,8 +213,8 @@ def api_router() -> APIRouter:
         return None if record is None else record.to_json()
 
     @r.get("/runs", response_model=list[s.Run], tags=["runs"])
-    def list_runs(st: State) -> list[dict[str, object]]:
-        return [x.to_json() for x in st.catalog.list_runs()]
+    async def list_runs(st: LoopState) -> Response:
+        return await _listing(st, "runs")
 
     # ---------------------------------------------------------- disturbance
     @r.get("/disturbance", response_model=s.Disturbances, tags=["disturbance"])

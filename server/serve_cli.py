@@ -95,6 +95,7 @@ def _serve(args: argparse.Namespace) -> int:
 
     from server.app import create_app
     from server.errors import SettingsError
+    from server.http_options import uvicorn_config
     from server.settings import ServerSettings
 
     try:
@@ -121,13 +122,6 @@ def _serve(args: argparse.Namespace) -> int:
         print(f"bimanual serve: {exc}")
         return 2
     print(f"Bimanual: http://{settings.host}:{settings.port}/  (API docs at /docs)")
-    uvicorn.run(
-        create_app(settings),
-        host=settings.host,
-        port=settings.port,
-        log_level="info",
-        ws_ping_interval=settings.ws_ping_s,
-        ws_ping_timeout=settings.ws_ping_s,
-        proxy_headers=False,  # the peer's address is the socket's, never X-Forwarded-For
-    )
-    return 0
+    server = uvicorn.Server(uvicorn_config(create_app(settings), settings))
+    server.run()
+    return 0 if server.started else 3  # uvicorn's start-up failure status (e.g. port in use)

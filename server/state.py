@@ -20,6 +20,7 @@ from starlette.requests import HTTPConnection
 
 from server.catalog import Catalog, Reconciliation, RunRecord
 from server.jobs import JobRunner
+from server.listings import CatalogListings
 from server.session import Session, SessionStateError
 from server.settings import ServerSettings
 from server.spacemouse_bridge import SpaceMouseService
@@ -51,6 +52,8 @@ class AppState:
     """Websocket clients (telemetry viewers and control clients)."""
     reconciliation: Reconciliation
     """What the start-up check of the data folder found and repaired."""
+    listings: CatalogListings
+    """The catalogue's lists as cached JSON (``server.listings``), for the polling reads."""
     ui: UiHandle | None = None
     """The running 3D view (``web.ui.start_ui``); None when it is off or failed to start."""
     ui_error: str | None = None
