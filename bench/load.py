@@ -153,7 +153,7 @@ def _serve_instrumented(port: int, data: Path, log_level: str) -> None:
 
     import sim.world
     from server.app import create_app
-    from server.http_options import uvicorn_config
+    from server.http_options import uvicorn_options
     from server.settings import ServerSettings
 
     lock = threading.Lock()
@@ -190,7 +190,7 @@ def _serve_instrumented(port: int, data: Path, log_level: str) -> None:
             "values_ms": values.round(4).tolist(),
         }
 
-    uvicorn.Server(uvicorn_config(app, settings, log_level=log_level)).run()
+    uvicorn.run(app, **uvicorn_options(settings, log_level=log_level))
 
 
 def _free_port() -> int:

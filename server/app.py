@@ -22,6 +22,7 @@ from server.dataset_routes import dataset_router
 from server.docs import install_docs
 from server.errors import HTTP_STATUS, NotFoundError
 from server.export_routes import export_router
+from server.hot_reads import HotReads, install_hot_reads
 from server.jobs import JobRunner
 from server.limits import install_body_limit
 from server.listings import CatalogListings
@@ -235,6 +236,8 @@ def create_app(
     install_docs(app)
     install_storage_errors(app)
     _error_handlers(app)
+    hot = HotReads()  # the polling reads, answered inside every middleware added after it
+    install_hot_reads(app, hot, state_of=lambda: current_state(app))
     install_csp(app)
     install_seat_gate(  # inside the security checks: a refused request never reaches it
         app, driver_of=lambda: _driver(app), key_drives=lambda key: _may_drag(app, key)
@@ -247,7 +250,7 @@ def create_app(
         upload_bytes=settings.max_upload_bytes,
         upload_paths=UPLOAD_PATHS,
     )
-    app.include_router(api_router())
+    app.include_router(api_router(hot))
     app.include_router(replay_router())
     app.include_router(view_router())
     app.include_router(export_router())

@@ -6,6 +6,7 @@ anything starts; ``server.security`` enforces the same policy on every request.
 
 from __future__ import annotations
 
+import functools
 import ipaddress
 import re
 
@@ -25,6 +26,7 @@ class InvalidTokenError(SettingsError):
     """The configured access token is too short or holds characters unsafe in a cookie/URL."""
 
 
+@functools.lru_cache(maxsize=256)  # asked per request with the Host header's few values
 def is_loopback(host: str) -> bool:
     """True for ``localhost``, 127.0.0.0/8 and ``::1`` (brackets allowed)."""
     name = host.strip().strip("[]").lower()

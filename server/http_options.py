@@ -13,27 +13,20 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
-import uvicorn
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from fastapi import FastAPI
-
     from server.settings import ServerSettings
 
 
-def uvicorn_config(
-    app: FastAPI, settings: ServerSettings, *, log_level: str = "info"
-) -> uvicorn.Config:
-    """How to serve ``app`` with ``settings``: ``uvicorn.Server(uvicorn_config(...)).run()``."""
-    return uvicorn.Config(
-        app,
-        host=settings.host,
-        port=settings.port,
-        log_level=log_level,
-        ws_ping_interval=settings.ws_ping_s,
-        ws_ping_timeout=settings.ws_ping_s,
-        ws_per_message_deflate=False,
-        proxy_headers=False,
-    )
+def uvicorn_options(settings: ServerSettings, *, log_level: str = "info") -> dict[str, Any]:
+    """Keyword arguments of ``uvicorn.run(app, **uvicorn_options(settings))``."""
+    return {
+        "host": settings.host,
+        "port": settings.port,
+        "log_level": log_level,
+        "ws_ping_interval": settings.ws_ping_s,
+        "ws_ping_timeout": settings.ws_ping_s,
+        "ws_per_message_deflate": False,
+        "proxy_headers": False,
+    }

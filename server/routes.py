@@ -2,11 +2,12 @@
 
 Handlers that may wait for the world lock or the catalogue are plain ``def``, so FastAPI runs
 them on its thread pool without blocking the event loop that serves the websockets. The reads the
-page polls are ``async def`` and need neither: published state (the latest ``Frame``, the session
-config) and the catalogue's lists as cached JSON (``server.listings``). They answer on the event
-loop at once, with no hop through the (40-thread) pool, whose threads would also take the GIL from
-the sim thread; so a burst of them neither queues nor slows the sim
-(``python -m bench.load --rest 200``).
+page polls (health, scene, disturbance and the catalogue's lists) need neither: they build their
+body from published state (the latest ``Frame``, the session config) or take the catalogue's
+cached JSON (``server.listings``), on the event loop, with no hop through the (40-thread) pool
+whose threads would also take the GIL from the sim thread, and are answered before FastAPI's
+routing (``server.hot_reads``); so a burst of them neither queues nor slows the sim
+(``python -m bench.load``).
 """
 
 from __future__ import annotations
@@ -14,16 +15,16 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, Path, Request
-from fastapi.responses import FileResponse, Response
+from fastapi import APIRouter, Path
+from fastapi.responses import FileResponse
 
 from server import schemas as s
 from server.errors import NotFoundError
 from server.frames import InvalidCommandError
+from server.hot_reads import HotReads, json_bytes
 from server.jobs import ProgressFn
-from server.listings import Listing
 from server.recording import load_demo, mark_demo_success
-from server.state import AppState, State, app_state
+from server.state import AppState, State
 from server.storage import need_space, save_via_temp
 from sim.vocabulary import PUSH_DIRECTIONS
 
@@ -33,16 +34,6 @@ MIN_TRAIN_DEMOS = 2
 _ERRORS: dict[int | str, dict[str, object]] = {
     code: {"model": s.ErrorBody} for code in (404, 409, 413, 507)
 }
-
-
-async def _state_on_loop(conn: Request) -> AppState:
-    """``app_state`` as a coroutine: FastAPI runs sync dependencies on the thread pool, which
-    would send the async reads below through it after all."""
-    return app_state(conn)
-
-
-LoopState = Annotated[AppState, Depends(_state_on_loop)]
-"""The app state for ``async def`` handlers, resolved on the event loop."""
 
 
 def _scene_json(st: AppState) -> dict[str, object]:
@@ -55,32 +46,29 @@ def _scene_json(st: AppState) -> dict[str, object]:
     }
 
 
-async def _listing(st: AppState, listing: Listing) -> Response:
-    """A catalogue list from the cache (``server.listings``): no thread, no per-request
-    encoding; the bytes are the route's ``response_model`` output."""
-    return Response(await st.listings.body(listing), media_type="application/json")
-
-
-def api_router() -> APIRouter:
-    """All REST endpoints."""
+def api_router(hot: HotReads) -> APIRouter:
+    """All REST endpoints; the page's polling reads are registered in ``hot`` too
+    (``server.hot_reads``)."""
     r = APIRouter(prefix="/api", responses=_ERRORS)
 
-    @r.get("/health", response_model=s.Health, tags=["session"])
-    async def health(st: LoopState) -> dict[str, object]:
+    @hot.route(r, "/health", response_model=s.Health, tags=["session"])
+    async def health(st: AppState) -> bytes:
         f = st.session.latest()
-        return {
-            "status": "ok",
-            "sim_running": st.session.running,
-            "t": f.t,
-            "rtf": f.rtf,
-            "scene": st.session.config.scene.scene,
-            "ui": st.ui_port() is not None,  # the port itself is never revealed
-            "spacemouse": st.spacemouse_status(),
-        }
+        return json_bytes(
+            {
+                "status": "ok",
+                "sim_running": st.session.running,
+                "t": float(f.t),
+                "rtf": float(f.rtf),
+                "scene": st.session.config.scene.scene,
+                "ui": st.ui_port() is not None,  # the port itself is never revealed
+                "spacemouse": st.spacemouse_status(),
+            }
+        )
 
-    @r.get("/scene", response_model=s.Scene, tags=["session"])
-    async def get_scene(st: LoopState) -> dict[str, object]:
-        return _scene_json(st)
+    @hot.route(r, "/scene", response_model=s.Scene, tags=["session"])
+    async def get_scene(st: AppState) -> bytes:
+        return json_bytes(_scene_json(st))
 
     @r.put("/scene", response_model=s.Scene, tags=["session"])
     def put_scene(body: s.Scene, st: State) -> dict[str, object]:
@@ -102,9 +90,9 @@ def api_router() -> APIRouter:
         return {"ok": True}
 
     # ---------------------------------------------------------------- demos
-    @r.get("/demos", response_model=list[s.Demo], tags=["demos"])
-    async def list_demos(st: LoopState) -> Response:
-        return await _listing(st, "demos")
+    @hot.route(r, "/demos", response_model=list[s.Demo], tags=["demos"])
+    async def list_demos(st: AppState) -> bytes:
+        return await st.listings.body("demos")
 
     @r.get("/demos/{demo_id}", response_model=s.Demo, tags=["demos"])
     def get_demo(demo_id: Id, st: State) -> dict[str, object]:
@@ -155,9 +143,9 @@ def api_router() -> APIRouter:
         return {"ok": True}
 
     # --------------------------------------------------------------- models
-    @r.get("/models", response_model=list[s.Model], tags=["models"])
-    async def list_models(st: LoopState) -> Response:
-        return await _listing(st, "models")
+    @hot.route(r, "/models", response_model=list[s.Model], tags=["models"])
+    async def list_models(st: AppState) -> bytes:
+        return await st.listings.body("models")
 
     @r.post("/models", response_model=s.JobRef, status_code=202, tags=["models"])
     def train_model(body: s.TrainRequest, st: State) -> dict[str, object]:
@@ -212,21 +200,23 @@ def api_router() -> APIRouter:
         record = st.stop_run()
         return None if record is None else record.to_json()
 
-    @r.get("/runs", response_model=list[s.Run], tags=["runs"])
-    async def list_runs(st: LoopState) -> Response:
-        return await _listing(st, "runs")
+    @hot.route(r, "/runs", response_model=list[s.Run], tags=["runs"])
+    async def list_runs(st: AppState) -> bytes:
+        return await st.listings.body("runs")
 
     # ---------------------------------------------------------- disturbance
-    @r.get("/disturbance", response_model=s.Disturbances, tags=["disturbance"])
-    async def disturbances(st: LoopState) -> dict[str, object]:
+    @hot.route(r, "/disturbance", response_model=s.Disturbances, tags=["disturbance"])
+    async def disturbances(st: AppState) -> bytes:
         session = st.session
         c = session.config
-        return {  # the tighter of the session's limits and the request schema's
-            "max_push_n": min(c.max_push_n, s.PUSH_CEILING_N),
-            "max_push_s": min(c.max_push_s, s.PUSH_CEILING_S),
-            "directions": list(PUSH_DIRECTIONS),
-            "obstruction": session.world.obstruction,
-        }
+        return json_bytes(
+            {  # the tighter of the session's limits and the request schema's
+                "max_push_n": float(min(c.max_push_n, s.PUSH_CEILING_N)),
+                "max_push_s": float(min(c.max_push_s, s.PUSH_CEILING_S)),
+                "directions": list(PUSH_DIRECTIONS),
+                "obstruction": bool(session.world.obstruction),
+            }
+        )
 
     @r.post("/disturbance/push", response_model=s.Ok, tags=["disturbance"])
     def push(body: s.PushRequest, st: State) -> dict[str, object]:

@@ -95,7 +95,7 @@ def _serve(args: argparse.Namespace) -> int:
 
     from server.app import create_app
     from server.errors import SettingsError
-    from server.http_options import uvicorn_config
+    from server.http_options import uvicorn_options
     from server.settings import ServerSettings
 
     try:
@@ -122,6 +122,5 @@ def _serve(args: argparse.Namespace) -> int:
         print(f"bimanual serve: {exc}")
         return 2
     print(f"Bimanual: http://{settings.host}:{settings.port}/  (API docs at /docs)")
-    server = uvicorn.Server(uvicorn_config(create_app(settings), settings))
-    server.run()
-    return 0 if server.started else 3  # uvicorn's start-up failure status (e.g. port in use)
+    uvicorn.run(create_app(settings), **uvicorn_options(settings))
+    return 0
