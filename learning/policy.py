@@ -131,6 +131,10 @@ class EnBIPPolicy:
         )  # fmt: skip
         self.last_estimate = None
 
+    def ensemble(self) -> np.ndarray:
+        """Copy of the filter's ensemble in model dimension order, shape (E, 2 + D·B)."""
+        return self._filter.enkf.ensemble()
+
     def act(self, y: np.ndarray, dt: float) -> PolicyOutput:
         """Filter y (shape (len(observed),)) over dt [s]; control shape (len(controls),)."""
         y = check_step(self.name, y, len(self.inputs), dt)

@@ -22,11 +22,13 @@ from server.dataset_routes import dataset_router
 from server.docs import install_docs
 from server.errors import HTTP_STATUS, NotFoundError
 from server.export_routes import export_router
+from server.ghost_routes import ghost_router, install_ghost
 from server.hot_reads import HotReads, install_hot_reads
 from server.jobs import JobRunner
 from server.limits import install_body_limit
 from server.listings import CatalogListings
 from server.log_redaction import redact_token_logs
+from server.phase_traces import PhaseTraces
 from server.proxy import viser_proxy_router
 from server.recovery import import_orphans
 from server.replay_routes import replay_router
@@ -205,6 +207,8 @@ def create_app(
             listings=CatalogListings(catalog),
             view_secret=view_secret,
         )
+        ghost = state.ghost = install_ghost(state)
+        state.phases = PhaseTraces(catalog)
         install_state(app, state)
         _configure_study(app, catalog)
         session.start()
@@ -216,6 +220,7 @@ def create_app(
         try:
             yield
         finally:
+            ghost.stop()
             state.stop_ui()
             state.spacemouse.stop()
             hub.close()
@@ -252,6 +257,7 @@ def create_app(
     )
     app.include_router(api_router(hot))
     app.include_router(replay_router())
+    app.include_router(ghost_router())
     app.include_router(view_router())
     app.include_router(export_router())
     app.include_router(ws_router(lambda conn: app_state(conn).hub))

@@ -28,6 +28,8 @@ from server.viser_guard import guarded_viser_port, new_secret
 from server.ws import Hub
 
 if TYPE_CHECKING:
+    from server.ghost import GhostService
+    from server.phase_traces import PhaseTraces
     from sim.scene import SceneConfig
     from web.ui import UiHandle
 
@@ -58,6 +60,10 @@ class AppState:
     """The running 3D view (``web.ui.start_ui``); None when it is off or failed to start."""
     ui_error: str | None = None
     """Why the 3D view did not start, for ``/api/replay`` errors."""
+    ghost: GhostService | None = None
+    """The predicted-path ghost (``server.ghost``); None before start-up."""
+    phases: PhaseTraces | None = None
+    """Phase traces along replayed demos (``server.phase_traces``); None before start-up."""
     spacemouse: SpaceMouseService | None = None
     """The hardware SpaceMouse bridge (``server.spacemouse_bridge``); None before start-up."""
     view_secret: str = field(default_factory=new_secret)

@@ -76,6 +76,11 @@ class ReplayPanel:
         return self._active
 
     @property
+    def demo_id(self) -> int | None:
+        """The demo shown (None in the live view)."""
+        return self._demo_id if self._active else None
+
+    @property
     def playing(self) -> bool:
         return self._playing
 

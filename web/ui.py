@@ -22,9 +22,15 @@ import viser
 import viser._client_autobuild as _autobuild
 
 from web.camera import CameraDirector
+from web.ghost_view import GhostLayer
 from web.protocol import SessionLike, ViewFrame
 from web.replay import ReplayPanel
 from web.scene_view import SceneView, ViewConfig
+
+GIZMO_SCALE_M = 0.45
+"""Size of the kinesthetic drag gizmo on the bracket [m] (arrows well past the grippers)."""
+GIZMO_LINE_WIDTH = 6.0
+"""Line width of the gizmo's rings and arrows [px]."""
 
 __all__ = ["UiHandle", "ViewConfig", "ViserClientMissingError", "start_ui"]
 log = logging.getLogger(__name__)
@@ -139,6 +145,8 @@ class UiHandle:
             bracket_xyz=lambda: np.asarray(session.latest().bracket, dtype=float)[:3],
         )
         """Camera presets and the screen axes of the view a person moved last."""
+        self.ghost = GhostLayer(server)
+        """The predicted-path ghost (``show_ghost``; hidden while a replay holds the view)."""
         self.frames_drawn = 0
         """Frames sent to the browser so far."""
         self._mailbox = _Mailbox()
@@ -165,6 +173,14 @@ class UiHandle:
     def port(self) -> int:
         return int(self.server.get_port())
 
+    def show_ghost(self, mean: np.ndarray | None, band: np.ndarray | None = None) -> None:
+        """Draw the predicted path ``mean`` (n, 3) [m] with its 2σ ``band`` (n,) [m]; None (or a
+        replay holding the view) hides it."""
+        if mean is None or band is None or self.replay.active:
+            self.ghost.hide()
+        else:
+            self.ghost.show(mean, band)
+
     def stop(self) -> None:
         """Unsubscribe, stop the render and replay threads and close the viser server."""
         if self._stop.is_set():
@@ -181,6 +197,7 @@ class UiHandle:
     def _draw(self, frame: ViewFrame) -> None:
         if self._session.model is not self._stage.source:  # the scene was replaced
             self.replay.live()
+            self.ghost.hide()
             self._stage = _Stage(
                 self.server, self._session.model, config=self._config, drag=self.drag, reset=True
             )
@@ -235,8 +252,9 @@ class _Stage:
         self.view = SceneView(server, model, config=config)
         self._drag = drag
         self.gizmo = server.scene.add_transform_controls(
-            "/bracket_drag", scale=0.25, depth_test=False, visible=False
-        )
+            "/bracket_drag", scale=GIZMO_SCALE_M, line_width=GIZMO_LINE_WIDTH, depth_test=False,
+            visible=False,
+        )  # fmt: skip
 
         @self.gizmo.on_update
         def _(event: viser.TransformControlsEvent) -> None:

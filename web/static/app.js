@@ -3,10 +3,12 @@
 import { Alignment } from "./alignment.js";
 import { api, LiveSocket, setSeatKey, toast } from "./api.js";
 import { ViewQuality } from "./gpu.js";
+import { GhostPanel } from "./ghost.js";
 import { LearnPanel } from "./learn.js";
 import { PhaseDistPlot, PhasePlot, WrenchPlot } from "./plots.js";
 import { RecordPanel } from "./record.js";
 import { ReplayBar } from "./replay.js";
+import { ReplayPhase } from "./replay_phase.js";
 import { SpaceMouse } from "./spacemouse.js";
 
 const $ = (id) => document.getElementById(id);
@@ -225,8 +227,10 @@ $("obstruction").addEventListener("change", async (ev) => {
 
 // ---- telemetry
 const record = new RecordPanel({ onDemos: (demos) => { learn.setDemos(demos); replay.setDemos(demos); } });
+const ghost = new GhostPanel();
 const learn = new LearnPanel();
 const replay = new ReplayBar();
+const replayPhase = new ReplayPhase(() => ghost.modelId);
 
 function onFrame(f) {
   if (f.type !== undefined && f.type !== "frame") return;
@@ -304,4 +308,5 @@ learn.refresh();
 learn.refreshRuns();
 window.bimanual = {
   state, plots, control, telemetry, showTab, spacemouse, replay, learn, alignment, quality,
+  ghost, replayPhase,
 };

@@ -109,6 +109,7 @@ export class LearnPanel {
     const data = await api("GET", "/api/models", undefined, { quiet: true }).catch(() => null);
     if (data === null) return;
     this.models = asList(data, "models");
+    document.dispatchEvent(new CustomEvent("bimanual:models", { detail: this.models }));
     const body = $("modelTable").querySelector("tbody");
     body.replaceChildren();
     if (!this.models.length) {

@@ -109,6 +109,7 @@ export class ReplayBar {
     else this.el.time.textContent = "live";
     if (st.speed) this.el.speed.value = String(st.speed);
     this.render();
+    document.dispatchEvent(new CustomEvent("bimanual:replay-status", { detail: st }));
   }
 
   render() {

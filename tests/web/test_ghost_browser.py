@@ -1,0 +1,154 @@
+"""Issue 11, beyond the anchors: the predicted-path ghost in the 3D view and the phase a model
+infers along a replayed demo, on the real app *with* its 3D view and headless Chromium. Three
+scripted demos and an EnBIP model trained on them by the command line go in through the import
+routes; tests run in file order on one page."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import urllib.request
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.web.live import app_page, running_app
+from tests.web.live import wait_until as _wait
+
+pytestmark = pytest.mark.browser
+SHOTS = Path(os.environ.get("BIMANUAL_SCREENSHOTS", tempfile.gettempdir())) / "bimanual-web-shots"
+GHOST_NODES = ("/ghost/mean", "/ghost/band", "/ghost/end")
+
+
+@pytest.fixture(scope="module")
+def cli_files(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """Three scripted single-arm demos (all insert) and an EnBIP model observing the joints."""
+    from server.cli import main
+
+    out = tmp_path_factory.mktemp("cli")
+    argv = ["demos", "generate", "--scene", "single", "--n", "3", "--seed", "3"]
+    assert main([*argv, "--workers", "1", "--out", str(out)]) == 0
+    model = out / "enbip.npz"
+    argv = ["model", "train", "--kind", "enbip", "--demos", str(out / "demos.hdf5")]
+    assert main([*argv, "--observe", "joints", "--out", str(model)]) == 0
+    return out / "demos.hdf5", model
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory: pytest.TempPathFactory, cli_files) -> Iterator[tuple[str, object]]:
+    with running_app(tmp_path_factory.mktemp("data"), ui=True) as (base, app):
+        demos, model = cli_files
+        _upload(base, f"/api/dataset/import?name={demos.name}", demos)
+        _upload(base, f"/api/models/import?name={model.name}", model)
+        yield base, app
+
+
+@pytest.fixture(scope="module")
+def page(browser, live) -> Iterator[object]:
+    with app_page(browser, live[0], height=760) as pg:
+        pg.evaluate("window.bimanual.quality.set('low')")  # software WebGL: keep clicks responsive
+        pg.wait_for_function(
+            "document.getElementById('viser').src.includes('/viser/')", timeout=30000
+        )
+        yield pg
+
+
+def _upload(base: str, path: str, file: Path) -> object:
+    req = urllib.request.Request(base + path, data=file.read_bytes(), method="POST")
+    req.add_header("Content-Type", "application/octet-stream")
+    with urllib.request.urlopen(req, timeout=60) as resp:
+        return json.loads(resp.read())
+
+
+def _shot(pg, name: str, selector: str | None = None) -> Path:
+    SHOTS.mkdir(exist_ok=True)
+    path = SHOTS / f"{name}.png"
+    (pg if selector is None else pg.locator(selector)).screenshot(path=str(path))
+    return path
+
+
+def _model_id(live) -> int:
+    return live[1].state.bm.catalog.list_models()[-1].id
+
+
+def test_ghost_path_shows_the_models_prediction_and_goes_away(page, live) -> None:
+    """Toggle on: the 3D view holds the ghost's nodes, a path from near the bracket to the pegs
+    with a band wider than zero, updated as sim time passes; toggle off: the nodes are gone."""
+    app = live[1]
+    session, ui = app.state.bm.session, app.state.bm.ui
+    model_id = _model_id(live)
+    page.evaluate("window.bimanual.learn.refresh()")
+    page.wait_for_function(
+        f"document.getElementById('ghostModel').value === '{model_id}'", timeout=10000
+    )
+    if not page.evaluate("window.bimanual.state.you"):
+        page.click("#claim")
+    page.wait_for_function("window.bimanual.state.you === true", timeout=10000)
+    page.click("#modes button[data-mode=space_mouse]")
+    page.wait_for_function("window.bimanual.state.frame.mode === 'space_mouse'", timeout=10000)
+    page.check("#ghostToggle")
+    page.wait_for_function(
+        "Number(document.getElementById('ghostStatus').dataset.updates) >= 3"
+        " && document.getElementById('ghostStatus').textContent.includes('phase')",
+        timeout=30000,
+    )
+    # Drive a little (key S: toward the viewer), and the ghost keeps following in sim time.
+    page.locator("h1").click()
+    t0 = session.latest().t
+    updates0 = app.state.bm.ghost.updates
+    page.keyboard.down("s")
+    _wait(lambda: session.latest().t > t0 + 1.0, 30, "1 s of sim time with S held")
+    page.keyboard.up("s")
+    _wait(lambda: app.state.bm.ghost.updates >= updates0 + 2, 30, "two more ghost updates")
+    _wait(lambda: ui.ghost.shown is not None, 10, "the ghost drawn")
+    names = set(ui.server.scene._handle_from_node_name)
+    assert set(GHOST_NODES) <= names, sorted(n for n in names if "ghost" in n)
+    mean, band = ui.ghost.shown
+    layout = session.world.scene.layout
+    bracket = np.asarray(session.latest().bracket[:3])
+    assert np.linalg.norm(mean[0] - bracket) < 0.08  # starts near the bracket (frame check)
+    assert np.linalg.norm(mean[-1][:2] - np.asarray(layout.fixture_xy)) < 0.02  # over the pegs
+    assert mean[-1][2] < layout.peg_tip_z_m + 0.02  # down at the pegs, not above them
+    assert band.max() > 5e-4 and np.all(band >= 0)
+    drawn = "window.bimanual.quality.drawn"
+    n = page.evaluate(drawn)
+    page.wait_for_function(f"{drawn} > {n} + 3", timeout=60000)  # the view drew the ghost
+    shot = _shot(page, "ghost_path")
+    assert shot.stat().st_size > 10_000
+    page.uncheck("#ghostToggle")
+    page.wait_for_function("document.getElementById('ghostStatus').textContent === 'off'")
+    _wait(lambda: ui.ghost.shown is None, 10, "the ghost removed")
+    assert not set(GHOST_NODES) & set(ui.server.scene._handle_from_node_name)
+    page.click("#modes button[data-mode=idle]")
+
+
+def test_replay_phase_rises_along_a_successful_demo(page, live) -> None:
+    """The model's phase, inferred once in the background along the replayed demo, is shown at
+    the scrubber's cursor: 0 at the start, rising, near 1 at the end."""
+    app = live[1]
+    demo = app.state.bm.catalog.list_demos()[0]
+    assert demo.success
+    page.evaluate(f"window.bimanual.replay.load({demo.id})")
+    page.wait_for_function(
+        "document.getElementById('replayPhaseOut').textContent.startsWith('φ')", timeout=60000
+    )
+    duration = page.evaluate("window.bimanual.replay.status.duration")
+    phases = []
+    for frac in (0.0, 0.25, 0.5, 0.75, 1.0):
+        t = round(frac * duration, 2)
+        page.evaluate(f"window.bimanual.replay.control('seek', {{ t: {t} }})")
+        page.wait_for_function(
+            f"Math.abs(window.bimanual.replay.status.t - {t}) < 0.011"
+            " && window.bimanual.replayPhase.value !== null",
+            timeout=10000,
+        )
+        phases.append(page.evaluate("window.bimanual.replayPhase.value.phase_mean"))
+    assert phases[0] < 0.05 and phases[-1] > 0.95, phases
+    assert all(b > a for a, b in zip(phases[1:-1], phases[2:], strict=False)), phases
+    assert all(b >= a for a, b in zip(phases, phases[1:], strict=False)), phases
+    assert app.state.bm.phases.computed == 1
+    _shot(page, "replay_phase", "#replayBar")
+    page.evaluate("window.bimanual.replay.control('live')")
