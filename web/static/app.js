@@ -73,6 +73,7 @@ function renderDriver() {
   if (state.you) { pill.dataset.state = "you"; pill.textContent = "You drive"; }
   else if (driver) { pill.dataset.state = "other"; pill.textContent = `${driver} drives`; }
   else { pill.dataset.state = "none"; pill.textContent = "Nobody drives"; }
+  pill.title = pill.textContent;
   $("claim").textContent = state.you ? "Release" : "Claim";
   for (const b of $("modes").querySelectorAll("button")) b.disabled = !state.you;
   const mode = state.frame?.mode;

@@ -78,7 +78,7 @@ export class ReplayPhase {
   draw(tr) {
     const c = this.canvas;
     const w = c.clientWidth || 300;
-    const h = c.clientHeight || 18;
+    const h = c.clientHeight || 24;
     if (c.width !== w) c.width = w;
     if (c.height !== h) c.height = h;
     const g = c.getContext("2d");
