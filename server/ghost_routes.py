@@ -2,8 +2,9 @@
 
 ``GET /api/ghost`` reports the ghost (``server.ghost.GhostService.status``); ``POST /api/ghost``
 switches it on for a catalogued model or off. ``GET /api/replay/phase?model_id=`` gives the phase
-the model infers along what the replay shows (``server.phase_traces``): ``pending`` until the
-background job is done, then the whole trace (the page draws it on the scrubber).
+the model infers along the replayed demo (``server.phase_traces``): ``pending`` until the
+background job is done, then the whole trace (the page draws it on the scrubber); a replayed
+policy run answers with the phase trace stored with it (``server.run_traces``).
 """
 
 from __future__ import annotations
@@ -49,12 +50,12 @@ class GhostStatus(BaseModel):
 
 class PhaseAnswer(BaseModel):
     status: str = Field(description="pending, done or failed")
-    source: str = Field(description="what was filtered: demo")
+    source: str = Field(description="what the trace is of: demo (filtered now) or run (stored)")
     source_id: int
     model_id: int
     error: str | None
-    trace: dict[str, list[float]] | None = Field(
-        description="t [s] from the first sample, phase_mean, phase_std (each (N,))"
+    trace: dict[str, list[float | None]] | None = Field(
+        description="t [s] from the first sample, phase_mean, phase_std (each (N,); None: no phase)"
     )
 
 
@@ -101,12 +102,24 @@ def ghost_router() -> APIRouter:
 
     @r.get("/replay/phase", response_model=PhaseAnswer, tags=["replay"])
     def replay_phase(
-        st: State, model_id: Annotated[int, Query(ge=1, le=2**62, description="model id")]
+        st: State,
+        model_id: Annotated[
+            int | None, Query(ge=1, le=2**62, description="model id (a demo's replay)")
+        ] = None,
     ) -> dict[str, object]:
         ui = st.ui
         replay = None if ui is None else ui.replay
-        if replay is None or not replay.active or replay.demo_id is None:
-            raise SessionStateError("no demo is being replayed: POST /api/replay {demo_id} first")
+        if replay is not None and replay.run_id is not None:  # a run carries its own trace
+            run = st.catalog.get_run(replay.run_id)
+            traces = st.session.run_traces
+            assert traces is not None  # the app's session has a catalogue
+            trace = traces.phase(run.id)
+            return {"status": "done", "source": "run", "source_id": run.id,
+                    "model_id": run.model_id, "error": None, "trace": trace}  # fmt: skip
+        if replay is None or replay.demo_id is None:
+            raise SessionStateError("nothing is being replayed: POST /api/replay first")
+        if model_id is None:
+            raise SessionStateError("model_id: expected the enbip model whose phase is shown")
         st.catalog.get_model(model_id)  # 404 for an unknown id
         assert st.phases is not None
         return st.phases.get(replay.demo_id, model_id)

@@ -1,6 +1,7 @@
 """REST control of the 3D view's demo replay (``web.replay.ReplayPanel`` via ``UiHandle.replay``).
 
-``POST /api/replay`` loads a catalogued demo (shown paused at its first sample),
+``POST /api/replay`` loads a catalogued demo or finished policy run (``server.run_traces``;
+shown paused at its first sample),
 ``POST /api/replay/control`` plays, pauses, seeks, sets the speed or goes back to live, and
 ``GET /api/replay`` reports the replay state. All answer 409 while the 3D view is not running.
 """
@@ -49,9 +50,14 @@ def replay_router() -> APIRouter:
         from web.replay import ReplayError
 
         replay = _replay(st)
-        st.catalog.get_demo(body.demo_id)  # 404 for an unknown id
         try:
-            replay.load(body.demo_id)
+            if body.run_id is not None:
+                st.catalog.get_run(body.run_id)  # 404 for an unknown id
+                replay.load_run(body.run_id)
+            else:
+                assert body.demo_id is not None  # the request model guarantees one of them
+                st.catalog.get_demo(body.demo_id)  # 404 for an unknown id
+                replay.load(body.demo_id)
         except ReplayError as exc:
             raise ReplayUnavailableError(str(exc)) from None
         return replay.status()

@@ -134,7 +134,16 @@ ReplaySpeed = Literal[0.25, 0.5, 1.0, 2.0, 4.0]  # type: ignore[valid-type]  # p
 
 
 class ReplayLoad(_Strict):
-    demo_id: CatalogId = Field(description="catalogue id of the demo to replay")
+    demo_id: CatalogId | None = Field(default=None, description="catalogue id of a demo")
+    run_id: CatalogId | None = Field(
+        default=None, description="or the catalogue id of a finished policy run"
+    )
+
+    @model_validator(mode="after")
+    def _one_source(self) -> ReplayLoad:
+        if (self.demo_id is None) == (self.run_id is None):
+            raise ValueError("expected exactly one of demo_id and run_id")
+        return self
 
 
 class ReplayControl(_Strict):
@@ -156,6 +165,7 @@ class ReplayControl(_Strict):
 class ReplayStatus(BaseModel):
     active: bool = Field(description="a demo is shown instead of the live scene")
     demo_id: int | None
+    run_id: int | None = Field(default=None, description="the policy run shown, if one is")
     playing: bool
     t: float = Field(description="replay time from the demo start [s]")
     duration: float = Field(description="demo length [s]")

@@ -14,6 +14,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from server.frames import (
     Frame,
     InvalidCommandError,
@@ -21,6 +23,7 @@ from server.frames import (
     SessionStateError,
     build_frame,
 )
+from server.run_traces import RunTraceError, RunTraces
 from server.session_recording import RecordingService
 from server.session_runs import RunService
 from server.session_teleop import TeleopService
@@ -58,6 +61,7 @@ class Session(SimHost):
         self.teleop = t = TeleopService(self, run_active=lambda: r.active)
         self.recording = rec = RecordingService(self, seat=t.seat, catalog=catalog)
         r.on_start.append(t.inputs.clear)
+        self.run_traces = None if catalog is None else RunTraces(self, r, catalog)
         self.frame_factory = self._make_frame
         with self.lock:
             self.publish_locked()
@@ -88,6 +92,12 @@ class Session(SimHost):
             last_error=self.last_error,
             rec_notice=rec.guard.notice,
         )
+
+    def load_run_states(self, run_id: int) -> tuple[np.ndarray, np.ndarray]:
+        """(t (N,) [s], qpos (N, nq)) of a finished run, for replay (``server.run_traces``)."""
+        if self.run_traces is None:
+            raise RunTraceError("this session has no catalogue")
+        return self.run_traces.states(run_id)
 
     @property
     def arms(self) -> tuple[str, ...]:

@@ -36,11 +36,13 @@ class ReplayPanel:
         view: Callable[[], SceneView],
         load_states: LoadStates,
         *,
+        load_run_states: LoadStates | None = None,
         rate_hz: float = 30.0,
     ) -> None:
         self._server = server
         self._view = view
         self._load_states = load_states
+        self._load_run_states = load_run_states
         self._period = 1.0 / rate_hz
         self._lock = threading.Lock()
         self._draw_lock = threading.Lock()  # one writer of the view at a time: replay or live
@@ -50,6 +52,7 @@ class ReplayPanel:
         self._playing = False
         self._active = False
         self._demo_id: int | None = None
+        self._run_id: int | None = None
         self._stop = threading.Event()
 
         with server.gui.add_folder("Replay", expand_by_default=False):
@@ -77,8 +80,13 @@ class ReplayPanel:
 
     @property
     def demo_id(self) -> int | None:
-        """The demo shown (None in the live view)."""
+        """The demo shown (None in the live view or while a run is shown)."""
         return self._demo_id if self._active else None
+
+    @property
+    def run_id(self) -> int | None:
+        """The policy run shown (None in the live view or while a demo is shown)."""
+        return self._run_id if self._active else None
 
     @property
     def playing(self) -> bool:
@@ -97,7 +105,8 @@ class ReplayPanel:
         """JSON-ready state, for a REST route that mirrors the panel."""
         return {
             "active": self._active,
-            "demo_id": self._demo_id if self._active else None,
+            "demo_id": self.demo_id,
+            "run_id": self.run_id,
             "playing": self._playing,
             "t": round(self._cursor, 4),
             "duration": round(self.duration, 4),
@@ -114,19 +123,32 @@ class ReplayPanel:
     def load(self, demo_id: int) -> None:
         """Fetch a demo's states and show its first sample (paused)."""
         t, qpos = self._load_states(int(demo_id))
+        self._show_states(f"demo {demo_id}", t, qpos, demo_id=int(demo_id), run_id=None)
+
+    def load_run(self, run_id: int) -> None:
+        """Fetch a finished policy run's states and show its first sample (paused)."""
+        if self._load_run_states is None:
+            raise ReplayError("this view cannot replay runs")
+        t, qpos = self._load_run_states(int(run_id))
+        self._show_states(f"run {run_id}", t, qpos, demo_id=None, run_id=int(run_id))
+
+    def _show_states(
+        self, what: str, t: np.ndarray, qpos: np.ndarray, *, demo_id: int | None,
+        run_id: int | None,
+    ) -> None:  # fmt: skip
         t = np.asarray(t, dtype=float)
         qpos = np.asarray(qpos, dtype=float)
         nq = self._view().model.nq
         if t.ndim != 1 or len(t) == 0 or qpos.shape != (len(t), nq):
             raise ReplayError(
-                f"demo {demo_id}: expected t (N,) and qpos (N, {nq}) with N > 0, "
+                f"{what}: expected t (N,) and qpos (N, {nq}) with N > 0, "
                 f"got {t.shape} and {qpos.shape}"
             )
         if not (np.all(np.isfinite(t)) and np.all(np.isfinite(qpos))):
-            raise ReplayError(f"demo {demo_id}: states contain NaN or inf")
+            raise ReplayError(f"{what}: states contain NaN or inf")
         with self._lock:
             self._t, self._qpos = t, qpos
-            self._demo_id = int(demo_id)
+            self._demo_id, self._run_id = demo_id, run_id
             self._cursor = 0.0
             self._playing = False
             self._active = True
@@ -136,9 +158,7 @@ class ReplayPanel:
         self._play_button.disabled = False
         self._play_button.label = "Play"
         self._live_button.disabled = False
-        self._status.content = (
-            f"Replaying demo **{demo_id}** ({self.duration:.2f} s, {len(t)} samples)"
-        )
+        self._status.content = f"Replaying **{what}** ({self.duration:.2f} s, {len(t)} samples)"
         self._show()
 
     def seek(self, t_s: float) -> None:

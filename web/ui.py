@@ -136,7 +136,10 @@ class UiHandle:
         self.drag = DragBridge(session, self._notify)
         """Kinesthetic drag bridge (the gizmo's callbacks drive it)."""
         self._stage = _Stage(server, session.model, config=config, drag=self.drag)
-        self.replay = ReplayPanel(server, lambda: self._stage.view, session.load_demo_states)
+        self.replay = ReplayPanel(
+            server, lambda: self._stage.view, session.load_demo_states,
+            load_run_states=session.load_run_states,
+        )  # fmt: skip
         """Demo replay (GUI folder "Replay" in the 3D view)."""
         self.camera = CameraDirector(
             server,

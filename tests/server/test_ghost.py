@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from learning.ghost import GhostPredictor, grasp_offsets
-from learning.phase_trace import PhaseTraceError, demo_phase_trace, demo_inputs, phase_policy
+from learning.phase_trace import PhaseTraceError, demo_inputs, demo_phase_trace, phase_policy
 from learning.registry import TrainedModel, grasp_span, train
 from server.ghost import GhostService, GhostUnavailableError
 from server.session import Session, SessionConfig
@@ -135,3 +135,47 @@ def test_ghost_hides_without_a_grasp_and_refuses_phase_less_models(
         g.enable(train("bc", demos[:2], observe=["joints"]), model_id=2)
     g.stop()
     session.reset(seed=1)
+
+
+def test_a_finished_run_is_stored_with_its_states_and_phase_trace(
+    tmp_path: Path, joints_model: TrainedModel
+) -> None:
+    """The run's joint states (at ``rate_hz`` of sim time) and its episode's phase trace go to
+    ``runs/run_<id>.npz``; replay reads them back, and a file of another run is refused."""
+    from server.catalog import Catalog
+    from server.run_traces import RunTraceError, run_trace_path
+
+    catalog = Catalog(tmp_path)
+    model = catalog.add_model(kind="enbip", observe=("joints",), demo_ids=(), suffix=".npz")
+    s = Session(SessionConfig(scene=SceneConfig(scene="single")), catalog=catalog)
+    try:
+        run = catalog.add_run(model.id)
+        s.start_run(joints_model.make_policy(seed=0), run_id=run.id, model_id=model.id)
+        while s.runs.active and s.world.time < 60.0:
+            s.advance(250)
+        assert s.run_traces is not None
+        for w in s.run_traces.writers:
+            w.join(10)
+        record = catalog.get_run(run.id)
+        assert record.outcome == "success"
+        a = s.run_traces.load(run.id)
+        t, qpos = s.load_run_states(run.id)
+        assert t[0] == 0 and np.all(np.diff(t) > 0) and qpos.shape == (len(t), s.model.nq)
+        assert abs(len(t) - (30 * t[-1] + 1)) <= 2  # 30 samples per second of sim time
+        assert np.diff(t).max() < 0.05
+        assert t[-1] == pytest.approx(record.duration_s, abs=0.1)
+        assert a["phase_mean"][0] < 0.05 and a["phase_mean"][-1] >= 0.98
+        assert np.all(np.diff(a["phase_t"]) > 0)
+        assert list(run_trace_path(tmp_path, run.id).parent.iterdir()) == [
+            run_trace_path(tmp_path, run.id)
+        ]  # no temp file left behind
+        other = catalog.add_model(kind="enbip", observe=("joints",), demo_ids=(), suffix=".npz")
+        run2 = catalog.add_run(other.id)
+        run_trace_path(tmp_path, run2.id).write_bytes(run_trace_path(tmp_path, run.id).read_bytes())
+        with pytest.raises(RunTraceError, match="belongs to another run"):
+            s.run_traces.load(run2.id)
+        with pytest.raises(RunTraceError, match="no stored trace"):
+            s.run_traces.load(catalog.add_run(model.id).id)
+    finally:
+        s.stop()
+        catalog.close()

@@ -129,3 +129,6 @@ class FakeSession:
         if demo_id not in self.demo_states:
             raise KeyError(f"no demo {demo_id}")
         return self.demo_states[demo_id]
+
+    def load_run_states(self, run_id: int) -> tuple[np.ndarray, np.ndarray]:
+        raise KeyError(f"no run {run_id}")

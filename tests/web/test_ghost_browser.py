@@ -5,6 +5,7 @@ routes; tests run in file order on one page."""
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import tempfile
@@ -143,19 +144,53 @@ def test_replay_phase_rises_along_a_successful_demo(page, live) -> None:
         "document.getElementById('replayPhaseOut').textContent.startsWith('φ')", timeout=60000
     )
     duration = page.evaluate("window.bimanual.replay.status.duration")
-    phases = []
-    for frac in (0.0, 0.25, 0.5, 0.75, 1.0):
-        t = round(frac * duration, 2)
-        page.evaluate(f"window.bimanual.replay.control('seek', {{ t: {t} }})")
-        page.wait_for_function(
-            f"Math.abs(window.bimanual.replay.status.t - {t}) < 0.011"
-            " && window.bimanual.replayPhase.value !== null",
-            timeout=10000,
-        )
-        phases.append(page.evaluate("window.bimanual.replayPhase.value.phase_mean"))
+    phases = [_phase_at(page, round(f * duration, 2)) for f in (0.0, 0.25, 0.5, 0.75, 1.0)]
     assert phases[0] < 0.05 and phases[-1] > 0.95, phases
-    assert all(b > a for a, b in zip(phases[1:-1], phases[2:], strict=False)), phases
-    assert all(b >= a for a, b in zip(phases, phases[1:], strict=False)), phases
+    assert all(b > a for a, b in itertools.pairwise(phases[:-1])), phases  # rising throughout
+    assert phases[-1] >= phases[-2], phases
     assert app.state.bm.phases.computed == 1
     _shot(page, "replay_phase", "#replayBar")
+    page.evaluate("window.bimanual.replay.control('live')")
+
+
+def _phase_at(page, t: float) -> float:
+    page.evaluate(f"window.bimanual.replay.control('seek', {{ t: {t} }})")
+    page.wait_for_function(
+        f"Math.abs(window.bimanual.replay.status.t - {t}) < 0.011"
+        " && window.bimanual.replayPhase.value !== null",
+        timeout=10000,
+    )
+    return float(page.evaluate("window.bimanual.replayPhase.value.phase_mean"))
+
+
+def test_a_finished_run_replays_with_its_phase_trace(page, live) -> None:
+    """A policy run leaves its states and phase trace; ⟲ in the runs table replays it in the
+    same bar, with the phase the run estimated at the cursor."""
+    app = live[1]
+    session, catalog = app.state.bm.session, app.state.bm.catalog
+    page.locator("#reset").dispatch_event("click")  # a fresh start pose for the run
+    _wait(lambda: session.latest().grasped and session.latest().t < 5.0, 60, "the reset")
+    page.evaluate(f"window.bimanual.learn.run({_model_id(live)})")
+    _wait(lambda: session.runs.active, 30, "the run to start")
+    _wait(lambda: not session.runs.active, 180, "the run to end")
+    for w in session.run_traces.writers:
+        w.join(30)
+    run = catalog.list_runs()[-1]
+    assert run.outcome == "success", run
+    page.evaluate("window.bimanual.showTab('learn')")
+    page.evaluate("window.bimanual.learn.refreshRuns()")
+    button = page.locator(f'#runTable tbody tr[data-id="{run.id}"] button')
+    button.wait_for()
+    button.dispatch_event("click")
+    page.wait_for_function(
+        f"window.bimanual.replay.status?.run_id === {run.id}"
+        " && document.getElementById('replayPhaseOut').textContent.startsWith('φ')",
+        timeout=30000,
+    )
+    assert f"run #{run.id}" in page.locator("#replayTime").inner_text()
+    duration = page.evaluate("window.bimanual.replay.status.duration")
+    assert duration == pytest.approx(run.duration_s, abs=0.1)
+    start, middle, end = (_phase_at(page, round(f * duration, 2)) for f in (0.0, 0.5, 1.0))
+    assert start < 0.05 < middle < end and end >= 0.95, (start, middle, end)
+    _shot(page, "replay_run_phase", "#replayBar")
     page.evaluate("window.bimanual.replay.control('live')")

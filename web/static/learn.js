@@ -162,7 +162,7 @@ export class LearnPanel {
     const recent = this.runs.slice(-10).reverse();
     if (!recent.length) {
       const tr = document.createElement("tr");
-      cell(tr, "no runs yet").colSpan = 5;
+      cell(tr, "no runs yet").colSpan = 6;
       body.appendChild(tr);
     }
     for (const r of recent) {
@@ -174,6 +174,8 @@ export class LearnPanel {
       if (r.outcome) out.className = r.success ? "ok" : "bad";
       cell(tr, r.duration_s === null || r.duration_s === undefined ? "–" : `${fmt(r.duration_s, 1)} s`);
       cell(tr, fmt(r.final_phase, 2));
+      cell(tr, r.outcome ? button("⟲", "Replay this run with its phase trace (bar under the 3D view)",
+        () => document.dispatchEvent(new CustomEvent("bimanual:replay-run", { detail: r.id }))) : "");
       body.appendChild(tr);
     }
     return this.runs;

@@ -27,6 +27,7 @@ export class ReplayBar {
     e.scrub.addEventListener("input", () => this.seek(Number(e.scrub.value)));
     e.scrub.addEventListener("change", () => { this.scrubbing = false; this.seek(Number(e.scrub.value)); });
     document.addEventListener("bimanual:replay", (ev) => this.load(Number(ev.detail)));
+    document.addEventListener("bimanual:replay-run", (ev) => this.loadRun(Number(ev.detail)));
     setInterval(() => { if (this.status?.active) this.poll(); }, 250);
     this.poll();
   }
@@ -56,6 +57,12 @@ export class ReplayBar {
     if (!Number.isInteger(demoId) || demoId < 1) { toast("Pick a demo to replay", "error"); return; }
     const st = await api("POST", "/api/replay", { demo_id: demoId }).catch(() => null);
     if (st) { this.el.demo.value = String(demoId); this.apply(st); }
+  }
+
+  /** Replay a finished policy run (its stored states and phase trace). */
+  async loadRun(runId) {
+    const st = await api("POST", "/api/replay", { run_id: runId }).catch(() => null);
+    if (st) this.apply(st);
   }
 
   async control(action, extra = {}) {
@@ -105,7 +112,8 @@ export class ReplayBar {
       this.el.scrub.max = String(Math.max(st.duration, 0.01));
       this.el.scrub.value = String(st.t);
     }
-    if (st.active) this.el.time.textContent = `${fmt(st.t)} / ${fmt(st.duration)} s · demo #${st.demo_id}`;
+    const what = st.run_id ? `run #${st.run_id}` : `demo #${st.demo_id}`;
+    if (st.active) this.el.time.textContent = `${fmt(st.t)} / ${fmt(st.duration)} s · ${what}`;
     else this.el.time.textContent = "live";
     if (st.speed) this.el.speed.value = String(st.speed);
     this.render();

@@ -17,10 +17,13 @@ export class ReplayPhase {
     document.addEventListener("bimanual:phase-model", () => this.follow(this.status));
   }
 
+  /** "demo:<id>:<model>" (filtered by the chosen model) or "run:<id>" (its stored trace). */
   key() {
-    const m = this.modelId();
     const st = this.status;
-    return st?.active && st.demo_id && m ? `${st.demo_id}:${m}` : null;
+    if (!st?.active) return null;
+    if (st.run_id) return `run:${st.run_id}`;
+    const m = this.modelId();
+    return st.demo_id && m ? `demo:${st.demo_id}:${m}` : null;
   }
 
   async follow(st) {
@@ -39,14 +42,15 @@ export class ReplayPhase {
   }
 
   async fetch(key) {
-    const [demoId, modelId] = key.split(":").map(Number);
+    const [kind, id, modelId] = key.split(":");
+    const query = kind === "run" ? "" : `?model_id=${modelId}`;
     for (;;) {
       if (this.key() !== key) { this.traces.delete(key); return; }  // moved on: ask again later
-      const a = await api("GET", `/api/replay/phase?model_id=${modelId}`, undefined, { quiet: true })
+      const a = await api("GET", `/api/replay/phase${query}`, undefined, { quiet: true })
         .catch((err) => ({ status: "failed", error: err.message }));
       if (a.status === "done") { this.traces.set(key, a.trace); break; }
       if (a.status === "failed") { this.traces.set(key, { error: a.error }); break; }
-      if (a.source_id !== undefined && a.source_id !== demoId) { this.traces.delete(key); return; }
+      if (a.source_id !== undefined && String(a.source_id) !== id) { this.traces.delete(key); return; }
       await new Promise((res) => setTimeout(res, 300));
     }
     this.render();
@@ -58,11 +62,14 @@ export class ReplayPhase {
     if (!tr) { this.show(null, ""); return; }
     if (tr.pending) { this.show(null, "phase …"); return; }
     if (tr.error) { this.show(null, "no phase"); this.out.title = tr.error; return; }
+    if (!tr.t.length || tr.phase_mean[0] === null) { this.show(null, "no phase"); this.out.title = "a phase-less model"; return; }
     const t = this.status.t;
     let i = 0;
     while (i + 1 < tr.t.length && tr.t[i + 1] <= t) i += 1;
     this.value = { phase_mean: tr.phase_mean[i], phase_std: tr.phase_std[i] };
-    this.out.title = `phase inferred by model #${this.modelId()} at ${fmt(t, 2)} s (mean ± 2σ)`;
+    this.out.title = this.status.run_id
+      ? `phase estimated during run #${this.status.run_id} at ${fmt(t, 2)} s (mean ± 2σ)`
+      : `phase inferred by model #${this.modelId()} at ${fmt(t, 2)} s (mean ± 2σ)`;
     this.show(tr, `φ ${fmt(tr.phase_mean[i], 2)} ± ${fmt(2 * tr.phase_std[i], 2)}`);
   }
 
