@@ -112,7 +112,7 @@ class GhostService:
             self._trained = self._model_id = self._predictor = self._policy = None
             self._queue.clear()
             self.why_hidden = "off"
-        self._publish(None)
+            self._publish(None)
 
     def status(self) -> dict[str, object]:
         """JSON-ready state for ``GET /api/ghost``."""
@@ -171,7 +171,7 @@ class GhostService:
                 assert self._policy is not None
                 p_tb = grasp_offsets(last.tcp, last.bracket)
                 path = self._predictor.predict(self._policy.ensemble(), p_tb)
-        self._publish(path)
+            self._publish(path)  # under the lock: a ``disable`` cannot be overtaken by a path
         return path
 
     def _step(self, obs: Observation) -> bool:

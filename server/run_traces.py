@@ -91,9 +91,9 @@ class RunTraces:
         writer = threading.Thread(  # called on the sim thread: no file or catalogue work here
             target=self._write, args=(run_id, arrays), name="bimanual-run-trace", daemon=True
         )
+        writer.start()
         self.writers.append(writer)
         del self.writers[:-4]
-        writer.start()
 
     def _write(self, run_id: int, arrays: dict[str, np.ndarray]) -> None:
         from sim.atomic_write import write_file_atomic

@@ -179,3 +179,29 @@ def test_a_finished_run_is_stored_with_its_states_and_phase_trace(
     finally:
         s.stop()
         catalog.close()
+
+
+def test_ghost_rest_switches_and_names_what_is_wrong(
+    tmp_path: Path, joints_model: TrainedModel, demos: list[Demo]
+) -> None:
+    from tests.server.conftest import make_client
+
+    files = {"enbip": joints_model, "promp": train("promp", demos[:2], observe=["joints"])}
+    with make_client(tmp_path / "data") as c:
+        ids = {}
+        for kind, trained in files.items():
+            path = trained.save(tmp_path / f"{kind}.npz")
+            r = c.post(f"/api/models/import?name={path.name}", content=path.read_bytes())
+            assert r.status_code == 201, r.text
+            ids[kind] = r.json()["id"]
+        r = c.post("/api/ghost", json={"enabled": True, "model_id": ids["promp"]})
+        assert r.status_code == 409 and "expected an enbip model" in r.json()["detail"]
+        assert c.post("/api/ghost", json={"enabled": True, "model_id": 999}).status_code == 404
+        r = c.post("/api/ghost", json={"enabled": True})
+        assert r.status_code == 409 and "model_id" in r.json()["detail"]
+        r = c.post("/api/ghost", json={"enabled": True, "model_id": ids["enbip"]})
+        assert r.status_code == 200 and r.json()["enabled"] and r.json()["model_id"] == ids["enbip"]
+        assert c.get("/api/ghost").json()["enabled"]
+        assert not c.post("/api/ghost", json={"enabled": False}).json()["enabled"]
+        r = c.get(f"/api/replay/phase?model_id={ids['enbip']}")
+        assert r.status_code == 409 and "replayed" in r.json()["detail"]

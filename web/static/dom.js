@@ -18,3 +18,17 @@ export function button(label, title, onClick) {
   b.addEventListener("click", onClick);
   return b;
 }
+
+/** Refill a <select> with one option per item (value: its id, text: label(item)), or one
+ * `empty` option when there are none; the chosen value stays when it still exists. */
+export function fillSelect(sel, items, label, empty) {
+  const keep = sel.value;
+  sel.replaceChildren();
+  for (const item of items.length ? items : [null]) {
+    const o = document.createElement("option");
+    o.value = item === null ? "" : String(item.id);
+    o.textContent = item === null ? empty : label(item);
+    sel.appendChild(o);
+  }
+  if ([...sel.options].some((o) => o.value === keep)) sel.value = keep;
+}

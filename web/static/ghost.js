@@ -2,7 +2,7 @@
 // drawn on the replay scrubber (replay_phase.js). Everything goes through /api/ghost.
 
 import { api } from "./api.js";
-import { $, fmt } from "./dom.js";
+import { $, fillSelect, fmt } from "./dom.js";
 
 export class GhostPanel {
   constructor() {
@@ -28,20 +28,7 @@ export class GhostPanel {
     const sel = this.el.model;
     const keep = sel.value;
     const enbip = models.filter((m) => m.kind === "enbip").reverse();
-    sel.replaceChildren();
-    for (const m of enbip) {
-      const o = document.createElement("option");
-      o.value = String(m.id);
-      o.textContent = `#${m.id} · ${(m.observe ?? []).join(", ")}`;
-      sel.appendChild(o);
-    }
-    if (!enbip.length) {
-      const o = document.createElement("option");
-      o.value = "";
-      o.textContent = "no EnBIP model yet";
-      sel.appendChild(o);
-    }
-    if ([...sel.options].some((o) => o.value === keep)) sel.value = keep;
+    fillSelect(sel, enbip, (m) => `#${m.id} · ${(m.observe ?? []).join(", ")}`, "no EnBIP model yet");
     this.el.toggle.disabled = this.modelId === null;
     if (sel.value !== keep) {
       document.dispatchEvent(new CustomEvent("bimanual:phase-model", { detail: this.modelId }));

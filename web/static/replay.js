@@ -2,6 +2,7 @@
 // Everything goes through /api/replay (the 3D view does the drawing).
 
 import { api, toast } from "./api.js";
+import { fillSelect } from "./dom.js";
 
 const $ = (id) => document.getElementById(id);
 const fmt = (x) => Number(x ?? 0).toFixed(2);
@@ -34,22 +35,7 @@ export class ReplayBar {
 
   /** Fill the demo picker from the demo list (keeps the current choice when it still exists). */
   setDemos(demos) {
-    const sel = this.el.demo;
-    const keep = sel.value;
-    sel.replaceChildren();
-    for (const d of demos) {
-      const o = document.createElement("option");
-      o.value = String(d.id);
-      o.textContent = `#${d.id} · ${fmt(d.duration_s)} s`;
-      sel.appendChild(o);
-    }
-    if (!demos.length) {
-      const o = document.createElement("option");
-      o.value = "";
-      o.textContent = "no demos";
-      sel.appendChild(o);
-    }
-    if ([...sel.options].some((o) => o.value === keep)) sel.value = keep;
+    fillSelect(this.el.demo, demos, (d) => `#${d.id} · ${fmt(d.duration_s)} s`, "no demos");
     this.render();
   }
 
