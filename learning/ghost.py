@@ -20,7 +20,6 @@ Pure numpy and scipy: no MuJoCo here.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -137,11 +136,3 @@ class GhostPredictor:
             R_wt = Rotation.from_quat(q[:, a][:, [1, 2, 3, 0]])
             out += poses[:, a, :3] + R_wt.apply(p_tb[a])
         return (out / self.n_arms).reshape(E, n, 3)
-
-
-def ghost_dims(names: Sequence[str]) -> bool:
-    """Whether a model with dimension ``names`` can draw a ghost (bracket or reference columns)."""
-    names = tuple(names)
-    return set(key_names(BRACKET_KEY, 3)) <= set(names) or any(
-        n.startswith(CONTROL_KEY + "[") for n in names
-    )
