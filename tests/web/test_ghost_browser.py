@@ -81,6 +81,26 @@ def _model_id(live) -> int:
     return live[1].state.bm.catalog.list_models()[-1].id
 
 
+def test_header_fits_at_1100_px(page) -> None:
+    """The header clipped its right end (the time readout) at 1100 px: it now wraps, and no pill
+    or readout cuts its text."""
+    assert page.evaluate("window.innerWidth") == 1100
+    fit = page.evaluate(
+        """(() => {
+          const h = document.querySelector('header.bar');
+          const r = h.getBoundingClientRect();
+          const within = (c) => { const b = c.getBoundingClientRect();
+            return b.left >= r.left - 0.5 && b.right <= r.right + 0.5
+              && b.bottom <= r.bottom + 0.5; };
+          const cut = (id) => { const e = document.getElementById(id);
+            return e.scrollWidth > e.clientWidth; };
+          return { header: h.scrollWidth <= h.clientWidth, inside: [...h.children].every(within),
+            cut: ['driver', 'gripState', 'recPill', 'readout'].filter(cut) }; })()"""
+    )
+    assert fit == {"header": True, "inside": True, "cut": []}, fit
+    _shot(page, "header_1100", "header.bar")
+
+
 def test_ghost_path_shows_the_models_prediction_and_goes_away(page, live) -> None:
     """Toggle on: the 3D view holds the ghost's nodes, a path from near the bracket to the pegs
     with a band wider than zero, updated as sim time passes; toggle off: the nodes are gone."""
