@@ -26,7 +26,7 @@ import numpy as np
 
 from learning.episode import POLICY_HZ, EpisodeSettings, demos_teleoperated
 from learning.errors import ConfigError
-from learning.kinds import MODEL_KINDS, ModelKind
+from learning.kinds import MODEL_KINDS, ModelKind, ObserveGroup
 from learning.registry import TrainedModel, load_model, train
 from learning.rollout import RolloutConfig, run_model
 from sim.atomic_write import write_file_atomic
@@ -76,7 +76,7 @@ class EvalConfig:
     """Horizontal push direction: backwards along the approach (paper) or perpendicular to it."""
     varied_start: bool = False
     """Bracket start varied within ±3 cm instead of ±1 cm."""
-    observe: tuple[str, ...] = ("joints", "ft")
+    observe: tuple[ObserveGroup, ...] = ("joints", "ft")
     """Observation groups of the models."""
     train_path: str | None = None
     """Demo HDF5 to train on; None → generate ``n_demos`` scripted ones at demo_tolerance_mm."""
@@ -110,18 +110,18 @@ class EvalConfig:
         if self.backend not in BACKENDS:
             raise ConfigError(f"backend: expected one of {BACKENDS}, got {self.backend!r}")
         if self.ray_address is not None and self.backend != "ray":
-            raise ConfigError(f"ray address: expected backend 'ray', got {self.backend!r}")
+            raise ConfigError(f"ray_address: expected backend 'ray', got {self.backend!r}")
         if self.trials < 1:
             raise ConfigError(f"trials: expected >= 1, got {self.trials}")
         if self.disturbance not in ("none", "push"):
             raise ConfigError(f"disturbance: expected 'none' or 'push', got {self.disturbance!r}")
         if self.tolerance_mm is not None and self.tolerance_mm not in TOLERANCE_MM:
-            raise ConfigError(f"tolerance: expected in {TOLERANCE_MM}, got {self.tolerance_mm}")
+            raise ConfigError(f"tolerance_mm: expected in {TOLERANCE_MM}, got {self.tolerance_mm}")
         if self.push_var_n2 < 0:
-            raise ConfigError(f"push variance: expected >= 0 N², got {self.push_var_n2}")
+            raise ConfigError(f"push_var_n2: expected >= 0 N², got {self.push_var_n2}")
         if self.push_direction not in LAYOUT_PUSH_DIRECTIONS:
             names = " or ".join(map(repr, LAYOUT_PUSH_DIRECTIONS))
-            raise ConfigError(f"push direction: expected {names}, got {self.push_direction!r}")
+            raise ConfigError(f"push_direction: expected {names}, got {self.push_direction!r}")
         try:
             self.push_spec(self.push_mean_n)
         except DisturbanceError as exc:

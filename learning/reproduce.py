@@ -18,15 +18,16 @@ import subprocess
 import sys
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 from learning.episode import EpisodeSettings
 from learning.errors import ConfigError
 from learning.evaluate import EvalConfig, evaluate
 from sim.backends import BackendConfig, backend_session
+from sim.operator_params import Modality
 
-Collection = Literal["scripted", "space_mouse", "kinesthetic"]
-COLLECTIONS: tuple[Collection, ...] = ("scripted", "space_mouse", "kinesthetic")
+Collection = Literal["scripted", Modality]
+COLLECTIONS: tuple[Collection, ...] = ("scripted", *get_args(Modality))
 """How training demos are made: the planner's Bézier insertions or synthetic people."""
 
 PAPER_TABLE_II: dict[tuple[str, str], float] = {

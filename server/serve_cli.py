@@ -3,10 +3,15 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
+from functools import cache
+from typing import TYPE_CHECKING
 
+from server.bind import TOKEN_ENV
+from sim.config_flags import ConfigFlags
 from sim.trim import TrimConfig
-from sim.vocabulary import SCENE_KINDS
+
+if TYPE_CHECKING:
+    from server.settings import ServerSettings
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -16,34 +21,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="run the browser app (sim, teleoperation, recording, training, runs)",
         description="Serve the Bimanual app; open http://HOST:PORT/ in a browser.",
     )
-    p.add_argument("--host", default="127.0.0.1", help="interface to bind (default 127.0.0.1)")
-    p.add_argument("--port", type=int, default=8000, help="TCP port (default 8000)")
-    p.add_argument(
-        "--data",
-        type=Path,
-        default=Path("./bimanual-data"),
-        help="data folder: catalog.sqlite3, demos/, models/ (default ./bimanual-data)",
-    )
-    p.add_argument(
-        "--scene",
-        choices=SCENE_KINDS,
-        default="bimanual",
-        help="scene to start with: bimanual (UR5 + UR10) or single (UR5 alone); default bimanual",
-    )
-    p.add_argument(
-        "--tolerance",
-        type=float,
-        default=None,
-        metavar="MM",
-        help="diametral grommet/peg clearance [mm] (default: 6 bimanual, 5 single)",
-    )
-    p.add_argument(
-        "--max-recording",
-        type=float,
-        default=300.0,
-        metavar="S",
-        help="a demo recording stops and is saved at this length [s] (default 300)",
-    )
+    flags = _serve_flags()
+    flags.add_to(p)
     p.add_argument(
         "--keep-idle",
         type=float,
@@ -52,21 +31,22 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="idle time kept before a demo's first and after its last motion [s]; the rest of "
         f"the lead-in and tail is trimmed (default {TrimConfig().keep_s}; -1 keeps every sample)",
     )
-    p.add_argument("--no-ui", action="store_true", help="do not start the viser 3D view")
-    p.add_argument(
-        "--spacemouse",
-        choices=("auto", "off"),
-        default="auto",
-        help="drive with a real 3Dconnexion SpaceMouse when one is found (needs the"
-        " 'spacemouse' extra, hidapi); off: only the virtual one (default auto)",
-    )
-    p.add_argument(
-        "--token",
-        default=None,
-        help="access token required on every request (default: $BIMANUAL_TOKEN);"
-        " needed to bind a non-loopback --host",
-    )
     p.set_defaults(func=_serve)
+
+
+@cache
+def _serve_flags() -> ConfigFlags[ServerSettings]:
+    """``bimanual serve``'s flags of `ServerSettings` (``--keep-idle`` is explicit: -1 means
+    None; ``--token`` falls back on ``$BIMANUAL_TOKEN``)."""
+    from server.settings import ServerSettings
+
+    return ConfigFlags(
+        ServerSettings,
+        ("host", "port", "data_dir", "scene", "tolerance_mm", "max_recording_s", "ui",
+         "spacemouse", "token"),
+        rename={"data_dir": "--data"},
+        notes={"token": f"default: ${TOKEN_ENV}"},
+    )  # fmt: skip
 
 
 def _trim_keep(keep_idle: float | None) -> float | None:
@@ -84,8 +64,6 @@ def _token(args: argparse.Namespace) -> str | None:
     """``--token``, else ``$BIMANUAL_TOKEN``; empty means none."""
     import os
 
-    from server.bind import TOKEN_ENV
-
     token = getattr(args, "token", None) or os.environ.get(TOKEN_ENV, "")
     return token or None
 
@@ -96,23 +74,12 @@ def _serve(args: argparse.Namespace) -> int:
     from server.app import create_app
     from server.errors import SettingsError
     from server.http_options import uvicorn_options
-    from server.settings import ServerSettings
 
+    flags = _serve_flags()
     try:
-        settings = ServerSettings(
-            host=args.host,
-            port=args.port,
-            data_dir=args.data,
-            scene=args.scene,
-            tolerance_mm=args.tolerance,
-            max_recording_s=args.max_recording,
-            trim_keep_s=_trim_keep(args.keep_idle),
-            ui=not args.no_ui,
-            spacemouse=args.spacemouse,
-            token=_token(args),
-        )
+        settings = flags.build(args, trim_keep_s=_trim_keep(args.keep_idle), token=_token(args))
     except SettingsError as exc:
-        print(f"bimanual serve: {exc}")
+        print(f"bimanual serve: {flags.explain(str(exc))}")
         return 2
     from server.catalog import Catalog, CatalogError
 

@@ -17,17 +17,20 @@ This module imports neither MuJoCo nor Ray at import time; Ray is the optional e
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import signal
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from functools import cache
 from multiprocessing import get_context
-from typing import Any, Literal, TypeVar
+from typing import Any, Literal, TypeVar, get_args
 
+from sim.config_flags import ConfigFlags
 from sim.errors import SimError
 
 BackendKind = Literal["local", "ray"]
-BACKENDS: tuple[BackendKind, ...] = ("local", "ray")
+BACKENDS: tuple[BackendKind, ...] = get_args(BackendKind)
 """Backend names, as ``--backend`` accepts them."""
 
 T = TypeVar("T")
@@ -189,19 +192,23 @@ def _map_ray(
             ray.shutdown()
 
 
-def add_backend_arguments(parser: Any) -> None:
-    """``--backend`` and ``--ray-address`` on an ``argparse`` parser (eval, demos generate)."""
-    parser.add_argument(
-        "--backend", choices=BACKENDS, default="local",
-        help="local: worker processes on this machine (default); ray: one Ray task per job",
-    )  # fmt: skip
-    parser.add_argument(
-        "--ray-address", default=None, metavar="ADDR",
-        help="Ray cluster to join (auto, HOST:6379, ray://HOST:10001; default: start a local "
-        "Ray instance with --workers CPUs); docs/scale_out.md",
-    )  # fmt: skip
+def add_backend_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--backend`` and ``--ray-address`` (`BackendConfig`'s fields) on an ``argparse`` parser."""
+    _flags().add_to(parser)
 
 
-def backend_from_args(args: Any, *, workers: int) -> BackendConfig:
-    """The `BackendConfig` of parsed ``--backend``/``--ray-address`` (`add_backend_arguments`)."""
-    return BackendConfig(kind=args.backend, workers=workers, ray_address=args.ray_address)
+def backend_from_args(args: argparse.Namespace, *, workers: int) -> BackendConfig:
+    """The `BackendConfig` of parsed ``--backend``/``--ray-address`` (`add_backend_arguments`);
+    raises `BackendError` for a bad combination."""
+    try:
+        return _flags().build(args, workers=workers)
+    except BackendError as exc:
+        raise BackendError(_flags().explain(str(exc))) from None
+
+
+@cache
+def _flags() -> ConfigFlags[BackendConfig]:
+    return ConfigFlags(
+        BackendConfig, ("kind", "ray_address"), rename={"kind": "--backend"},
+        metavars={"ray_address": "ADDR"}, notes={"ray_address": "docs/scale_out.md"},
+    )  # fmt: skip

@@ -9,6 +9,7 @@ seed (``SeedSequence([seed, index, attempt])``), so the output does not depend o
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
@@ -17,6 +18,7 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 
 from sim.backends import BackendConfig, map_unordered
+from sim.errors import SimError
 from sim.operator_params import Assignment, Modality
 from sim.vocabulary import SceneKind
 
@@ -25,6 +27,10 @@ if TYPE_CHECKING:
     from sim.world import World
 
 OperatorKind = Literal["scripted", "human"]
+
+
+class GenerateConfigError(SimError, ValueError):
+    """A `GenerateConfig` field is out of range."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -65,6 +71,34 @@ class GenerateConfig:
     """Their input device (``human``)."""
     assign: Assignment = "round_robin"
     """How demos are shared among the people (``human``)."""
+
+    def __post_init__(self) -> None:
+        from sim.planner import InsertionTiming, PlannerError
+        from sim.scene import SceneConfig
+
+        if self.n < 1 or self.max_attempts < 1 or self.operators < 1:
+            raise GenerateConfigError(
+                "expected n, max_attempts and operators >= 1, "
+                f"got {self.n}, {self.max_attempts} and {self.operators}"
+            )
+        if not 0.0 <= self.duration_jitter < 0.5:
+            raise GenerateConfigError(
+                f"expected duration_jitter in [0, 0.5), got {self.duration_jitter}"
+            )
+        shortest_s = self.duration_s * (1.0 - self.duration_jitter)
+        try:  # the shortest demo's timing
+            InsertionTiming.for_duration(
+                shortest_s, approach_end=self.approach_end, descent_start=self.descent_start
+            )
+        except PlannerError as exc:
+            what = f"duration_s × (1 - duration_jitter) = {shortest_s:g} s: "
+            raise GenerateConfigError((what if self.duration_jitter else "") + str(exc)) from None
+        if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
+            raise GenerateConfigError(f"expected rate_hz > 0 [Hz], got {self.rate_hz}")
+        scene = SceneConfig(
+            scene=self.scene, tolerance_mm=self.tolerance_mm, start_margin_m=self.start_margin_m
+        )
+        scene.validate()  # SceneConfigError names scene, tolerance_mm or start_margin_m
 
 
 def _world(scene: SceneKind, tolerance_mm: float, start_margin_m: float = 0.01) -> World:

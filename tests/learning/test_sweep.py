@@ -24,7 +24,7 @@ def test_parse_starts_rejects_what_is_not_a_window_list(text: str) -> None:
 def test_eval_config_rejects_an_empty_push_window_and_an_unknown_direction() -> None:
     with pytest.raises(ConfigError, match=r"push window: expected 0 <= start < end \[s\], got 5"):
         EvalConfig(push_start_s=5.0, push_end_s=5.0)
-    with pytest.raises(ConfigError, match="push direction: expected 'backwards' or 'sideways'"):
+    with pytest.raises(ConfigError, match="push_direction: expected 'backwards' or 'sideways'"):
         EvalConfig(push_direction="up")  # type: ignore[arg-type]
 
 

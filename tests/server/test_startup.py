@@ -88,7 +88,8 @@ def test_serve_cli_parses_options() -> None:
 def test_serve_cli_rejects_bad_tolerance(capsys: pytest.CaptureFixture[str]) -> None:
     args = build_parser().parse_args(["serve", "--tolerance", "-1"])
     assert args.func(args) == 2
-    assert "tolerance_mm" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert out == "bimanual serve: --tolerance must be in [0.2, 10] mm, got -1.0\n"
 
 
 def test_clock_drops_backlog_instead_of_bursting() -> None:

@@ -146,14 +146,16 @@ def test_bench_json_breakdown_adds_up(capsys: pytest.CaptureFixture[str]) -> Non
 
 def test_bad_arguments(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     assert main(["demos", "generate", "--n", "0", "--out", str(tmp_path)]) == 2
-    assert "--n, --workers and --max-attempts must be >= 1" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "expected --n, --max-attempts and --operators >= 1, got 0, 3 and 8" in err
     with pytest.raises(SystemExit) as exc:
         main(["demos", "generate", "--scene", "triple", "--out", str(tmp_path)])
     assert exc.value.code == 2
     assert "invalid choice: 'triple'" in capsys.readouterr().err
     assert main(["demos", "generate", "--start-margin", "0.08", "--out", str(tmp_path)]) == 2
-    assert "--start-margin must be in [0, 0.05] m, got 0.08" in capsys.readouterr().err
+    assert "expected --start-margin in [0, 0.05] m, got 0.08" in capsys.readouterr().err
     args = ["demos", "generate", "--duration", "3.2", "--duration-jitter", "0.1"]
     assert main([*args, "--out", str(tmp_path)]) == 2
-    assert "shortest --duration (with jitter) must be >= 3 s" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "--duration × (1 - --duration-jitter) = 2.88 s: expected --duration >= 3 s" in err
     assert list(tmp_path.iterdir()) == []
