@@ -29,6 +29,7 @@ import numpy as np
 
 from learning.errors import ConfigError, ShapeError
 from learning.features import observation_vector
+from sim.vocabulary import MODALITIES
 
 if TYPE_CHECKING:
     from learning.policy import Policy
@@ -44,7 +45,7 @@ OUTCOMES: tuple[str, ...] = get_args(Outcome)
 RUN_TIMEOUT_PER_DEMO = 2.5
 """A run of a model of slow demos times out after this many × its longest demo at the earliest."""
 
-TELEOP_MODES = ("space_mouse", "kinesthetic")
+TELEOP_MODES = MODALITIES
 """Demo modes recorded through the page's inputs (the reference led by the operator's command)."""
 POLICY_HZ = 100.0
 """Rate at which a running policy is queried, in `bimanual eval` and the app alike [Hz]

@@ -20,7 +20,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, get_args
 
 import numpy as np
 
@@ -44,6 +44,7 @@ if TYPE_CHECKING:
     from sim.world import World
 
 Disturbance = Literal["none", "push"]
+DISTURBANCES: tuple[Disturbance, ...] = get_args(Disturbance)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -113,8 +114,10 @@ class EvalConfig:
             raise ConfigError(f"ray_address: expected backend 'ray', got {self.backend!r}")
         if self.trials < 1:
             raise ConfigError(f"trials: expected >= 1, got {self.trials}")
-        if self.disturbance not in ("none", "push"):
-            raise ConfigError(f"disturbance: expected 'none' or 'push', got {self.disturbance!r}")
+        if self.disturbance not in DISTURBANCES:
+            raise ConfigError(
+                f"disturbance: expected one of {DISTURBANCES}, got {self.disturbance!r}"
+            )
         if self.tolerance_mm is not None and self.tolerance_mm not in TOLERANCE_MM:
             raise ConfigError(f"tolerance_mm: expected in {TOLERANCE_MM}, got {self.tolerance_mm}")
         if self.push_var_n2 < 0:

@@ -24,7 +24,7 @@ from learning.episode import EpisodeSettings
 from learning.errors import ConfigError
 from learning.evaluate import EvalConfig, evaluate
 from sim.backends import BackendConfig, backend_session
-from sim.operator_params import Modality
+from sim.vocabulary import Modality
 
 Collection = Literal["scripted", Modality]
 COLLECTIONS: tuple[Collection, ...] = ("scripted", *get_args(Modality))

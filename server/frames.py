@@ -11,14 +11,14 @@ from typing import TYPE_CHECKING, Literal, get_args
 import numpy as np
 
 from server.errors import ConflictError, ForbiddenError, InvalidInputError
-from sim.vocabulary import PUSH_DIRECTIONS, PUSH_TARGETS
+from sim.vocabulary import PUSH_DIRECTIONS, PUSH_TARGETS, Modality
 
 if TYPE_CHECKING:
     from sim.observation import Observation
     from sim.recorder import Recorder
     from sim.world import World
 
-ClientMode = Literal["idle", "space_mouse", "kinesthetic"]
+ClientMode = Literal["idle", Modality]
 """Modes a driving client may select; ``policy``/``scripted`` are entered through runs/scripts."""
 CLIENT_MODES: tuple[str, ...] = get_args(ClientMode)
 

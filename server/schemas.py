@@ -7,6 +7,7 @@ from typing import Annotated, Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from learning.kinds import ModelKind, ObserveGroup
+from server.jobs import JobStatus
 from sim.vocabulary import START_MARGIN_M, TOLERANCE_MM, PushDirection, PushTarget, SceneKind
 
 PUSH_CEILING_N = 50.0
@@ -99,7 +100,7 @@ class JobRef(BaseModel):
 
 class JobState(BaseModel):
     job_id: int
-    status: Literal["queued", "running", "done", "failed"]
+    status: JobStatus
     progress: float = Field(ge=0.0, le=1.0)
     model_id: int | None = None
     error: str | None = None

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Literal, get_args
 
 from learning.episode import POLICY_HZ, EpisodeSettings
 from server.bind import check_bind
@@ -24,6 +24,7 @@ if TYPE_CHECKING:
     from sim.scene import SceneConfig
 
 SpaceMouseSetting = Literal["auto", "off"]
+SPACEMOUSE_SETTINGS: tuple[SpaceMouseSetting, ...] = get_args(SpaceMouseSetting)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -128,8 +129,10 @@ class ServerSettings:
                 TrimConfig(keep_s=self.trim_keep_s)
             except TrimConfigError as exc:
                 raise SettingsError(f"trim_keep_s: {exc}") from None
-        if self.spacemouse not in ("auto", "off"):
-            raise SettingsError(f"spacemouse must be 'auto' or 'off', got {self.spacemouse!r}")
+        if self.spacemouse not in SPACEMOUSE_SETTINGS:
+            raise SettingsError(
+                f"spacemouse must be one of {SPACEMOUSE_SETTINGS}, got {self.spacemouse!r}"
+            )
         if not (math.isfinite(self.spacemouse_speed) and 0.0 < self.spacemouse_speed <= 2.0):
             raise SettingsError(f"spacemouse_speed must be in (0, 2], got {self.spacemouse_speed}")
         if not (math.isfinite(self.gil_switch_s) and 1e-5 <= self.gil_switch_s <= 0.1):

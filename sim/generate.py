@@ -19,8 +19,8 @@ import numpy as np
 
 from sim.backends import BackendConfig, map_unordered
 from sim.errors import SimError
-from sim.operator_params import Assignment, Modality
-from sim.vocabulary import SceneKind
+from sim.operator_params import Assignment
+from sim.vocabulary import Modality, SceneKind
 
 if TYPE_CHECKING:
     from sim.dataset import Demo

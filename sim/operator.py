@@ -21,7 +21,7 @@ from sim.bracket import PLATE_THICKNESS_M, all_seated, grommet_offsets
 from sim.errors import SimError
 from sim.ik import quat_to_mat
 from sim.operator_motion import DelayedView, SubMovement, Tremor, fitts_time
-from sim.operator_params import DemoDraw, Modality, ModalityProfile, OperatorParams
+from sim.operator_params import DemoDraw, ModalityProfile, OperatorParams
 from sim.planner import APPROACH_LIFT_M, InsertionTiming
 from sim.teleop import (
     DRAG_CHUNK_TICKS,
@@ -31,6 +31,7 @@ from sim.teleop import (
     drag_wrench,
     page_twist,
 )
+from sim.vocabulary import MODALITIES, Modality
 
 if TYPE_CHECKING:
     from sim.recorder import Recorder
@@ -74,7 +75,7 @@ class HumanOperator:
         profile: ModalityProfile,
         rng: np.random.Generator,
     ) -> None:
-        if modality not in ("space_mouse", "kinesthetic"):
+        if modality not in MODALITIES:
             raise OperatorError(f"expected modality space_mouse or kinesthetic, got {modality!r}")
         self.world, self.recorder, self.op, self.draw = world, recorder, op, draw
         self.modality, self.profile, self.rng = modality, profile, rng

@@ -13,8 +13,8 @@ import numpy as np
 
 from sim.errors import SimError
 from sim.teleop import PAGE_SPEED_DEFAULT, PAGE_SPEED_RANGE
+from sim.vocabulary import Modality
 
-Modality = Literal["space_mouse", "kinesthetic"]
 Assignment = Literal["round_robin", "blocks"]
 APP_RECORD_HZ = 50.0
 """Rate at which the app records demos [Hz] (``server.settings.SessionConfig.record_hz``)."""

@@ -11,12 +11,14 @@ from typing import Literal, get_args
 
 __all__ = [
     "LAYOUT_PUSH_DIRECTIONS",
+    "MODALITIES",
     "PUSH_DIRECTIONS",
     "PUSH_TARGETS",
     "SCENE_KINDS",
     "START_MARGIN_M",
     "TOLERANCE_MM",
     "LayoutPushDirection",
+    "Modality",
     "PushDirection",
     "PushTarget",
     "Range",
@@ -26,6 +28,11 @@ __all__ = [
 SceneKind = Literal["bimanual", "single"]
 """Two arms and four pegs, or one UR5 and two pins."""
 SCENE_KINDS: tuple[SceneKind, ...] = get_args(SceneKind)
+
+Modality = Literal["space_mouse", "kinesthetic"]
+"""The page's teaching inputs (the paper's two methods): a 6-DoF space mouse, or dragging the
+gripper by hand (kinesthetic); also the ``mode`` of the demos they record."""
+MODALITIES: tuple[Modality, ...] = get_args(Modality)
 
 PushTarget = Literal["ur5_gripper", "ur10_gripper", "bracket"]
 """Body a push acts on."""

@@ -13,8 +13,9 @@ import mujoco
 import numpy as np
 
 from sim.errors import SimError
+from sim.vocabulary import Modality
 
-InputMode = Literal["idle", "space_mouse", "kinesthetic", "policy", "scripted"]
+InputMode = Literal["idle", Modality, "policy", "scripted"]
 
 
 class WorldError(SimError, ValueError):

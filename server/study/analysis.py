@@ -19,8 +19,9 @@ from scipy import stats as sps
 from server.study import tlx
 from server.study.records import demo_rows, tlx_rows
 from server.study.store import StudyStore
+from sim.vocabulary import MODALITIES
 
-METHODS = ("space_mouse", "kinesthetic")
+METHODS = MODALITIES
 DEMO_METRICS = ("ldlj", "pre_insertion_spread_m", "duration_s")
 TLX_METRICS = ("weighted", "raw", *(f"adjusted_{s}" for s in tlx.SUBSCALES))
 

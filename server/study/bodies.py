@@ -7,14 +7,14 @@ comparisons into ``tlx`` records once their time stamps are plausible.
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Any
 
 from fastapi import HTTPException
 from pydantic import BaseModel, ConfigDict, Field
 from pydantic.config import JsonDict
 
 from server.study import tlx
-from server.study.design import Method, Variant
+from server.study.design import Method, Variant, WeightsMode
 from server.study.timestamps import ImplausibleTimestampError, check_form
 
 BODY_CONFIG = ConfigDict(extra="forbid", strict=True)
@@ -42,7 +42,7 @@ class StudyIn(BaseModel):
     )
     trials_per_condition: int = Field(3, ge=1, le=100, description="recorded demos per condition")
     practice_per_method: bool = Field(True, description="one unrecorded practice run per method")
-    weights_mode: Literal["once", "per_condition"] = Field(
+    weights_mode: WeightsMode = Field(
         "once", description="pairwise comparisons once per participant, or with every condition"
     )
     performance_scale: tlx.PerformanceScale = Field(

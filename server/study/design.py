@@ -12,8 +12,9 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 from server.study.tlx import PerformanceScale
+from sim.vocabulary import Modality
 
-Method = Literal["space_mouse", "kinesthetic"]
+Method = Modality
 Variant = Literal["standard", "varied_start"]
 WeightsMode = Literal["once", "per_condition"]
 StepKind = Literal["practice", "trial", "weights", "tlx"]
