@@ -13,8 +13,7 @@ Exceptions:
 - the hardware SpaceMouse drives (``server.spacemouse_bridge``): the device is at the machine and
   whoever uses it uses one of the pages there, so the seat does not gate REST;
 - ``/api/studies`` (the user-study API has its own participants and flows);
-- ``/api/dataset/export`` and ``/api/demos/export`` (POSTs only because the demo ids are a body;
-  they change nothing);
+- ``/api/dataset/export`` (a POST only because the demo ids are a body; it changes nothing);
 - an experimenter override: ``X-Bimanual-Override: <who/why>`` lets one request through anyway
   and is logged at warning level with what it did. The page never sends it; taking the seat
   outright (``{"type": "claim", "force": true}`` on ``/ws/control``) is the visible alternative.
@@ -42,7 +41,7 @@ SEAT_HEADER = "x-bimanual-seat"
 OVERRIDE_HEADER = "x-bimanual-override"
 """Request header of the experimenter override; its value (who/why) is logged."""
 GATED_PREFIX = "/api/"
-UNGATED_PREFIXES = ("/api/studies", "/api/dataset/export", "/api/demos/export")
+UNGATED_PREFIXES = ("/api/studies", "/api/dataset/export")
 SEAT_CONFLICT = 409
 
 DriverOf = Callable[[], str | None]

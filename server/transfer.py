@@ -1,4 +1,4 @@
-"""Files in and out of the catalogue: import demo and model files, export demos as one dataset.
+"""Files into the catalogue: import demo and model files.
 
 - ``POST /api/dataset/import`` (body: an HDF5 demo file, any number of demos, e.g. from
   ``bimanual demos generate``): the file goes through the checks every file found in the data
@@ -8,8 +8,8 @@
 - ``POST /api/models/import`` (body: a model ``.npz`` from ``bimanual train``): read with
   ``learning.registry.load_model`` (its own checks), then catalogued with the observation
   groups its inputs come from and no training demos.
-- ``POST /api/dataset/export`` (``{"demo_ids": [...]}``): the demos in one robomimic-layout
-  HDF5 file (``data/demo_<i>``, ``mask/successful`` from the catalogue's ok marks).
+
+Export (robomimic or LeRobot) is ``server.export_routes``.
 """
 
 from __future__ import annotations
@@ -21,12 +21,12 @@ from collections.abc import AsyncIterator, Callable
 from pathlib import Path
 from typing import TypeVar
 
-from fastapi import APIRouter, Request, Response
-from pydantic import BaseModel, ConfigDict, Field
+from fastapi import APIRouter, Request
+from pydantic import BaseModel, Field
 
 from server import schemas as s
 from server.frames import InvalidCommandError
-from server.recording import load_demo, store_demo
+from server.recording import store_demo
 from server.state import AppState, app_state
 from server.storage import save_via_temp
 
@@ -34,7 +34,6 @@ DEMO_IMPORT_PATH = "/api/dataset/import"
 MODEL_IMPORT_PATH = "/api/models/import"
 UPLOAD_PATHS = (DEMO_IMPORT_PATH, MODEL_IMPORT_PATH)
 """Paths whose bodies are files (``ServerSettings.max_upload_bytes`` applies)."""
-MAX_EXPORT_DEMOS = 1000
 T = TypeVar("T")
 
 
@@ -44,11 +43,6 @@ class ImportFileError(InvalidCommandError):
 
 class Imported(BaseModel):
     demo_ids: list[int] = Field(description="catalogue ids of the imported demos, in file order")
-
-
-class ExportRequest(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-    demo_ids: list[int] = Field(min_length=1, max_length=MAX_EXPORT_DEMOS)
 
 
 async def _spooled(request: Request, folder: Path, suffix: str) -> Path:
@@ -84,7 +78,7 @@ async def _upload(
 
 
 def transfer_router() -> APIRouter:
-    """Import and export endpoints."""
+    """Import endpoints."""
     r = APIRouter(tags=["demos"], responses={c: {"model": s.ErrorBody} for c in (404, 507)})
 
     @r.post(DEMO_IMPORT_PATH, response_model=Imported, status_code=201)
@@ -113,31 +107,6 @@ def transfer_router() -> APIRouter:
                 st.catalog.forget_model(record.id)
                 raise
             return record.to_json()
-
-    @r.post(
-        "/api/dataset/export",
-        response_class=Response,
-        responses={200: {"content": {"application/x-hdf5": {}}}},
-    )
-    def export_demos(body: ExportRequest, request: Request) -> Response:
-        from sim.dataset import encode_demos
-
-        st = app_state(request)
-        ids = list(dict.fromkeys(body.demo_ids))
-        demos = [load_demo(st.catalog, i) for i in ids]  # 404 names a missing id
-        scenes = {str(d.attrs.get("scene")) for d in demos}
-        if len(scenes) > 1:  # one file's demos share their arrays' widths (robomimic)
-            raise InvalidCommandError(
-                f"demo_ids: the demos come from different scenes {sorted(scenes)};"
-                " export the demos of one scene at a time"
-            )
-        image = encode_demos(demos)
-        filename = f"demos_{ids[0]}-{ids[-1]}_{len(ids)}.hdf5"
-        return Response(
-            image,
-            media_type="application/x-hdf5",
-            headers={"Content-Disposition": f'attachment; filename="{filename}"'},
-        )
 
     return r
 

@@ -89,8 +89,11 @@ def test_a_watcher_changes_nothing_while_someone_drives(client: TestClient) -> N
         watcher.send_text(json.dumps({"type": "mode", "mode": "idle"}))
         err = receive_until(watcher, lambda m: m["type"] == "error")
         assert "not the driver" in err["message"]
-        # reads stay open to everyone
+        # reads stay open to everyone, and so does the export (a POST that changes nothing)
         assert client.get("/api/demos").status_code == 200
+        for fmt in ("robomimic", "lerobot"):
+            r = client.post("/api/dataset/export", json={"demo_ids": [987654], "format": fmt})
+            assert r.status_code == 404, r.text  # past the seat: the unknown id is what fails
     finally:
         driver.__exit__(None, None, None)
         watcher.__exit__(None, None, None)

@@ -4,9 +4,11 @@ two cores) and headless Chromium; tests run in file order on one page."""
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import tempfile
+import zipfile
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -464,6 +466,14 @@ def test_import_cli_demos_and_export_a_selection(page, live, cli_files, tmp_path
     assert len(exported) == 2 and exported.masks["successful"] == ("demo_1",)
     for a, b in zip(exported, originals, strict=True):
         np.testing.assert_array_equal(a.obs["bracket_pose"], b.obs["bracket_pose"])
+    page.select_option("#demosExportFormat", "lerobot")  # the same button, the other format
+    with page.expect_download() as dl:
+        page.click("#demosExport")
+    assert dl.value.suggested_filename == "lerobot_2_demos.zip"
+    with zipfile.ZipFile(dl.value.path()) as zf:
+        info = json.loads(zf.read("meta/info.json"))
+    assert info["total_episodes"] == 2
+    assert info["total_frames"] == sum(d.n_samples for d in originals)
     _shot(page, "import_export_demos")
 
 

@@ -198,14 +198,15 @@ export class RecordPanel {
   async exportPicked() {
     const demo_ids = this.picked();
     if (!demo_ids.length) { toast("Tick the demos to export (first column)", "error"); return; }
+    const format = $("demosExportFormat").value;
     const resp = await fetch("/api/dataset/export", { method: "POST",
-      headers: { "Content-Type": "application/json" }, body: JSON.stringify({ demo_ids }) });
+      headers: { "Content-Type": "application/json" }, body: JSON.stringify({ demo_ids, format }) });
     if (!resp.ok) {
       const body = await resp.json().catch(() => ({}));
       toast(`Export: ${body.detail ?? `HTTP ${resp.status}`}`, "error");
       return;
     }
-    const name = /filename="([^"]+)"/.exec(resp.headers.get("Content-Disposition") ?? "")?.[1] ?? "demos.hdf5";
+    const name = /filename="([^"]+)"/.exec(resp.headers.get("Content-Disposition") ?? "")?.[1] ?? (format === "lerobot" ? "lerobot.zip" : "demos.hdf5");
     saveBlob(await resp.blob(), name);
     toast(`Exported ${demo_ids.length} demos as ${name}`, "ok");
   }
