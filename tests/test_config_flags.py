@@ -25,6 +25,7 @@ from sim import cli as sim_cli
 from sim.config_flags import ConfigFlags, field_docs, first_sentence, flag_name
 from sim.errors import SimError
 from sim.generate import GenerateConfig
+from tests.test_cli import _leaf_parsers
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -138,15 +139,6 @@ def test_fields_without_docstring_or_unknown_are_refused() -> None:
 
 
 # --- the bimanual CLI ---------------------------------------------------------------------
-def _leaves(parser: argparse.ArgumentParser, path: str = "bimanual"):
-    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
-    if not subs:
-        yield path, parser
-    for sub in subs:
-        for name, child in sub.choices.items():
-            yield from _leaves(child, f"{path} {name}")
-
-
 def _flag_sets() -> list[tuple[str, ConfigFlags[object]]]:
     config, episode, policy = learning_cli._eval_flags()
     return [
@@ -160,7 +152,7 @@ def _flag_sets() -> list[tuple[str, ConfigFlags[object]]]:
 
 
 def test_every_exposed_field_has_its_flag_with_the_docstring_as_help() -> None:
-    leaves = dict(_leaves(build_parser()))
+    leaves = dict(_leaf_parsers(build_parser()))
     n = 0
     for path, flags in _flag_sets():
         options = {o: a for a in leaves[path]._actions for o in a.option_strings}
@@ -194,7 +186,7 @@ def _documented_commands() -> list[tuple[str, str]]:
 
 
 def test_every_flag_in_the_docs_is_an_option_of_its_command() -> None:
-    leaves = dict(_leaves(build_parser()))
+    leaves = dict(_leaf_parsers(build_parser()))
     commands = _documented_commands()
     assert len(commands) > 20
     unknown = []
