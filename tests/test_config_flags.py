@@ -20,6 +20,9 @@ from server import serve_cli
 from server.cli import build_parser, main
 from server.errors import SettingsError
 from server.settings import ServerSettings
+from server.study import cli as study_cli
+from server.study.errors import StudyInputError
+from server.study.synth import SynthConfig
 from sim import backends
 from sim import cli as sim_cli
 from sim.config_flags import ConfigFlags, field_docs, first_sentence, flag_name
@@ -148,6 +151,7 @@ def _flag_sets() -> list[tuple[str, ConfigFlags[object]]]:
         ("bimanual demos generate", sim_cli._GENERATE_FLAGS),
         ("bimanual demos generate", backends._flags()),
         ("bimanual serve", serve_cli._serve_flags()),
+        ("bimanual study synth", study_cli._synth_flags()),
     ]  # fmt: skip
 
 
@@ -166,7 +170,7 @@ def test_every_exposed_field_has_its_flag_with_the_docstring_as_help() -> None:
                 .startswith(first_sentence(docs[name]))
             ), (path, name)
             n += 1
-    assert n >= 45  # eval 18 + 2 + 6, reproduce 8 + 2, generate 14 + 2, serve 9
+    assert n >= 48  # eval 18 + 2 + 6, reproduce 8 + 2, generate 14 + 2, serve 9, synth 3
 
 
 def _documented_commands() -> list[tuple[str, str]]:
@@ -244,6 +248,18 @@ def test_a_bad_serve_value_is_the_settings_error_once(capsys: pytest.CaptureFixt
     expected = str(info.value).replace("max_recording_s", "--max-recording")
     assert out == f"bimanual serve: {expected}\n"
     assert out.count("[1, 3600]") == 1
+
+
+def test_a_bad_synth_value_is_the_config_error_once(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    with pytest.raises(StudyInputError) as info:
+        SynthConfig(trials_per_condition=0)
+    assert main(["study", "synth", "--trials", "0", "--data", str(tmp_path / "d")]) == 2
+    expected = study_cli._synth_flags().explain(str(info.value))
+    assert "--participants and --trials >= 1" in expected
+    assert capsys.readouterr().err == f"bimanual study: error: {expected}\n"
+    assert not (tmp_path / "d").exists()
 
 
 def test_eval_policy_overrides_are_the_flags_given() -> None:

@@ -5,13 +5,16 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable
+from functools import cache
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from server.data_layout import CATALOG_FILE
+from sim.config_flags import ConfigFlags
 
 if TYPE_CHECKING:
     from server.study.store import StudyStore
+    from server.study.synth import SynthConfig
 
 DEFAULT_DATA = Path("bimanual-data")
 Command = Callable[[argparse.Namespace], int]
@@ -47,18 +50,15 @@ def _cmd_list(args: argparse.Namespace) -> int:
 
 @_run
 def _cmd_synth(args: argparse.Namespace) -> int:
-    from server.study.synth import SynthConfig, create_synthetic_study
+    from server.study.errors import StudyInputError
+    from server.study.synth import create_synthetic_study
 
-    if args.participants < 1:
-        print(
-            f"bimanual study: error: --participants must be >= 1, got {args.participants}",
-            file=sys.stderr,
-        )
-        return 2
+    flags = _synth_flags()
+    try:
+        cfg = flags.build(args)
+    except StudyInputError as exc:
+        raise StudyInputError(flags.explain(str(exc))) from None
     name = args.name or f"synthetic-seed{args.seed}"
-    cfg = SynthConfig(
-        participants=args.participants, seed=args.seed, trials_per_condition=args.trials
-    )
     sid = create_synthetic_study(_store(args), name, cfg)
     print(f"created synthetic study {sid} {name!r} with {args.participants} participants")
     return 0
@@ -86,6 +86,15 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+@cache
+def _synth_flags() -> ConfigFlags[SynthConfig]:
+    """``bimanual study synth``'s flags of `SynthConfig`."""
+    from server.study.synth import SynthConfig
+
+    fields = ("participants", "seed", "trials_per_condition")
+    return ConfigFlags(SynthConfig, fields, rename={"trials_per_condition": "--trials"})
+
+
 def _data_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--data",
@@ -104,9 +113,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.set_defaults(func=_cmd_list)
 
     p = cmds.add_parser("synth", help="create a synthetic study with scripted participants")
-    p.add_argument("--participants", type=int, default=8, help="number of participants")
-    p.add_argument("--seed", type=int, default=0, help="seed of answers and trajectories")
-    p.add_argument("--trials", type=int, default=3, help="recorded demos per condition")
+    _synth_flags().add_to(p)
     p.add_argument("--name", default=None, help="study name (default: synthetic-seed<SEED>)")
     _data_arg(p)
     p.set_defaults(func=_cmd_synth)

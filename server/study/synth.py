@@ -16,6 +16,7 @@ import numpy as np
 from server.study import forms, tlx
 from server.study.demo_stats import demo_stats
 from server.study.design import Condition, Method, StudyConfig
+from server.study.errors import StudyInputError
 from server.study.store import StudyStore
 
 # Typical workload ratings per method (workload direction), before per-participant noise.
@@ -53,6 +54,13 @@ class SynthConfig:
     """Recorded demonstrations per condition."""
     demo_id_base: int = 1_000_000
     """Synthetic catalogue ids count up from here (no such demos exist in the catalogue)."""
+
+    def __post_init__(self) -> None:
+        if self.participants < 1 or self.trials_per_condition < 1:
+            raise StudyInputError(
+                "expected participants and trials_per_condition >= 1, "
+                f"got {self.participants} and {self.trials_per_condition}"
+            )
 
 
 def _min_jerk(p0: np.ndarray, p1: np.ndarray, n: int) -> np.ndarray:
