@@ -211,6 +211,7 @@ def reproduce(config: ReproduceConfig, out: str | Path) -> dict[str, Any]:
                         **fields,
                     )
                     results["table2"][(c, cond)] = res["summary"]
+                    save_report(config, results, out)
             if 1 in config.tables:
                 for extended, ft, perturbed in table_one_rows(c):
                     train = dataset(config, out, c, "bimanual", 0.03 if extended else 0.01)
@@ -232,9 +233,20 @@ def reproduce(config: ReproduceConfig, out: str | Path) -> dict[str, Any]:
                         observe=("joints", "ft") if ft else ("joints",),
                     )
                     results["table1"][(c, extended, ft, perturbed)] = res["summary"]["enbip"]
-    report = format_report(config, results, command=command_line(config, out))
-    (out / "report.md").write_text(report)
+                    save_report(config, results, out)
+    save_report(config, results, out, complete=True)
     return results
+
+
+def save_report(
+    config: ReproduceConfig, results: dict[str, Any], out: Path, *, complete: bool = False
+) -> None:
+    """(Re)write ``out/report.md`` atomically; written after every condition, so a run cut short
+    reports what it finished and lists the rest as pending."""
+    from sim.atomic_write import write_file_atomic
+
+    text = format_report(config, results, command=command_line(config, out), complete=complete)
+    write_file_atomic(out / "report.md", text.encode())
 
 
 def command_line(config: ReproduceConfig, out: Path) -> str:
@@ -271,8 +283,12 @@ def _commit() -> str:
         return "unknown"
 
 
-def format_report(config: ReproduceConfig, results: dict[str, Any], *, command: str) -> str:
-    """The markdown report: our success rates beside the paper's, and the phase figures."""
+def format_report(
+    config: ReproduceConfig, results: dict[str, Any], *, command: str, complete: bool = True
+) -> str:
+    """The markdown report: our success rates beside the paper's, and the phase figures.
+    ``complete=False``: the run is still going (or was cut short); conditions not evaluated yet
+    read "pending" and the report says so at its top."""
     now = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     b = config.backend
     lines = [
@@ -285,6 +301,12 @@ def format_report(config: ReproduceConfig, results: dict[str, Any], *, command: 
         f"row (evaluation seed {config.eval_seed}), {config.timeout_s:g} s timeout.",
         "",
     ]
+    if not complete:
+        lines += [
+            "**Incomplete:** the run had not finished when this report was written; rows marked "
+            "pending were not evaluated yet (`--resume` into the same folder goes on from here).",
+            "",
+        ]
     if results.get("reused"):
         lines += [
             f"Resumed: {len(results['reused'])} conditions were evaluated by an earlier run into "
@@ -292,8 +314,8 @@ def format_report(config: ReproduceConfig, results: dict[str, Any], *, command: 
             "timings).",
             "",
         ]
-    if results["table2"]:
-        cols = [c for c in config.collections if any(k[0] == c for k in results["table2"])]
+    if 2 in config.tables:
+        cols = list(config.collections)
         lines += [
             "## Table II: simulated single-arm insertion (trained on 1 mm demos)",
             "",
@@ -302,7 +324,12 @@ def format_report(config: ReproduceConfig, results: dict[str, Any], *, command: 
         ]
         for model in ("promp", "enbip"):
             for cond in TABLE_II_CONDITIONS:
-                cells = [_pct(results["table2"][(c, cond)][model]) for c in cols]
+                cells = [
+                    _pct(results["table2"][(c, cond)][model])
+                    if (c, cond) in results["table2"]
+                    else "pending"
+                    for c in cols
+                ]
                 paper = f"{PAPER_TABLE_II[(model, cond)]:.1f} %"
                 label = cond.replace("_push", " + push")
                 lines.append(f"| {model} | {label} | " + " | ".join(cells) + f" | {paper} |")
@@ -312,19 +339,24 @@ def format_report(config: ReproduceConfig, results: dict[str, Any], *, command: 
                 f"![{c} {m} {cond}](table2/{c}/{cond}/phase_{m}.png)"
                 for cond in TABLE_II_CONDITIONS
                 for m in ("promp", "enbip")
+                if (c, cond) in results["table2"]
             ]
-            lines += [f"{c}: " + " ".join(figs), ""]
-    if results["table1"]:
+            if figs:
+                lines += [f"{c}: " + " ".join(figs), ""]
+    if 1 in config.tables:
         lines += [
             "## Table I: bimanual insertion, EnBIP (6 mm; paper: real robot)",
             "",
             "| collection | extended | F/T | perturbed | ours | paper |",
             "| --- | --- | --- | --- | --- | --- |",
         ]
-        for (c, e, f, p), s in results["table1"].items():
-            rate = PAPER_TABLE_I.get((c, e, f, p))
-            ticks = " | ".join("✓" if v else "" for v in (e, f, p))
-            ref = "—" if rate is None else f"{rate:.1f} %"
-            lines.append(f"| {c} | {ticks} | {_pct(s)} | {ref} |")
+        for c in config.collections:
+            for e, f, p in table_one_rows(c):
+                s = results["table1"].get((c, e, f, p))
+                rate = PAPER_TABLE_I.get((c, e, f, p))
+                ticks = " | ".join("✓" if v else "" for v in (e, f, p))
+                ref = "—" if rate is None else f"{rate:.1f} %"
+                ours = "pending" if s is None else _pct(s)
+                lines.append(f"| {c} | {ticks} | {ours} | {ref} |")
         lines += ["", "Figures: `table1/<collection>/<row>/phase_enbip.png`.", ""]
     return "\n".join(lines) + "\n"

@@ -130,3 +130,41 @@ def test_resume_reuses_only_conditions_evaluated_with_the_same_settings(
         assert "--resume" in report.split("\n")[2]
         assert run("--resume", "--eval-seed", "32") == 0  # another setting: nothing reused
         assert len(calls) == 10
+
+
+def test_a_run_cut_short_leaves_a_report_of_what_it_finished(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The report is rewritten after every condition: a run stopped in its second condition
+    reports the first, marks the rest pending and says it is incomplete; ``--resume`` finishes
+    it and the mark goes."""
+    import learning.reproduce as rp
+
+    calls: list[Path] = []
+    fake = _fake_evaluate(calls)
+
+    def cut_after_one(cfg: EvalConfig, out: Path, *, progress: bool = True) -> dict[str, Any]:
+        if calls:
+            raise KeyboardInterrupt
+        return fake(cfg, out, progress=progress)
+
+    monkeypatch.setattr(rp, "dataset", lambda config, out, *a: out / "datasets" / "d.hdf5")
+    base = ("--out", str(tmp_path), "--collections", "scripted", "--tables", "2", "--trials", "3")
+    monkeypatch.setattr(rp, "evaluate", cut_after_one)
+    with contextlib.redirect_stdout(io.StringIO()), pytest.raises(KeyboardInterrupt):
+        main(["reproduce", *base, "--no-progress"])
+    report = (tmp_path / "report.md").read_text()
+    assert "**Incomplete:**" in report
+    first, *rest = TABLE_II_CONDITIONS
+    for model in ("promp", "enbip"):
+        assert f"| {model} | {first} | 100.0 % (3/3) |" in report
+        for cond in rest:
+            assert f"| {model} | {cond.replace('_push', ' + push')} | pending |" in report
+    monkeypatch.setattr(rp, "evaluate", fake)
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert main(["reproduce", *base, "--no-progress", "--resume"]) == 0
+    report = (tmp_path / "report.md").read_text()
+    assert "Incomplete" not in report and "pending" not in report
+    assert "Resumed: 1 conditions" in report and calls[1:] == [
+        tmp_path / "table2" / "scripted" / c for c in rest
+    ]
