@@ -1,9 +1,10 @@
 """The EnKF step's outputs stay those of main at efe6e25 (fixture ``enkf_reference.py``).
 
-A guard for speed work on the step (issue 15): a rewrite that performs the same floating-point
-operations in the same order reproduces the outputs exactly; rtol 1e-12 leaves room only for
-BLAS kernels blocking differently (a few ulps), not for reordered sums (einsum → matmul already
-differs bitwise) whose differences the filter's noise draws would not hide for long.
+A guard for speed work on the step (issue 15): a rewrite must perform the same arithmetic.
+Bitwise equality is out of reach across machines: another CPU's BLAS kernels round differently
+(the fixture was written on another machine), and over 700 filter steps that grew to 2.3e-10
+relative on the 2-core CI kind of machine, an AVX-512 Xeon (2026-12-17). rtol 1e-8 leaves room
+for that and still fails any change of the filter's equations, noise draws or their order of use.
 """
 
 from __future__ import annotations
@@ -22,4 +23,4 @@ def test_filter_outputs_match_reference(case: str) -> None:
     assert sorted(got) == sorted(expected)
     for key, want in expected.items():
         assert got[key].shape == want.shape, key
-        np.testing.assert_allclose(got[key], want, rtol=1e-12, atol=1e-15, err_msg=key)
+        np.testing.assert_allclose(got[key], want, rtol=1e-8, atol=1e-12, err_msg=key)

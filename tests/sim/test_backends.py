@@ -47,7 +47,7 @@ def test_backend_config_rejects_unknown_names_and_a_stray_address() -> None:
 
 _CANCEL_SCRIPT = textwrap.dedent(
     """
-    import os, sys, time
+    import os, signal, sys, time
     from pathlib import Path
     from sim.backends import BackendConfig, map_unordered
 
@@ -61,6 +61,9 @@ _CANCEL_SCRIPT = textwrap.dedent(
         return os.getpid()
 
     if __name__ == "__main__":
+        # Ctrl-C raises KeyboardInterrupt, as in a terminal, even when this test runs from a
+        # background job (whose children inherit SIGINT ignored: then Python installs no handler)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
         config = BackendConfig(kind=sys.argv[2], workers=2)
         try:
             for i, pid in map_unordered(job, [(i, sys.argv[1]) for i in range(4)], config=config):
