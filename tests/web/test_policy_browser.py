@@ -1,0 +1,127 @@
+"""End-to-end: train a model in the page on demos made by the command line, run it, watch the
+phase and disturb the run. The real app without its 3D view (to spare the two cores) and headless
+Chromium; tests run in file order (train, run, then the monitor's disturbances)."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import urllib.request
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.web.live import app_page, running_app
+from tests.web.live import wait_until as _wait
+
+pytestmark = pytest.mark.browser
+SHOTS = Path(os.environ.get("BIMANUAL_SCREENSHOTS", tempfile.gettempdir())) / "bimanual-web-shots"
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, object]]:
+    with running_app(tmp_path_factory.mktemp("data"), ui=False) as (base, app):
+        yield base, app
+
+
+@pytest.fixture(scope="module")
+def page(browser, live) -> Iterator[object]:
+    with app_page(browser, live[0]) as pg:
+        yield pg
+
+
+@pytest.fixture(scope="module")
+def cli_demos(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Two scripted single-arm demos made by ``bimanual demos generate``."""
+    from server.cli import main
+
+    out = tmp_path_factory.mktemp("cli")
+    argv = ["demos", "generate", "--scene", "single", "--n", "2", "--workers", "1"]
+    assert main([*argv, "--out", str(out)]) == 0
+    return out / "demos.hdf5"
+
+
+def _session(live):
+    return live[1].state.bm.session
+
+
+def _get(base: str, path: str) -> object:
+    with urllib.request.urlopen(base + path, timeout=10) as resp:
+        return json.loads(resp.read())
+
+
+def _shot(pg, name: str) -> None:
+    SHOTS.mkdir(exist_ok=True)
+    pg.screenshot(path=str(SHOTS / f"{name}.png"))
+
+
+def test_train_and_run_policy_updates_phase_plot(page, live, cli_demos) -> None:
+    base, _ = live
+    page.evaluate("window.bimanual.showTab('record')")
+    page.set_input_files("#demosImport", str(cli_demos))
+    page.wait_for_function("document.querySelectorAll('#demoTable tbody tr[data-id]').length >= 2")
+    page.click(".tabs button[data-tab=learn]")
+    page.click("#pickAll")
+    page.select_option("#modelKind", "enbip")
+    page.click("#train")
+    page.locator("#modelTable tbody tr[data-id]").first.wait_for(timeout=60000)
+    _shot(page, "04_trained")
+    models = _get(base, "/api/models")
+    assert len(models) == 1 and models[0]["kind"] == "enbip"
+    assert sorted(models[0]["observe"]) == ["ft", "joints"]
+    page.click("#modelTable tbody tr button:has-text('Run')")
+    page.wait_for_function("window.bimanual.state.frame.mode === 'policy'", timeout=15000)
+    # The monitor opens by itself when the run request returns (may trail the first policy frame).
+    page.locator("#tab-monitor").wait_for(state="visible", timeout=5000)
+    page.wait_for_function("window.bimanual.plots.phase.points > 20", timeout=20000)
+    n0 = page.evaluate("window.bimanual.plots.phase.data.cols[0].length")
+    page.wait_for_timeout(1000)
+    cols = page.evaluate("window.bimanual.plots.phase.plot.data")
+    assert len(cols[0]) > n0, "the phase plot stopped following the run"
+    t, mean, hi, lo = (np.array(c, dtype=float) for c in cols)
+    assert np.all(np.isfinite(mean)) and np.all((mean >= -0.5) & (mean <= 1.5))
+    assert np.all(hi >= mean) and np.all(lo <= mean)
+    assert np.all(np.diff(t) >= 0)
+    _shot(page, "05_monitor")
+    page.click("#monStop")
+    page.wait_for_function("window.bimanual.state.frame.mode !== 'policy'", timeout=10000)
+    # The stored outcome shows in the Learn tab (status line and runs table).
+    page.click(".tabs button[data-tab=learn]")
+    page.wait_for_function(
+        "document.getElementById('runStatus').textContent.includes('stopped in')", timeout=10000
+    )
+    page.wait_for_function(
+        "document.querySelector('#runTable tbody tr[data-id]')?.textContent.includes('stopped')",
+        timeout=10000,
+    )
+    row = page.locator("#runTable tbody tr[data-id]").first
+    assert "stopped" in row.inner_text() and " s" in row.inner_text()
+
+
+def test_monitor_push_form_and_obstruction_reach_the_world(page, live) -> None:
+    session = _session(live)
+    page.click(".tabs button[data-tab=monitor]")
+    page.wait_for_function("document.getElementById('pushLimits').textContent.includes('50 N')")
+    page.fill("#pushForm input[name=force_n]", "30")
+    page.fill("#pushForm input[name=duration_s]", "0.5")
+    page.select_option("#pushForm select[name=direction]", "sideways")
+    page.click("[data-push=bracket]")
+    page.wait_for_function(
+        "(() => { const s = window.bimanual.plots.phase.spans.push;"
+        " return s.length > 0 && !s[s.length - 1].open; })()",
+        timeout=10000,
+    )
+    t0, t1 = page.evaluate("window.bimanual.plots.phase.spans.push.at(-1).slice(0, 2)")
+    assert t1 - t0 == pytest.approx(0.5, abs=0.1)  # the frames' "pushing" flag, shaded
+    page.wait_for_selector(".toast:has-text('30 N sideways for 0.5 s')", timeout=5000)
+    page.fill("#pushForm input[name=force_n]", "500")
+    page.click("[data-push=bracket]")
+    page.wait_for_selector(".toast.error:has-text('less than or equal to 50')", timeout=5000)
+    page.check("#obstruction")
+    _wait(lambda: session.world.obstruction, 5.0, "the obstruction to be placed")
+    page.wait_for_function("window.bimanual.plots.phase.spans.obstruct.length > 0")
+    page.uncheck("#obstruction")
+    _wait(lambda: not session.world.obstruction, 5.0, "the obstruction to be removed")
