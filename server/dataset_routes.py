@@ -7,7 +7,7 @@ from fastapi import APIRouter, Request
 from pydantic import BaseModel, Field
 
 from server import schemas as s
-from server.demo_quality import QualityCache, dataset_summary, to_json
+from server.demo_quality import dataset_summary, to_json
 from server.state import app_state
 
 
@@ -39,13 +39,6 @@ class Dataset(BaseModel):
     summary: DatasetSummary
 
 
-def _cache(request: Request) -> QualityCache:
-    cache = getattr(request.app.state, "quality_cache", None)
-    if cache is None:
-        cache = request.app.state.quality_cache = QualityCache()
-    return cache
-
-
 def dataset_router() -> APIRouter:
     """``/api/dataset`` endpoints."""
     r = APIRouter(prefix="/api/dataset", tags=["demos"], responses={404: {"model": s.ErrorBody}})
@@ -53,7 +46,7 @@ def dataset_router() -> APIRouter:
     @r.get("", response_model=Dataset)
     def dataset(request: Request) -> dict[str, object]:
         st = app_state(request)
-        rows = _cache(request).rows(st.catalog)
+        rows = st.quality.rows(st.catalog)
         ok = {d.id: d.success for d in st.catalog.list_demos()}
         return {"demos": [to_json(x) for x in rows], "summary": dataset_summary(rows, ok)}
 

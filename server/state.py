@@ -19,6 +19,7 @@ from fastapi import Depends, FastAPI
 from starlette.requests import HTTPConnection
 
 from server.catalog import Catalog, Reconciliation, RunRecord
+from server.demo_quality import QualityCache
 from server.jobs import JobRunner
 from server.listings import CatalogListings
 from server.session import Session, SessionStateError
@@ -31,6 +32,7 @@ if TYPE_CHECKING:
     from server.ghost import GhostService
     from server.phase_traces import PhaseTraces
     from sim.scene import SceneConfig
+    from web.camera import CameraPreset
     from web.ui import UiHandle
 
 log = logging.getLogger(__name__)
@@ -66,6 +68,11 @@ class AppState:
     """Phase traces along replayed demos (``server.phase_traces``); None before start-up."""
     spacemouse: SpaceMouseService | None = None
     """The hardware SpaceMouse bridge (``server.spacemouse_bridge``); None before start-up."""
+    quality: QualityCache = field(default_factory=QualityCache)
+    """Per-demo quality rows of ``GET /api/dataset``, computed once per demo file."""
+    camera_preset: CameraPreset = "start"
+    """The last camera preset asked for (``PUT /api/view/camera``); what ``GET`` reports while
+    no 3D view runs."""
     view_secret: str = field(default_factory=new_secret)
     """The ``/viser/`` relay's upstream secret (``server.viser_guard``)."""
     _ui_lock: threading.Lock = field(default_factory=threading.Lock)

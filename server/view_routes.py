@@ -37,7 +37,7 @@ def _state(request: Request) -> dict[str, Any]:
     else:
         from web.scene_view import ViewConfig  # the start view's offset (mjviser: import late)
 
-        preset = getattr(request.app.state, "camera_preset", "start")
+        preset = st.camera_preset
         right = screen_right_of_offset(preset_offset(preset, ViewConfig().camera_offset))
         live = False
     return {
@@ -58,8 +58,9 @@ def view_router() -> APIRouter:
 
     @r.put("/camera", response_model=CameraState)
     def put_camera(body: CameraRequest, request: Request) -> dict[str, object]:
-        ui = app_state(request).ui
-        request.app.state.camera_preset = body.preset
+        st = app_state(request)
+        ui = st.ui
+        st.camera_preset = body.preset
         if ui is not None:
             ui.camera.apply(body.preset)
         return _state(request)

@@ -55,3 +55,18 @@ def test_camera_route_without_a_3d_view(tmp_path: Path) -> None:
         assert c.get("/api/view/camera").json()["preset"] == "side"
         bad = c.put("/api/view/camera", json={"preset": "iso"})
         assert bad.status_code == 422 and "preset" in bad.text
+
+
+def test_routes_keep_their_state_in_the_typed_app_state(tmp_path: Path) -> None:
+    """The camera preset and the demo-quality cache live in ``AppState``: no route adds a
+    string-keyed ``app.state`` attribute beside the app state and the study wiring."""
+    from server.state import STATE_ATTR
+    from server.study.wiring import WIRING_ATTR
+
+    settings = ServerSettings(scene="single", data_dir=tmp_path, ui=False, spacemouse="off")
+    app = create_app(settings)
+    with TestClient(app) as c:
+        assert c.put("/api/view/camera", json={"preset": "top"}).status_code == 200
+        assert c.get("/api/dataset").status_code == 200
+        assert app.state.bm.camera_preset == "top"
+        assert set(app.state._state) <= {STATE_ATTR, WIRING_ATTR}, set(app.state._state)
