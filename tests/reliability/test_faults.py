@@ -74,8 +74,9 @@ def test_diverging_sim_resets_with_reason_and_everyone_carries_on(
             in receive_until(driver, lambda m: m["type"] == "error", limit=2000)["message"]
         )
         driver.send_text(json.dumps({"type": "mode", "mode": "idle"}))
+        last = receive_until(viewer, lambda m: m["t"] > later["t"] + 0.05, limit=400)
     health = client.get("/api/health").json()  # still stepping: sim time went on
-    assert health["sim_running"] and health["t"] > later["t"]
+    assert health["sim_running"] and health["t"] >= last["t"] > later["t"]
 
 
 # ------------------------------------------------------------------ real sockets (uvicorn)
