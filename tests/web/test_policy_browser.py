@@ -58,6 +58,14 @@ def _shot(pg, name: str) -> None:
     pg.screenshot(path=str(SHOTS / f"{name}.png"))
 
 
+def test_no_gpu_hint_only_when_there_is_a_3d_view(page, live) -> None:
+    """Software WebGL is detected here, but this server runs no 3D view (``--no-ui``): the page
+    does not suggest making it lighter (test_browser.py: with the view, it does)."""
+    assert "swiftshader" in page.evaluate("window.bimanual.quality.renderer").lower()
+    assert live[1].state.bm.ui is None
+    page.wait_for_function("document.getElementById('gpuHint').hidden", timeout=10000)
+
+
 def test_train_and_run_policy_updates_phase_plot(page, live, cli_demos) -> None:
     base, _ = live
     page.evaluate("window.bimanual.showTab('record')")

@@ -299,6 +299,8 @@ setInterval(() => {
 }, 66);
 
 quality = new ViewQuality(() => { if (viewer.key !== undefined) mountViewer(viewer.key, { again: true }); });
+api("GET", "/api/health", undefined, { quiet: true })
+  .then((h) => { if (h && !h.ui) quality.viewAbsent(); }).catch(() => null);
 // Show the 3D view (watch-only) even if the control link is slow to say hello.
 viewer.fallback = setTimeout(() => { if (viewer.key === undefined) mountViewer(null); }, 3000);
 renderDriver();

@@ -39,6 +39,9 @@ export class ViewQuality {
 
   get mode() { return this.el.value; }
 
+  /** The server runs no 3D view (`bimanual serve --no-ui`): nothing to make lighter. */
+  viewAbsent() { $("gpuHint").hidden = true; }
+
   set(mode) {
     this.el.value = mode;
     localStorage.setItem(STORE_KEY, mode);
