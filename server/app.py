@@ -257,7 +257,7 @@ def create_app(
     )
     app.include_router(api_router(hot))
     app.include_router(replay_router())
-    app.include_router(ghost_router(hot))
+    app.include_router(ghost_router())
     app.include_router(view_router())
     app.include_router(export_router())
     app.include_router(ws_router(lambda conn: app_state(conn).hub))

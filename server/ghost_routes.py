@@ -16,7 +16,6 @@ from pydantic import BaseModel, Field
 
 from server import schemas as s
 from server.ghost import GhostService, GhostUnavailableError
-from server.hot_reads import HotReads, json_bytes
 from server.session import SessionStateError
 from server.state import AppState, State
 
@@ -79,13 +78,13 @@ def _ghost(st: AppState) -> GhostService:
     return st.ghost
 
 
-def ghost_router(hot: HotReads) -> APIRouter:
-    """``/api/ghost`` (``GET`` a hot read: every open page polls it) and ``/api/replay/phase``."""
+def ghost_router() -> APIRouter:
+    """``/api/ghost`` and ``/api/replay/phase``."""
     r = APIRouter(prefix="/api", tags=["ghost"], responses=_ERRORS)
 
-    @hot.route(r, "/ghost", response_model=GhostStatus)
-    async def status(st: AppState) -> bytes:
-        return json_bytes(_ghost(st).status())
+    @r.get("/ghost", response_model=GhostStatus)
+    def status(st: State) -> dict[str, object]:
+        return _ghost(st).status()
 
     @r.post("/ghost", response_model=GhostStatus)
     def switch(body: GhostRequest, st: State) -> dict[str, object]:

@@ -16,7 +16,6 @@ from pydantic import TypeAdapter
 
 from bench.rest_burst import READ_PATHS
 from server import schemas as s
-from server.ghost_routes import GhostStatus
 from server.state import AppState
 from tests.reliability.conftest import TOKEN, make_client
 
@@ -27,10 +26,7 @@ MODELS: dict[str, TypeAdapter[Any]] = {
     "/api/demos": TypeAdapter(list[s.Demo]),
     "/api/runs": TypeAdapter(list[s.Run]),
     "/api/models": TypeAdapter(list[s.Model]),
-    "/api/ghost": TypeAdapter(GhostStatus),
 }
-POLLED = (*READ_PATHS, "/api/ghost")
-"""What every open page polls (the bench's bursts: ``READ_PATHS``)."""
 
 
 @pytest.fixture()
@@ -68,12 +64,12 @@ def test_polling_reads_take_no_thread(client: TestClient, monkeypatch: pytest.Mo
         hops.append(func)
         return await real(func, *args, **kw)
 
-    for path in POLLED:  # the lists are read (on a thread) once
+    for path in READ_PATHS:  # the lists are read (on a thread) once
         assert client.get(path).status_code == 200
     monkeypatch.setattr(anyio.to_thread, "run_sync", counting)
-    for path in itertools.islice(itertools.cycle(POLLED), 70):
+    for path in itertools.islice(itertools.cycle(READ_PATHS), 60):
         assert client.get(path).status_code == 200
-    assert hops == [], f"{len(hops)} thread-pool hops for 70 polling reads"
+    assert hops == [], f"{len(hops)} thread-pool hops for 60 polling reads"
 
 
 def test_lists_follow_every_catalogue_write(client: TestClient) -> None:
@@ -107,7 +103,7 @@ def test_hot_reads_are_what_the_response_models_send(client: TestClient) -> None
 
 def test_hot_reads_keep_every_guard(tmp_path: Path) -> None:
     with make_client(tmp_path / "data", token=TOKEN) as c:
-        for path in POLLED:
+        for path in READ_PATHS:
             assert c.get(path).status_code == 401, path  # token still required
             assert c.get(path, headers={"host": "evil.example"}).status_code == 421, path
             r = c.get(path, headers={"authorization": f"Bearer {TOKEN}"})

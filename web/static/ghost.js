@@ -14,7 +14,7 @@ export class GhostPanel {
       document.dispatchEvent(new CustomEvent("bimanual:phase-model", { detail: this.modelId }));
     });
     document.addEventListener("bimanual:models", (ev) => this.setModels(ev.detail));
-    setInterval(() => { if (!document.hidden) this.poll(); }, 500);
+    setInterval(() => this.poll(), 500);
   }
 
   /** The chosen model's id, or null. */
