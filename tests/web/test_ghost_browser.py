@@ -109,20 +109,20 @@ def test_ghost_path_shows_the_models_prediction_and_goes_away(page, live) -> Non
     model_id = _model_id(live)
     page.evaluate("window.bimanual.learn.refresh()")
     page.wait_for_function(
-        f"document.getElementById('ghostModel').value === '{model_id}'", timeout=10000
+        f"document.getElementById('ghostModel').value === '{model_id}'", timeout=60000
     )
     if not page.evaluate("window.bimanual.state.you"):
         page.locator("#claim").dispatch_event("click")
-    page.wait_for_function("window.bimanual.state.you === true", timeout=10000)
+    page.wait_for_function("window.bimanual.state.you === true", timeout=60000)
     page.locator("#modes button[data-mode=space_mouse]").dispatch_event("click")
-    page.wait_for_function("window.bimanual.state.frame.mode === 'space_mouse'", timeout=10000)
+    page.wait_for_function("window.bimanual.state.frame.mode === 'space_mouse'", timeout=60000)
     # Software WebGL can hold the page's thread for seconds: a real click's actionability
     # checks may time out (tests/web/test_browser.py), so the toggle gets the click event itself.
     page.locator("#ghostToggle").dispatch_event("click")
     page.wait_for_function(
         "Number(document.getElementById('ghostStatus').dataset.updates) >= 3"
         " && document.getElementById('ghostStatus').textContent.includes('phase')",
-        timeout=30000,
+        timeout=90000,
     )
     # Drive a little (key S: toward the viewer), and the ghost keeps following in sim time.
     page.evaluate("document.activeElement && document.activeElement.blur()")  # keys to the page
@@ -195,6 +195,8 @@ def test_a_finished_run_replays_with_its_phase_trace(page, live) -> None:
     _wait(lambda: not session.runs.active, 180, "the run to end")
     for w in session.run_traces.writers:
         w.join(30)
+    # the run's row is completed by its end hook, after the session stops running it
+    _wait(lambda: catalog.list_runs()[-1].outcome is not None, 60, "the run's stored outcome")
     run = catalog.list_runs()[-1]
     assert run.outcome == "success", run
     page.evaluate("window.bimanual.showTab('learn')")
