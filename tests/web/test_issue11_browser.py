@@ -154,10 +154,11 @@ def test_study_pages_have_a_favicon(browser, live) -> None:
     missing: list[str] = []
     pg.on("response", lambda r: missing.append(r.url) if r.status == 404 else None)
     for path in ("/study/", "/"):
-        pg.goto(base + path)
-        pg.wait_for_load_state("networkidle")
+        pg.goto(base + path, wait_until="load")
+        # Not "networkidle": the main page polls its API for as long as it is open.
         href = pg.evaluate("document.querySelector('link[rel=icon]')?.href ?? null")
         assert href == base + "/static/favicon.svg", path
+        assert ctx.request.get(href).status == 200, path
     ctx.close()
     assert missing == []
 
