@@ -15,6 +15,10 @@ Cases (all seeded):
   joints + 12 F/T observed, 14 reference-pose dims latent, 30 demos, E = 60), whose ms/step
   targets are ≤ 0.05 ms and ≤ 0.3 ms; training ≤ 1 s on 30 demos.
 
+ms/step is the mean CPU time of a step, BLAS single-threaded as in an episode; the median printed
+beside it leaves out the one step in a block of ≈12 that draws the next block's noise (before
+2026-12-17 session 7 only the median was printed, and quoted).
+
 The MAE ratio carries ± one standard error (paired by demo and seed): at the default size the
 two filters' Monte-Carlo noise alone moves it by a few per cent.
 
@@ -23,7 +27,7 @@ settings of :class:`learning.registry.PolicySettings` ("run-time": R × noise_sc
 phase_noise_scale, velocity reversion, velocity bounds, its E; the textbook filter gets the same
 E, R and q but keeps the constant-velocity model).
 
-    python bench/phase_filter.py [--repeats 3] [--held-out 10]
+    python bench/phase_filter.py [--repeats 3] [--held-out 10] [--task-seed 0]
 """
 
 from __future__ import annotations
@@ -121,8 +125,10 @@ def measure(
     truths: list[np.ndarray],
     s: Settings,
     repeats: int,
-) -> tuple[float, np.ndarray]:
-    """(median ms/step, phase MAE of every run) over held-out demo × repeat (seed r·100 + j)."""
+) -> tuple[float, float, np.ndarray]:
+    """(mean ms/step, median ms/step, phase MAE of every run) over held-out demo × repeat
+    (seed r·100 + j). The mean is what a run pays: it carries the steps that refill the
+    pre-drawn noise block, which the median leaves out."""
     idx = model.index(observed)
     times, maes = [], []
     for r in range(repeats):
@@ -130,7 +136,8 @@ def measure(
             t, ph = run(make(model, observed, s, r * 100 + j), np.ascontiguousarray(Y[:, idx]))
             times.append(t)
             maes.append(float(np.mean(np.abs(ph - truth))))
-    return float(np.median(np.concatenate(times))) * 1e3, np.array(maes)
+    all_t = np.concatenate(times)
+    return float(all_t.mean()) * 1e3, float(np.median(all_t)) * 1e3, np.array(maes)
 
 
 def compare(
@@ -144,8 +151,8 @@ def compare(
     target_ms: float | None = None,
 ) -> dict[str, float]:
     """Measure both filters on one case and print one line."""
-    o_ms, o_runs = measure(ours_filter, model, observed, tests, truths, s, repeats)
-    t_ms, t_runs = measure(textbook_filter, model, observed, tests, truths, s, repeats)
+    o_ms, o_med, o_runs = measure(ours_filter, model, observed, tests, truths, s, repeats)
+    t_ms, t_med, t_runs = measure(textbook_filter, model, observed, tests, truths, s, repeats)
     o_mae, t_mae = float(o_runs.mean()), float(t_runs.mean())
     ratio = o_mae / t_mae
     # Standard error of the MAE ratio, paired by run (same demo, same seed): delta method.
@@ -155,9 +162,9 @@ def compare(
     if target_ms is not None:
         tgt = f" (target <= {target_ms}: {'OK' if o_ms <= target_ms else 'MISSED'})"
     print(
-        f"{name:<22} E={E:<3}| ours {o_ms:7.4f} ms/step{tgt}, MAE {o_mae:.4f} | textbook "
-        f"{t_ms:7.4f} ms/step, MAE {t_mae:.4f} | ours/textbook: time {o_ms / t_ms:5.2f}, "
-        f"MAE {ratio:4.2f} ± {se:4.2f}"
+        f"{name:<22} E={E:<3}| ours {o_ms:7.4f} ms/step (median {o_med:.4f}){tgt}, MAE "
+        f"{o_mae:.4f} | textbook {t_ms:7.4f} (median {t_med:.4f}), MAE {t_mae:.4f} | "
+        f"ours/textbook: time {o_ms / t_ms:5.2f}, MAE {ratio:4.2f} ± {se:4.2f}"
     )
     return {"ours_ms": o_ms, "ours_mae": o_mae, "text_ms": t_ms, "text_mae": t_mae}
 
@@ -181,14 +188,18 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3, help="filter seeds per held-out demo")
     ap.add_argument("--held-out", type=int, default=10, help="held-out demos per case")
+    ap.add_argument(
+        "--task-seed", type=int, default=0, help="seed of the synthetic task of cases (a)-(c)"
+    )
     args = ap.parse_args(argv)
     R, H = args.repeats, args.held_out
     obs = ["y[0]", "y[1]"]
     default, rt = Settings(E=20), runtime_settings()
-    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (ms/step: CPU time)")
+    load, cores = os.getloadavg()[0], os.cpu_count()
+    print(f"load average {load:.1f} on {cores} cores (ms/step: mean CPU time per step)")
 
     for label, speed in (("(a) same pace", 1.0), ("(b) 1.5x faster", 1.5), ("(c) 0.6x", 0.6)):
-        task, train, tests, truths = standard_task(speed, H)
+        task, train, tests, truths = standard_task(speed, H, seed=args.task_seed)
         model = EnBIP.fit(train, dim_names=task.dim_names(), n_basis=10, dt=task.dt)
         compare(f"{label}, default", model, obs, tests, truths, default, R)
         compare(f"{label}, run-time", model, obs, tests, truths, rt, R)

@@ -4,7 +4,7 @@ Each variant changes one thing in how our filter (:class:`learning.enkf.PhaseEnK
 run on cases (a)–(c) of ``bench/phase_filter.py`` and prints its open-loop phase MAE and the
 paired difference to the baseline (same demos, same seeds; ± one standard error).
 
-    python bench/phase_filter_diagnose.py [--repeats 3] [--held-out 20] [--only NAME ...]
+    python -m bench.phase_filter_diagnose [--repeats 3] [--held-out 20] [--only NAME ...]
 """
 
 from __future__ import annotations
@@ -26,25 +26,25 @@ OBS = ["y[0]", "y[1]"]
 class Float64NoiseEnKF(PhaseEnKF):
     """PhaseEnKF drawing its noise in float64 (ours draws float32 and converts)."""
 
-    def _draw(self) -> np.ndarray:
-        if self._k >= self._noise.shape[0]:
+    def _draw(self) -> tuple[np.ndarray, np.ndarray]:
+        if self._k >= self._noise_x.shape[0]:
             z = self._rng.standard_normal((self._block, self.E, 2 + self.m))
-            z[..., :2] = z[..., :2] @ self._L.T
-            z[..., 2:] *= self._sqrtR
-            self._noise, self._k = z, 0
+            self._noise_x = z[..., :2] @ self._L.T
+            self._noise_y = z[..., 2:] * self._sqrtR
+            self._k = 0
         self._k += 1
-        return self._noise[self._k - 1]
+        return self._noise_x[self._k - 1], self._noise_y[self._k - 1]
 
 
 class StdREnKF(PhaseEnKF):
     """PhaseEnKF perturbing the observations with standard deviation R (intprim's quirk: it
     passes the variance R to ``np.random.normal`` as the scale) instead of √R."""
 
-    def _draw(self) -> np.ndarray:
-        nz = super()._draw()
+    def _draw(self) -> tuple[np.ndarray, np.ndarray]:
+        eps_x, eps_y = super()._draw()
         if self._k == 1:  # a fresh block: rescale its observation part once
-            self._noise[..., 2:] *= np.sqrt(self.R)
-        return nz
+            self._noise_y *= np.sqrt(self.R)
+        return eps_x, eps_y
 
 
 class ExplicitGainEnKF(PhaseEnKF):
@@ -52,18 +52,18 @@ class ExplicitGainEnKF(PhaseEnKF):
     on the same pre-drawn noise (isolates the (G X) form)."""
 
     def step(self, y: np.ndarray, dt: float | None = None):  # type: ignore[override]
-        X = self._bufs[self._cur]
-        nz = self._draw()
+        X = self.X
+        eps_x, eps_y = self._draw()
         if self._first:  # X0 is the state at the first observation (as PhaseEnKF.step)
             self._first = False
         else:
             X[:, 0] += self._dt * X[:, 1]
-            X[:, :2] += nz[:, :2]
-        HX = np.einsum("emb,eb->em", self._views[self._cur], self.cached_basis(X[:, 0]))
+            X[:, :2] += eps_x
+        HX = np.einsum("emb,eb->em", self._W_obs, self.cached_basis(X[:, 0]))
         A, HA = X - X.mean(0), HX - HX.mean(0)
         S = HA.T @ HA / (self.E - 1) + np.diag(self.R)
         K = np.linalg.solve(S, (A.T @ HA / (self.E - 1)).T).T
-        X += (y + nz[:, 2:] - HX) @ K.T
+        X += (y + eps_y - HX) @ K.T
         if self.clip_phase:
             np.clip(X[:, 0], 0.0, 1.0, out=X[:, 0])
         if self.velocity_bounds is not None:

@@ -4,12 +4,14 @@ The ensemble X has shape (E, S) with S = 2 + D·B: column 0 is the phase φ, col
 velocity φ̇ [1/s], then the basis weights. Internally the weight blocks are ordered observed
 dimensions first so that h(X) reads a contiguous view; :class:`PhaseEnKF` keeps the permutation.
 Everything is vectorised over the ensemble; the step costs a handful of small dense products and
-one Cholesky solve (LAPACK ``dposv``), no inverse and no loop per member.
+one Cholesky solve (LAPACK ``dposv``), no inverse, no loop per member and no allocation of an
+ensemble-sized array: every product writes into a buffer made once, the update into X itself.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg.blas import dgemm
 from scipy.linalg.lapack import dposv
 
 from learning.basis import BasisSpec
@@ -110,12 +112,11 @@ class PhaseEnKF:
         self.dim_order = np.concatenate([observed, latent])  # internal block k = model dim order[k]
         cols = (2 + self.dim_order[:, None] * B + np.arange(B)).ravel()
         self.E, self.S, self.D, self.B, self.m = E, S, D, B, observed.size
-        # Two ensemble buffers: the update writes (I + T) X into the other one, then they swap.
-        self._bufs = [np.empty((E, S)), np.empty((E, S))]
-        self._bufs[0][:, :2] = X0[:, :2]
-        self._bufs[0][:, 2:] = X0[:, cols]
-        self._views = [b[:, 2 : 2 + self.m * B].reshape(E, self.m, B) for b in self._bufs]
-        self._cur = 0
+        # The ensemble, updated in place; h(X) reads the observed weights as a view (E, m, B).
+        self._X = np.empty((E, S))
+        self._X[:, :2] = X0[:, :2]
+        self._X[:, 2:] = X0[:, cols]
+        self._W_obs = self._X[:, 2 : 2 + self.m * B].reshape(E, self.m, B)
         self.R = R.copy()
         self._c = 1.0 / (E - 1)
         self._R_over_c = R / self._c
@@ -135,7 +136,8 @@ class PhaseEnKF:
         self.velocity_reversion_s = velocity_reversion_s
         self._v0 = X0[:, 1].copy()  # each member's prior phase velocity [1/s]
         self._reversion_maps: dict[float, tuple[np.ndarray, np.ndarray]] = {}
-        self._noise = np.empty((0, E, 2 + self.m))
+        self._noise_x = np.empty((0, E, 2))  # pre-drawn ε_x per step, (block, E, 2)
+        self._noise_y = np.empty((0, E, self.m))  # pre-drawn ε_y per step, (block, E, m)
         self._block = max(8, 20_000 // (E * (2 + self.m)))  # steps per refill
         self._k = 0
         self._first = True  # the first step corrects X0 without predicting (see step)
@@ -148,33 +150,38 @@ class PhaseEnKF:
         self._noise_maps: dict[float, np.ndarray] = {}
         self._Rc = np.diag(self._R_over_c)
         self._tmp = np.empty(E)
-        self._Phi = np.empty((E, B))
-        self._HX = np.empty((E, self.m))
+        self._Phi = np.empty((E, B, 1))
+        self._HX = np.empty((E, self.m, 1))
+        self._HA = np.empty((E, self.m))
+        self._Wp = np.empty((self.m, self.m))
         self._Dy = np.empty((E, self.m))
+        self._GX = np.empty((self.m, S))
         self._C = np.eye(E) - 1.0 / E  # centring: C @ M subtracts the ensemble mean of M
         self._mean_w = np.full(E, 1.0 / E)
 
     @property
     def X(self) -> np.ndarray:
         """The current ensemble in internal order, shape (E, S) (a live buffer, do not keep)."""
-        return self._bufs[self._cur]
+        return self._X
 
     def cached_basis(self, phases: np.ndarray) -> np.ndarray:
         """Φ from the cached table (what h uses) at the phases (shape (P,)), shape (P, B)."""
         t = (np.asarray(phases, dtype=float) + self._PAD) * self._res
         return np.take(self._table, t.astype(np.intp), axis=0, mode="clip")
 
-    def _draw(self) -> np.ndarray:
-        """Next step's pre-drawn noise: [:, :2] ε_x ~ N(0, Q), [:, 2:] ε_y ~ N(0, R); (E, 2 + m)."""
-        if self._k >= self._noise.shape[0]:
+    def _draw(self) -> tuple[np.ndarray, np.ndarray]:
+        """Next step's pre-drawn noise: ε_x ~ N(0, Q) shape (E, 2), ε_y ~ N(0, R) shape (E, m).
+
+        Drawn for a block of steps at once, as one (block, E, 2 + m) array of standard normals
+        (float32: half the generator's work), scaled into two contiguous float64 arrays."""
+        if self._k >= self._noise_x.shape[0]:
             z32 = self._rng.standard_normal((self._block, self.E, 2 + self.m), dtype=np.float32)
-            z = z32.astype(np.float64)
-            z[..., :2] = z[..., :2] @ self._L.T
-            z[..., 2:] *= self._sqrtR
-            self._noise, self._k = z, 0
-        self._k += 1
-        noise: np.ndarray = self._noise[self._k - 1]
-        return noise
+            self._noise_x = z32[..., :2].astype(np.float64) @ self._L.T
+            self._noise_y = np.multiply(z32[..., 2:], self._sqrtR)  # float64 (√R is)
+            self._k = 0
+        k = self._k
+        self._k = k + 1
+        return self._noise_x[k], self._noise_y[k]
 
     def _phase_noise_map(self, dt: float) -> np.ndarray:
         """Matrix M (2, 2) turning default-step phase noise into noise for step dt [s]."""
@@ -216,8 +223,8 @@ class PhaseEnKF:
 
         Returns (phase mean, phase variance, mean state in internal order shape (S,)).
         """
-        X, m = self._bufs[self._cur], self.m
-        nz = self._draw()
+        X, m = self._X, self.m
+        eps_x, eps_y = self._draw()
         h = self._dt
         if dt is not None and dt != h:
             h = float(dt)
@@ -229,36 +236,40 @@ class PhaseEnKF:
         if self._first:
             self._first = False
         else:
-            self._predict(X, nz[:, :2], h, hold)
+            self._predict(X, eps_x, h, hold)
         if m:
             # Paper eq. 3: H X = [h(x_1) … h(x_E)], h(x_j) = Φ(φ_j)ᵀ w_j with each member's own φ_j
             # (Φ read from the cached table, cell k holds Φ((k + ½) / resolution − PAD)).
             t = np.add(X[:, 0], self._PAD, out=self._tmp)
             t *= self._res
-            Phi = np.take(self._table, t.astype(np.intp), axis=0, out=self._Phi, mode="clip")
-            HX = np.einsum("emb,eb->em", self._views[self._cur], Phi, out=self._HX)
-            HA = self._C @ HX  # paper eq. 4: deviations from the ensemble mean of h
+            np.take(self._table, t.astype(np.intp), axis=0, out=self._Phi[:, :, 0], mode="clip")
+            # (E, m, B) @ (E, B, 1): one small product per member, batched.
+            HX = np.matmul(self._W_obs, self._Phi, out=self._HX)[:, :, 0]
+            HA = np.matmul(self._C, HX, out=self._HA)  # paper eq. 4: deviations from the mean of h
             # Paper eq. 5, W = 1/(E−1) HA (HA)ᵀ + R, kept as W' = (E−1) W = HAᵀHA + (E−1) R.
-            Wp = HA.T @ HA
+            Wp = np.matmul(HA.T, HA, out=self._Wp)
             # Innovation against perturbed observations y + ε_j, ε_j ~ N(0, R) (std √R).
             Dy = np.subtract(y, HX, out=self._Dy)
             if held:  # R / s²: perturbations of std √R / s
                 Wp += self._Rc / (hold * hold)
-                Dy += nz[:, 2:] / hold
+                Dy += eps_y / hold
             else:
                 Wp += self._Rc
-                Dy += nz[:, 2:]
+                Dy += eps_y
             # Paper eqs. 6–7, K = 1/(E−1) A (HA)ᵀ W⁻¹, applied in ensemble space: the update
             # X ← X + Dy Kᵀ equals X ← X + T A with T = Dy G, G = W'⁻¹ HAᵀ (one Cholesky
             # solve). The rows of T sum to zero (HA is centred), so T A = T X = Dy (G X): A and
-            # the (E, E) matrix T are never formed, O(E·m·S) instead of O(E²·S).
-            _, G, info = dposv(Wp, HA.T, lower=1)
+            # the (E, E) matrix T are never formed, O(E·m·S) instead of O(E²·S). W' and HA are
+            # not needed afterwards: LAPACK factors W' (symmetric: W'ᵀ is its Fortran view) and
+            # writes G over HAᵀ in place.
+            _, G, info = dposv(Wp.T, HA.T, lower=1, overwrite_a=1, overwrite_b=1)
             if info != 0:
                 raise FilterDivergedError(
                     f"innovation covariance: expected positive definite, got LAPACK info={info}"
                 )
-            self._cur ^= 1
-            X = np.add(X, Dy @ (G @ X), out=self._bufs[self._cur])
+            GX = np.matmul(G, X, out=self._GX)
+            # Xᵀ ← Xᵀ + (G X)ᵀ Dyᵀ in place (BLAS dgemm, β = 1, on X's Fortran view).
+            dgemm(1.0, GX.T, Dy.T, beta=1.0, c=X.T, overwrite_c=1)
         p = X[:, 0]
         if self.clip_phase:
             np.maximum(p, 0.0, out=p)

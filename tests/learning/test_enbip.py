@@ -22,7 +22,7 @@ def test_step_equals_the_paper_update_with_explicit_gain(model: EnBIP) -> None:
     for _ in range(20):  # move away from the all-zero phase
         f.step(np.array([0.1, -0.2]))
     X0 = enkf.ensemble()  # model order, (E, S)
-    noise = enkf._draw().copy()
+    eps_x, eps_y = (e.copy() for e in enkf._draw())
     enkf._k -= 1  # replay the same draw in the step below
     y = np.array([0.3, 0.5])
     f.step(y)
@@ -31,7 +31,7 @@ def test_step_equals_the_paper_update_with_explicit_gain(model: EnBIP) -> None:
     E, B = X0.shape[0], model.spec.n_basis
     Xp = X0.copy()
     Xp[:, 0] += 0.01 * Xp[:, 1]
-    Xp[:, :2] += noise[:, :2]
+    Xp[:, :2] += eps_x
     idx = np.array([2, 0])
     Phi = enkf.cached_basis(Xp[:, 0])  # (E, B): h uses the cached table
     W = Xp[:, 2:].reshape(E, -1, B)
@@ -40,7 +40,7 @@ def test_step_equals_the_paper_update_with_explicit_gain(model: EnBIP) -> None:
     A = Xp - Xp.mean(0)
     Wcov = HA.T @ HA / (E - 1) + np.diag(model.R[idx])
     K = A.T @ HA @ np.linalg.inv(Wcov) / (E - 1)
-    X_ref = Xp + (y + noise[:, 2:] - HX) @ K.T
+    X_ref = Xp + (y + eps_y - HX) @ K.T
     X_ref[:, 0] = np.clip(X_ref[:, 0], 0, 1)
     np.testing.assert_allclose(enkf.ensemble(), X_ref, rtol=1e-3, atol=1e-4)
 
@@ -64,7 +64,7 @@ def test_perturbations_have_variance_R_not_std_R() -> None:
 
 def test_filter_draws_observation_noise_with_variance_R(model: EnBIP) -> None:
     f = model.filter(observed=OBS, ensemble_size=50, seed=1)
-    draws = np.concatenate([f.enkf._draw()[:, 2:] for _ in range(2000)])
+    draws = np.concatenate([f.enkf._draw()[1] for _ in range(2000)])
     np.testing.assert_allclose(draws.var(axis=0), model.R[:2], rtol=0.03)
 
 

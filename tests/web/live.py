@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import socket
+import tempfile
 import threading
 import time
 import urllib.request
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 from unittest import mock
 
 import pytest
@@ -121,3 +124,36 @@ def app_page(browser: object, base: str, *, height: int = 700) -> Iterator[objec
     yield pg
     ctx.close()
     assert errors == [], f"uncaught page errors: {errors}"
+
+
+SHOTS = Path(os.environ.get("BIMANUAL_SCREENSHOTS", tempfile.gettempdir())) / "bimanual-web-shots"
+"""Where browser tests save screenshots for a human to look at (outside the source tree unless
+``BIMANUAL_SCREENSHOTS`` says otherwise)."""
+
+
+def screenshot(pg: Any, name: str, selector: str | None = None) -> Path:
+    """Save the page (or the element ``selector``) as ``SHOTS/name.png``; returns the path.
+
+    Generous timeout: with software WebGL one page frame can take seconds on a busy machine."""
+    SHOTS.mkdir(parents=True, exist_ok=True)
+    path = SHOTS / f"{name}.png"
+    (pg if selector is None else pg.locator(selector)).screenshot(path=str(path), timeout=120000)
+    return path
+
+
+def session_of(live: tuple[str, Any]) -> Any:
+    """The running app's session (``live`` is a (base URL, app) fixture value)."""
+    return live[1].state.bm.session
+
+
+def get_json(base: str, path: str) -> Any:
+    """GET ``base + path`` and decode its JSON body."""
+    with urllib.request.urlopen(base + path, timeout=10) as resp:
+        return json.loads(resp.read())
+
+
+def claim_seat(pg: Any) -> None:
+    """Take the driver seat from the page (the Claim button) unless it already holds it."""
+    if not pg.evaluate("window.bimanual.state.you"):
+        pg.click("#claim")
+    pg.wait_for_function("window.bimanual.state.you === true", timeout=10000)

@@ -8,24 +8,26 @@ from __future__ import annotations
 
 import base64
 import io
-import json
-import os
-import tempfile
 import time
 import urllib.request
 from collections.abc import Iterator
-from pathlib import Path
 
 import numpy as np
 import pytest
 from PIL import Image
 
-from tests.web.live import app_page, running_app
+from tests.web.live import (
+    SHOTS,
+    app_page,
+    claim_seat,
+    get_json,
+    running_app,
+    screenshot,
+    session_of,
+)
 from tests.web.live import wait_until as _wait
 
 pytestmark = pytest.mark.browser
-# Screenshots for a human to look at; kept out of the source tree unless asked for.
-SHOTS = Path(os.environ.get("BIMANUAL_SCREENSHOTS", tempfile.gettempdir())) / "bimanual-web-shots"
 
 
 @pytest.fixture(scope="module")
@@ -38,26 +40,6 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, object
 def page(browser, live) -> Iterator[object]:
     with app_page(browser, live[0]) as pg:
         yield pg
-
-
-def _session(live):
-    return live[1].state.bm.session
-
-
-def _get(base: str, path: str) -> object:
-    with urllib.request.urlopen(base + path, timeout=10) as resp:
-        return json.loads(resp.read())
-
-
-def _shot(pg, name: str) -> None:
-    SHOTS.mkdir(exist_ok=True)
-    pg.screenshot(path=str(SHOTS / f"{name}.png"))
-
-
-def _claim(pg) -> None:
-    if not pg.evaluate("window.bimanual.state.you"):
-        pg.click("#claim")
-    pg.wait_for_function("window.bimanual.state.you === true", timeout=10000)
 
 
 def test_page_and_3d_view_load_through_one_origin(page, live) -> None:
@@ -138,11 +120,11 @@ def test_no_gpu_mode_throttles_or_pauses_the_3d_view(page) -> None:
     box = page.locator("#viser").bounding_box()
     view = page.locator(".viewbox").bounding_box()
     assert box["width"] == pytest.approx(view["width"], abs=2)  # still fills the view
-    _shot(page, "01b_view_low")
+    screenshot(page, "01b_view_low")
     page.select_option("#view3d", "paused")
     assert page.evaluate("document.getElementById('viser').src") == "about:blank"
     assert page.locator("#pausedNote").is_visible()
-    _shot(page, "01c_view_paused")
+    screenshot(page, "01c_view_paused")
     n = page.evaluate(drawn)
     frames = page.evaluate("window.bimanual.state.frames")
     page.wait_for_function(f"window.bimanual.state.frames > {frames} + 30")  # telemetry goes on
@@ -179,7 +161,7 @@ def test_camera_presets_move_the_3d_view(page, live) -> None:
         _wait(lambda p=preset: at(p), 60, f"the 3D view's camera at the {preset} preset")
         _wait(
             lambda r=right: np.allclose(
-                _get(base, "/api/view/camera")["screen_right"], r, atol=0.05
+                get_json(base, "/api/view/camera")["screen_right"], r, atol=0.05
             ),
             60,
             f"screen-right {right} reported from the moved view",
@@ -194,8 +176,8 @@ def test_camera_presets_move_the_3d_view(page, live) -> None:
 
 
 def test_space_mouse_pad_moves_bracket_in_commanded_direction(page, live) -> None:
-    session = _session(live)
-    _claim(page)
+    session = session_of(live)
+    claim_seat(page)
     page.select_option("#axesFrame", "bracket")  # the bracket's own axes (camera: see labday)
     box = page.locator("#padTrans").bounding_box()
     cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
@@ -226,12 +208,12 @@ def test_space_mouse_pad_moves_bracket_in_commanded_direction(page, live) -> Non
     page.wait_for_timeout(500)
     b = np.array(session.latest().bracket[:3])
     assert np.linalg.norm(b - a) < 0.004, f"bracket kept drifting after release: {b - a}"
-    _shot(page, "02_spacemouse")
+    screenshot(page, "02_spacemouse")
 
 
 def test_keyboard_moves_bracket_up(page, live) -> None:
-    session = _session(live)
-    _claim(page)
+    session = session_of(live)
+    claim_seat(page)
     z0 = float(session.latest().bracket[2])
     page.locator("h1").click()  # focus the page, not a text field
     page.keyboard.down("r")
@@ -276,13 +258,13 @@ def test_server_errors_show_as_toasts(page, live) -> None:
         ".catch(() => null)"
     )
     page.locator(".toast.error", has_text="999").wait_for(timeout=5000)
-    assert _session(live).running  # a bad command never stops the sim
+    assert session_of(live).running  # a bad command never stops the sim
 
 
 def test_kinesthetic_mode_is_one_click_and_drag_pulls_bracket(page, live) -> None:
-    session = _session(live)
+    session = session_of(live)
     ui = live[1].state.bm.ui
-    _claim(page)
+    claim_seat(page)
     page.click("#modes button[data-mode=kinesthetic]")
     _wait(lambda: session.latest().mode == "kinesthetic", 5.0, "kinesthetic mode")
     _wait(lambda: ui.gizmo.visible, 3.0, "drag gizmo on the bracket")
@@ -301,7 +283,7 @@ def test_kinesthetic_mode_is_one_click_and_drag_pulls_bracket(page, live) -> Non
 
 def test_recording_saves_demo_with_expected_samples(page, live, tmp_path) -> None:
     base, app = live
-    _claim(page)
+    claim_seat(page)
     page.click(".tabs button[data-tab=record]")
     page.fill("#operator", "e2e")
     wall0 = time.monotonic()
@@ -312,8 +294,8 @@ def test_recording_saves_demo_with_expected_samples(page, live, tmp_path) -> Non
     page.click("#recStop")
     wall = time.monotonic() - wall0
     page.locator("#demoTable tbody tr[data-id]").first.wait_for(timeout=10000)
-    _shot(page, "03_recorded")
-    demos = _get(base, "/api/demos")
+    screenshot(page, "03_recorded")
+    demos = get_json(base, "/api/demos")
     assert len(demos) == 1
     demo = demos[0]
     assert demo["operator"] == "e2e"
@@ -332,7 +314,7 @@ def test_recording_saves_demo_with_expected_samples(page, live, tmp_path) -> Non
 
 def test_replay_bar_loads_demo_and_scrubs(page, live) -> None:
     base, app = live
-    demo = _get(base, "/api/demos")[0]
+    demo = get_json(base, "/api/demos")[0]
     page.click("#demosRefresh")
     options = "[...document.querySelectorAll('#replayDemo option')]"
     page.wait_for_function(f"{options}.some(o => o.value === '{demo['id']}')")
@@ -341,24 +323,24 @@ def test_replay_bar_loads_demo_and_scrubs(page, live) -> None:
     page.click("#replayLoad")
     page.wait_for_function("window.bimanual.replay.status?.active === true", timeout=10000)
     assert page.locator("#replayScrub").is_enabled() and page.locator("#replayLive").is_enabled()
-    status = _get(base, "/api/replay")
+    status = get_json(base, "/api/replay")
     assert status["demo_id"] == demo["id"] and status["t"] == 0.0
     # Scrub like a user: drag the slider's value to 60 % of the demo.
     target = round(0.6 * status["duration"], 2)
     page.locator("#replayScrub").fill(str(target))
-    _wait(lambda: abs(_get(base, "/api/replay")["t"] - target) < 0.011, 5, "the seek to arrive")
+    _wait(lambda: abs(get_json(base, "/api/replay")["t"] - target) < 0.011, 5, "the seek to arrive")
     # The page learns the new cursor from its next status poll: wait for it, do not race it.
     page.wait_for_function(
         f"document.getElementById('replayTime').textContent.includes('{target:.2f} /')",
         timeout=10000,
     )
     assert app.state.bm.ui.replay.cursor == pytest.approx(target, abs=0.011)
-    _shot(page, "03b_replay")
+    screenshot(page, "03b_replay")
     page.select_option("#replaySpeed", "4")
     page.click("#replayPlay")
-    _wait(lambda: _get(base, "/api/replay")["speed"] == 4.0, 5, "speed 4")
-    _wait(lambda: not _get(base, "/api/replay")["playing"], 10, "playback to reach the end")
-    assert _get(base, "/api/replay")["t"] == pytest.approx(status["duration"], abs=1e-3)
+    _wait(lambda: get_json(base, "/api/replay")["speed"] == 4.0, 5, "speed 4")
+    _wait(lambda: not get_json(base, "/api/replay")["playing"], 10, "playback to reach the end")
+    assert get_json(base, "/api/replay")["t"] == pytest.approx(status["duration"], abs=1e-3)
     page.click("#replayLive")
     page.wait_for_function("window.bimanual.replay.status?.active === false", timeout=10000)
     assert page.locator("#replayTime").inner_text() == "live"
@@ -371,7 +353,7 @@ def test_scene_form_rebuilds_world_and_page_follows(page, live) -> None:
     page.fill("#sceneForm input[name=tolerance_mm]", "4")
     page.click("#sceneForm button[type=submit]")
     page.locator(".toast.ok", has_text="4 mm").wait_for(timeout=30000)
-    assert _get(base, "/api/scene")["tolerance_mm"] == 4.0
+    assert get_json(base, "/api/scene")["tolerance_mm"] == 4.0
     assert app.state.bm.ui is not None and app.state.bm.ui_error is None
     # Telemetry keeps flowing from the new world.
     n = page.evaluate("window.bimanual.state.frames")

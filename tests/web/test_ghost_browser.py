@@ -7,8 +7,6 @@ from __future__ import annotations
 
 import itertools
 import json
-import os
-import tempfile
 import urllib.request
 from collections.abc import Iterator
 from pathlib import Path
@@ -16,11 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.web.live import app_page, running_app
+from tests.web.live import app_page, running_app, screenshot
 from tests.web.live import wait_until as _wait
 
 pytestmark = pytest.mark.browser
-SHOTS = Path(os.environ.get("BIMANUAL_SCREENSHOTS", tempfile.gettempdir())) / "bimanual-web-shots"
 GHOST_NODES = ("/ghost/mean", "/ghost/band", "/ghost/end")
 
 
@@ -69,14 +66,6 @@ def _upload(base: str, path: str, file: Path) -> object:
         return json.loads(resp.read())
 
 
-def _shot(pg, name: str, selector: str | None = None) -> Path:
-    SHOTS.mkdir(exist_ok=True)
-    path = SHOTS / f"{name}.png"
-    # generous: with software WebGL one page frame can take many seconds on a busy machine
-    (pg if selector is None else pg.locator(selector)).screenshot(path=str(path), timeout=120000)
-    return path
-
-
 def _model_id(live) -> int:
     return live[1].state.bm.catalog.list_models()[-1].id
 
@@ -98,7 +87,7 @@ def test_header_fits_at_1100_px(page) -> None:
             cut: ['driver', 'gripState', 'recPill', 'readout'].filter(cut) }; })()"""
     )
     assert fit == {"header": True, "inside": True, "cut": []}, fit
-    _shot(page, "header_1100", "header.bar")
+    screenshot(page, "header_1100", "header.bar")
 
 
 def test_ghost_path_shows_the_models_prediction_and_goes_away(page, live) -> None:
@@ -145,7 +134,7 @@ def test_ghost_path_shows_the_models_prediction_and_goes_away(page, live) -> Non
     drawn = "window.bimanual.quality.drawn"
     n = page.evaluate(drawn)
     page.wait_for_function(f"{drawn} > {n} + 3", timeout=60000)  # the view drew the ghost
-    _shot(page, "ghost_path")
+    screenshot(page, "ghost_path")
     page.locator("#ghostToggle").dispatch_event("click")
     page.wait_for_function("document.getElementById('ghostStatus').textContent === 'off'")
     _wait(lambda: ui.ghost.shown is None, 10, "the ghost removed")
@@ -169,7 +158,7 @@ def test_replay_phase_rises_along_a_successful_demo(page, live) -> None:
     assert all(b > a for a, b in itertools.pairwise(phases[:-1])), phases  # rising throughout
     assert phases[-1] >= phases[-2], phases
     assert app.state.bm.phases.computed == 1
-    _shot(page, "replay_phase", "#replayBar")
+    screenshot(page, "replay_phase", "#replayBar")
     page.evaluate("window.bimanual.replay.control('live')")
 
 
@@ -214,5 +203,5 @@ def test_a_finished_run_replays_with_its_phase_trace(page, live) -> None:
     assert duration == pytest.approx(run.duration_s, abs=0.1)
     start, middle, end = (_phase_at(page, round(f * duration, 2)) for f in (0.0, 0.5, 1.0))
     assert start < 0.05 < middle < end and end >= 0.95, (start, middle, end)
-    _shot(page, "replay_run_phase", "#replayBar")
+    screenshot(page, "replay_run_phase", "#replayBar")
     page.evaluate("window.bimanual.replay.control('live')")

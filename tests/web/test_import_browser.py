@@ -5,8 +5,6 @@ format. The real app without its 3D view and headless Chromium; tests run in fil
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import zipfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -14,11 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.web.live import app_page, running_app
+from tests.web.live import app_page, running_app, screenshot
 from tests.web.live import wait_until as _wait
 
 pytestmark = pytest.mark.browser
-SHOTS = Path(os.environ.get("BIMANUAL_SCREENSHOTS", tempfile.gettempdir())) / "bimanual-web-shots"
 
 
 @pytest.fixture(scope="module")
@@ -31,11 +28,6 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, object
 def page(browser, live) -> Iterator[object]:
     with app_page(browser, live[0], height=760) as pg:
         yield pg
-
-
-def _shot(pg, name: str) -> None:
-    SHOTS.mkdir(exist_ok=True)
-    pg.screenshot(path=str(SHOTS / f"{name}.png"))
 
 
 @pytest.fixture(scope="module")
@@ -98,7 +90,7 @@ def test_import_cli_demos_and_export_a_selection(page, live, cli_files, tmp_path
         info = json.loads(zf.read("meta/info.json"))
     assert info["total_episodes"] == 2
     assert info["total_frames"] == sum(d.n_samples for d in originals)
-    _shot(page, "import_export_demos")
+    screenshot(page, "import_export_demos")
 
 
 def test_import_a_cli_model_and_run_it(page, live, cli_files) -> None:
@@ -116,4 +108,4 @@ def test_import_a_cli_model_and_run_it(page, live, cli_files) -> None:
     row = page.locator(f'#modelTable tbody tr[data-id="{models[-1].id}"]')
     row.wait_for()
     assert row.locator("td").nth(1).inner_text() == "promp"
-    _shot(page, "import_model")
+    screenshot(page, "import_model")

@@ -9,7 +9,7 @@ from collections.abc import Iterator
 
 import pytest
 
-from tests.web.live import FUNCTIONAL, running_app
+from tests.web.live import FUNCTIONAL, claim_seat, running_app, session_of
 from tests.web.live import wait_until as _wait
 
 pytestmark = pytest.mark.browser
@@ -51,16 +51,6 @@ def _post(base: str, path: str) -> None:
     urllib.request.urlopen(req, timeout=10).close()
 
 
-def _session(live):
-    return live[1].state.bm.session
-
-
-def _claim(pg) -> None:
-    if not pg.evaluate("window.bimanual.state.you"):
-        pg.click("#claim")
-    pg.wait_for_function("window.bimanual.state.you === true", timeout=10000)
-
-
 def _toasts(pg) -> str:
     return pg.locator("#toasts").inner_text()
 
@@ -88,10 +78,10 @@ def test_learn_picker_follows_ok_marks(page) -> None:
 
 def test_release_and_grasp_from_the_teleop_tab_and_key_g(page, live) -> None:
     """Bug 3: no gripper control, so teleop demos could never end released (success)."""
-    session = _session(live)
+    session = session_of(live)
     page.evaluate("window.bimanual.showTab('teleop')")
     assert page.locator("#grip").is_disabled()  # not the driver yet
-    _claim(page)
+    claim_seat(page)
     page.wait_for_function("!document.getElementById('grip').disabled", timeout=5000)
     assert page.locator("#grip").inner_text() == "Release grippers (G)"
     page.click("#grip")
@@ -127,11 +117,11 @@ def test_push_limit_error_names_the_field(page) -> None:
 def test_closing_the_page_while_recording_stops_and_saves(page, browser, live) -> None:
     """Bug 8: the server kept recording for 936 s after the driver's page was closed."""
     base, _ = live
-    session = _session(live)
+    session = session_of(live)
     page.click("#claim")  # give the seat up for the second page
     page.wait_for_function("window.bimanual.state.you === false", timeout=5000)
     ctx, other = _open(browser, base)
-    _claim(other)
+    claim_seat(other)
     other.evaluate("window.bimanual.showTab('record')")
     other.click("#recStart")
     _wait(lambda: session.latest().recording, 5, "the recording to start")
@@ -181,9 +171,9 @@ def test_run_after_the_bracket_was_let_go_says_press_reset(page, live) -> None:
 
     _wait(lambda: job_status() in ("done", "failed"), 60, "training")
     assert job_status() == "done"
-    session = _session(live)
+    session = session_of(live)
     page.evaluate("window.bimanual.showTab('teleop')")
-    _claim(page)
+    claim_seat(page)
     page.wait_for_function("!document.getElementById('grip').disabled", timeout=5000)
     page.click("#grip")  # how a successful run leaves the cell: the grippers let go
     _wait(lambda: not session.latest().grasped, 5, "the grippers to open")

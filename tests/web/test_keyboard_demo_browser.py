@@ -11,19 +11,15 @@ time or frames, never wall-clock rates."""
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from collections.abc import Iterator
-from pathlib import Path
 
 import pytest
 
 from sim.teleop import PAGE_MAX_ANGULAR_RPS, PAGE_MAX_LINEAR_MPS
-from tests.web.live import app_page, running_app
+from tests.web.live import app_page, running_app, screenshot
 from tests.web.live import wait_until as _wait
 
 pytestmark = pytest.mark.browser
-SHOTS = Path(os.environ.get("BIMANUAL_SCREENSHOTS", tempfile.gettempdir())) / "bimanual-web-shots"
 
 TOLERANCE_MM = 5.0
 """Diametral clearance of the scene driven here (the single-arm default) [mm]."""
@@ -168,9 +164,7 @@ def test_keyboard_demo_inserts_releases_and_downloads_as_a_success(page, live, t
         "document.getElementById('gripState').dataset.state === 'ok'", timeout=20000
     )
     assert page.locator("#gripState").inner_text() == "released · seated · ✓ success"
-    shot = SHOTS / "keyboard_demo_success.png"
-    SHOTS.mkdir(exist_ok=True)
-    page.screenshot(path=str(shot))
+    screenshot(page, "keyboard_demo_success")
     done = _after_sim(page, 0.5, "half a second released on the pegs")
     assert done["success"] and done["t"] - t_start < SIM_BUDGET_S, done["t"] - t_start
     assert session.latest().recording  # stop on success is off: it records on

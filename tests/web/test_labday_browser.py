@@ -5,20 +5,17 @@ two cores) and headless Chromium; tests run in file order on one page."""
 from __future__ import annotations
 
 import json
-import os
 import re
-import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from tests.web.live import FUNCTIONAL, app_page, running_app
+from tests.web.live import FUNCTIONAL, app_page, claim_seat, running_app, screenshot, session_of
 from tests.web.live import wait_until as _wait
 
 pytestmark = pytest.mark.browser
-SHOTS = Path(os.environ.get("BIMANUAL_SCREENSHOTS", tempfile.gettempdir())) / "bimanual-web-shots"
 
 
 @pytest.fixture(scope="module")
@@ -33,24 +30,6 @@ def page(browser, live) -> Iterator[object]:
         yield pg
 
 
-def _session(live):
-    return live[1].state.bm.session
-
-
-def _shot(pg, name: str, selector: str | None = None) -> Path:
-    """Save the page (or the element ``selector``) as ``SHOTS/name.png`` for a human to look at."""
-    SHOTS.mkdir(exist_ok=True)
-    path = SHOTS / f"{name}.png"
-    (pg if selector is None else pg.locator(selector)).screenshot(path=str(path))
-    return path
-
-
-def _claim(pg) -> None:
-    if not pg.evaluate("window.bimanual.state.you"):
-        pg.click("#claim")
-    pg.wait_for_function("window.bimanual.state.you === true", timeout=10000)
-
-
 def _mode(pg, mode: str) -> None:
     pg.click(f"#modes button[data-mode={mode}]")
     pg.wait_for_function(f"window.bimanual.state.frame.mode === '{mode}'", timeout=10000)
@@ -63,7 +42,7 @@ def test_pads_stay_put_when_the_mode_becomes_space_mouse(page, live) -> None:
     """Bug 7: the hint above the pads hid in Space-mouse mode and the pads jumped 20.8 px under
     the pointer, so a pure-right drag started from Idle became a command 20° off."""
     page.evaluate("window.bimanual.showTab('teleop')")
-    _claim(page)
+    claim_seat(page)
     _mode(page, "idle")
     page.wait_for_function(f"{_HINT_VISIBILITY} === 'visible'")
     box = page.locator("#padTrans").bounding_box()
@@ -74,7 +53,7 @@ def test_pads_stay_put_when_the_mode_becomes_space_mouse(page, live) -> None:
     page.wait_for_function(f"{_HINT_VISIBILITY} === 'hidden'")
     page.mouse.move(cx + 40, cy, steps=4)
     right, up = page.evaluate("window.bimanual.spacemouse.trans.value")
-    _shot(page, "bug7_pads_space_mouse")
+    screenshot(page, "bug7_pads_space_mouse")
     page.mouse.up()
     after = page.locator("#padTrans").bounding_box()
     assert after["y"] == pytest.approx(box["y"], abs=0.5), (box, after)
@@ -85,7 +64,7 @@ def test_pads_stay_put_when_the_mode_becomes_space_mouse(page, live) -> None:
 def test_obstruction_band_stays_inside_the_phase_plot(page, live) -> None:
     """Bug 11: with the obstruction on after the phase trace ended (a run stopped), the red band
     ran past the plot's right edge."""
-    session = _session(live)
+    session = session_of(live)
     page.evaluate("window.bimanual.showTab('monitor')")
     page.wait_for_function("window.bimanual.plots.phase !== null")
     page.check("#obstruction")
@@ -112,7 +91,7 @@ def test_obstruction_band_stays_inside_the_phase_plot(page, live) -> None:
         past = count(Math.ceil(b.left + b.width) + 1, c.width);
         return [inside, past]; }"""
     )
-    _shot(page, "bug11_obstruction_band", "#phasePlot")
+    screenshot(page, "bug11_obstruction_band", "#phasePlot")
     page.uncheck("#obstruction")
     _wait(lambda: not session.latest().obstruction, 10, "the obstruction to go")
     inside, past = outside
@@ -143,7 +122,7 @@ def test_study_page_links_only_demos_of_the_trials_method(page, browser, live) -
     refresh, an "idle" demo accepted for the space-mouse condition, no CSV export, internal
     keys (space_mouse/standard) in messages."""
     base, _ = live
-    _claim(page)
+    claim_seat(page)
     idle = _record(base, page, "idle")
     sm = _record(base, page, "space_mouse")
     _mode(page, "idle")
@@ -193,7 +172,7 @@ def test_study_page_links_only_demos_of_the_trials_method(page, browser, live) -
     assert "space_mouse" not in message and "/standard" not in message
     pg.wait_for_function("window.refreshes >= 3", timeout=15000)  # background refreshes ran
     assert pg.locator("#error").inner_text() == message
-    _shot(pg, "bug12_study_error_kept")
+    screenshot(pg, "bug12_study_error_kept")
     pg.select_option('tr[data-code="P01"] select', str(sm))
     pg.click('tr[data-code="P01"] [data-action="link"]')
     pg.wait_for_function("document.getElementById('error').textContent === ''")
@@ -225,9 +204,9 @@ def _hold_key(pg, session, key: str, sim_s: float = 1.0) -> object:
 def test_keys_move_the_bracket_in_the_cameras_frame(page, live) -> None:
     """Pad/key axes follow the camera: D (screen-right) moves +x seen from the top, +y seen from
     the side (+x looks back along −x); the world frame is an option (D = −y)."""
-    session = _session(live)
+    session = session_of(live)
     page.evaluate("window.bimanual.showTab('teleop')")
-    _claim(page)
+    claim_seat(page)
     _mode(page, "space_mouse")
     page.locator("h1").click()
     page.keyboard.press("2")  # top view
@@ -257,7 +236,7 @@ def test_offset_readout_shows_the_bracket_to_peg_offset(page, live) -> None:
 
     from sim.alignment import alignment
 
-    session = _session(live)
+    session = session_of(live)
     page.wait_for_function("window.bimanual.state.frame.alignment !== null")
     text, bracket = page.evaluate(
         """() => { const b = window.bimanual, f = b.state.frame; b.alignment.render(f);
@@ -286,7 +265,7 @@ def test_offset_readout_shows_the_bracket_to_peg_offset(page, live) -> None:
     _wait(steady, 30, "the bracket to settle over the pegs")
     page.wait_for_function("document.getElementById('offsetOut').dataset.state === 'aligned'")
     assert page.evaluate(colour) != far
-    _shot(page, "offset_readout_aligned")
+    screenshot(page, "offset_readout_aligned")
 
 
 def test_record_from_the_teleop_tab_with_keys_rec_in_the_header_idle_trimmed(page, live) -> None:
@@ -295,10 +274,10 @@ def test_record_from_the_teleop_tab_with_keys_rec_in_the_header_idle_trimmed(pag
     from server.recording import load_demo
 
     app = live[1]
-    session = _session(live)
+    session = session_of(live)
     catalog = app.state.bm.catalog
     page.evaluate("window.bimanual.showTab('teleop')")
-    _claim(page)
+    claim_seat(page)
     assert page.locator("#tab-teleop [data-rec=start]").is_visible()
     assert page.locator("#recPill").inner_text() == "not recording"
     page.locator("h1").click()
@@ -310,7 +289,7 @@ def test_record_from_the_teleop_tab_with_keys_rec_in_the_header_idle_trimmed(pag
     page.wait_for_function(
         "/● REC 0:0[1-9]\\.\\d/.test(document.getElementById('recPill').textContent)"
     )
-    _shot(page, "rec_header_teleop_tab")
+    screenshot(page, "rec_header_teleop_tab")
     page.keyboard.press("x")  # discard
     _wait(lambda: not session.latest().recording, 10, "the recording to be discarded")
     page.wait_for_function("document.getElementById('recPill').textContent === 'not recording'")
@@ -382,7 +361,7 @@ def test_demo_list_shows_quality_a_summary_and_sorts(page, live) -> None:
     assert order() == by_path
     page.click("#demoTable th[data-sort=path]")
     assert order() == by_path[::-1]
-    _shot(page, "demo_quality_sorted")
+    screenshot(page, "demo_quality_sorted")
     page.click("#demoTable th[data-sort=id]")
     assert order() == sorted(rows)
 
@@ -409,4 +388,4 @@ def test_models_list_names_its_demos_created_time_and_run_success(page, live) ->
     assert cells.nth(3).inner_text() == " ".join(f"#{i}" for i in ids)
     assert re.fullmatch(r"\d\d:\d\d( [AP]M)?", cells.nth(4).inner_text()), cells.nth(4).inner_text()
     assert cells.nth(5).inner_text() == "–"  # never run
-    _shot(page, "models_list")
+    screenshot(page, "models_list")

@@ -4,21 +4,16 @@ Chromium; tests run in file order (train, run, then the monitor's disturbances).
 
 from __future__ import annotations
 
-import json
-import os
-import tempfile
-import urllib.request
 from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from tests.web.live import app_page, running_app
+from tests.web.live import app_page, get_json, running_app, screenshot, session_of
 from tests.web.live import wait_until as _wait
 
 pytestmark = pytest.mark.browser
-SHOTS = Path(os.environ.get("BIMANUAL_SCREENSHOTS", tempfile.gettempdir())) / "bimanual-web-shots"
 
 
 @pytest.fixture(scope="module")
@@ -44,20 +39,6 @@ def cli_demos(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out / "demos.hdf5"
 
 
-def _session(live):
-    return live[1].state.bm.session
-
-
-def _get(base: str, path: str) -> object:
-    with urllib.request.urlopen(base + path, timeout=10) as resp:
-        return json.loads(resp.read())
-
-
-def _shot(pg, name: str) -> None:
-    SHOTS.mkdir(exist_ok=True)
-    pg.screenshot(path=str(SHOTS / f"{name}.png"))
-
-
 def test_no_gpu_hint_only_when_there_is_a_3d_view(page, live) -> None:
     """Software WebGL is detected here, but this server runs no 3D view (``--no-ui``): the page
     does not suggest making it lighter (test_browser.py: with the view, it does)."""
@@ -76,8 +57,8 @@ def test_train_and_run_policy_updates_phase_plot(page, live, cli_demos) -> None:
     page.select_option("#modelKind", "enbip")
     page.click("#train")
     page.locator("#modelTable tbody tr[data-id]").first.wait_for(timeout=60000)
-    _shot(page, "04_trained")
-    models = _get(base, "/api/models")
+    screenshot(page, "04_trained")
+    models = get_json(base, "/api/models")
     assert len(models) == 1 and models[0]["kind"] == "enbip"
     assert sorted(models[0]["observe"]) == ["ft", "joints"]
     page.click("#modelTable tbody tr button:has-text('Run')")
@@ -93,7 +74,7 @@ def test_train_and_run_policy_updates_phase_plot(page, live, cli_demos) -> None:
     assert np.all(np.isfinite(mean)) and np.all((mean >= -0.5) & (mean <= 1.5))
     assert np.all(hi >= mean) and np.all(lo <= mean)
     assert np.all(np.diff(t) >= 0)
-    _shot(page, "05_monitor")
+    screenshot(page, "05_monitor")
     page.click("#monStop")
     page.wait_for_function("window.bimanual.state.frame.mode !== 'policy'", timeout=10000)
     # The stored outcome shows in the Learn tab (status line and runs table).
@@ -110,7 +91,7 @@ def test_train_and_run_policy_updates_phase_plot(page, live, cli_demos) -> None:
 
 
 def test_monitor_push_form_and_obstruction_reach_the_world(page, live) -> None:
-    session = _session(live)
+    session = session_of(live)
     page.click(".tabs button[data-tab=monitor]")
     page.wait_for_function("document.getElementById('pushLimits').textContent.includes('50 N')")
     page.fill("#pushForm input[name=force_n]", "30")
