@@ -4,7 +4,8 @@ Each variant changes one thing in how our filter (:class:`learning.enkf.PhaseEnK
 run on cases (a)–(c) of ``bench/phase_filter.py`` and prints its open-loop phase MAE and the
 paired difference to the baseline (same demos, same seeds; ± one standard error).
 
-    python -m bench.phase_filter_diagnose [--repeats 3] [--held-out 20] [--only NAME ...]
+    python -m bench.phase_filter_diagnose [--repeats 3] [--held-out 20] [--only NAME ...] \
+        [--task-seed 0]
 """
 
 from __future__ import annotations
@@ -174,11 +175,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--held-out", type=int, default=20)
     ap.add_argument("--only", nargs="*", help="variant names to run (default all)")
+    ap.add_argument("--task-seed", type=int, default=0, help="seed of the synthetic task")
     ap.add_argument("--runtime", action="store_true", help="run the run-time-settings ablation")
     args = ap.parse_args(argv)
     cases = (("(a)", 1.0), ("(b) 1.5x", 1.5), ("(c) 0.6x", 0.6))
     for label, speed in cases:
-        task, train, tests, truths = standard_task(speed, args.held_out)
+        task, train, tests, truths = standard_task(speed, args.held_out, seed=args.task_seed)
         model = EnBIP.fit(train, dim_names=task.dim_names(), n_basis=10, dt=task.dt)
         raw = no_offset(model, train)
         rows: list[tuple[str, Settings, dict]] = []
