@@ -41,10 +41,13 @@ def cli_demos(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_no_gpu_hint_only_when_there_is_a_3d_view(page, live) -> None:
     """Software WebGL is detected here, but this server runs no 3D view (``--no-ui``): the page
-    does not suggest making it lighter (test_browser.py: with the view, it does)."""
+    does not suggest making it lighter, and its 3D quality picker is off, saying why
+    (test_browser.py: with the view, the hint shows and the picker works)."""
     assert "swiftshader" in page.evaluate("window.bimanual.quality.renderer").lower()
     assert live[1].state.bm.ui is None
     page.wait_for_function("document.getElementById('gpuHint').hidden", timeout=10000)
+    page.wait_for_function("document.getElementById('view3d').disabled", timeout=10000)
+    assert "--no-ui" in page.locator("#view3d").get_attribute("title")
 
 
 def test_train_and_run_policy_updates_phase_plot(page, live, cli_demos) -> None:

@@ -40,7 +40,11 @@ export class ViewQuality {
   get mode() { return this.el.value; }
 
   /** The server runs no 3D view (`bimanual serve --no-ui`): nothing to make lighter. */
-  viewAbsent() { $("gpuHint").hidden = true; }
+  viewAbsent() {
+    $("gpuHint").hidden = true;
+    this.el.disabled = true;
+    this.el.title = "No 3D view: this server runs without it (--no-ui)";
+  }
 
   set(mode) {
     this.el.value = mode;
