@@ -135,6 +135,37 @@ def test_no_gpu_mode_throttles_or_pauses_the_3d_view(page) -> None:
     page.select_option("#view3d", "paused")
 
 
+def test_quality_changes_while_the_3d_view_holds_no_html_page(page) -> None:
+    """Setting the 3D quality while the view's frame holds no HTML document (mid-remount the new
+    document has no <head> yet; an SVG document never has one) neither throws nor is lost: low
+    mode takes hold when the 3D view loads again (before: TypeError on `head.appendChild`)."""
+    frame = "document.getElementById('viser')"
+    errors: list[str] = []
+
+    def on_error(e: object) -> None:
+        errors.append(f"{e}\n{getattr(e, 'stack', '')}")
+
+    page.on("pageerror", on_error)
+    try:
+        page.evaluate(f"{frame}.src = '/static/favicon.svg'")
+        page.wait_for_function(
+            f"{frame}.contentDocument?.contentType === 'image/svg+xml'"
+            f" && {frame}.contentDocument.readyState === 'complete'"
+        )
+        assert page.evaluate(f"{frame}.contentDocument.head") is None
+        page.evaluate("window.bimanual.quality.set('low')")  # raised here before
+        page.select_option("#view3d", "paused")
+        page.evaluate("window.bimanual.quality.set('low')")  # mounts the 3D view again
+        page.wait_for_function(
+            f"{frame}.contentDocument?.getElementById('bimanual-low')?.textContent.includes('zoom')",
+            timeout=60000,
+        )
+    finally:
+        page.remove_listener("pageerror", on_error)
+        page.select_option("#view3d", "paused")  # software WebGL: keep the cores for the rest
+    assert not [e for e in errors if "gpu.js" in e], errors
+
+
 def test_camera_presets_move_the_3d_view(page, live) -> None:
     """Buttons (and keys 1–5) over the view: top, front, side, follow; the server then reports
     where screen-right points, which the pads and keys follow."""

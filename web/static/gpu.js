@@ -66,10 +66,15 @@ export class ViewQuality {
   /** Wrap the 3D view's requestAnimationFrame: count frames and, in low mode, throttle them;
    * in low mode the view's own panels and notifications are zoomed back to their normal size. */
   hook() {
-    let w;
-    try { w = $("viser").contentWindow; } catch { return; }
-    if (!w || !w.requestAnimationFrame || w.location.href === "about:blank") return;
-    const doc = w.document;
+    // The frame may be mid-navigation (a remount: its new document has no <head> yet), blank,
+    // or not an HTML page: then there is nothing to hook now; its load event calls this again.
+    let w, doc;
+    try {
+      w = $("viser").contentWindow;
+      if (!w || !w.requestAnimationFrame || w.location.href === "about:blank") return;
+      doc = w.document;
+    } catch { return; }
+    if (!doc?.head) return;
     let style = doc.getElementById("bimanual-low");
     if (!style) {
       style = doc.createElement("style");
