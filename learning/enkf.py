@@ -4,15 +4,16 @@ The ensemble X has shape (E, S) with S = 2 + D·B: column 0 is the phase φ, col
 velocity φ̇ [1/s], then the basis weights. Internally the weight blocks are ordered observed
 dimensions first so that h(X) reads a contiguous view; :class:`PhaseEnKF` keeps the permutation.
 Everything is vectorised over the ensemble; the step costs a handful of small dense products and
-one Cholesky solve (LAPACK ``dposv``), no inverse, no loop per member and no allocation of an
-ensemble-sized array: every product writes into a buffer made once, the update into X itself.
+one Cholesky solve (LAPACK ``dpotrf``, then two BLAS ``dtrsm`` from the right), no inverse, no
+loop per member and no allocation of an ensemble-sized array: every product and every noise block
+writes into a buffer made once, the update into X itself.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg.blas import dgemm
-from scipy.linalg.lapack import dposv
+from scipy.linalg.blas import dgemm, dtrsm
+from scipy.linalg.lapack import dpotrf
 
 from learning.basis import BasisSpec
 from learning.errors import ConfigError, LearningError, ShapeError
@@ -135,24 +136,24 @@ class PhaseEnKF:
             )
         self.velocity_reversion_s = velocity_reversion_s
         self._v0 = X0[:, 1].copy()  # each member's prior phase velocity [1/s]
-        self._reversion_maps: dict[float, tuple[np.ndarray, np.ndarray]] = {}
-        self._noise_x = np.empty((0, E, 2))  # pre-drawn ε_x per step, (block, E, 2)
-        self._noise_y = np.empty((0, E, self.m))  # pre-drawn ε_y per step, (block, E, m)
-        self._block = max(8, 20_000 // (E * (2 + self.m)))  # steps per refill
-        self._k = 0
+        self._reversion_maps: dict[float, tuple[float, np.ndarray]] = {}
+        self._block = block = max(8, 20_000 // (E * (2 + self.m)))  # steps per refill
+        self._z32 = np.empty((block, E, 2 + self.m), dtype=np.float32)  # standard normals
+        self._noise_x = np.empty((block, E, 2))  # pre-drawn ε_x per step
+        self._noise_y = np.empty((block, E, self.m))  # pre-drawn ε_y per step
+        self._k = block  # (the first step draws the first block)
         self._first = True  # the first step corrects X0 without predicting (see step)
         # Cached basis table at phases k / resolution − PAD (nearest-cell lookup).
         self._res = float(resolution)
         grid = (np.arange(int((1 + 2 * self._PAD) * resolution) + 1) + 0.5) / resolution
         self._table = spec.evaluate(grid - self._PAD)
-        self._F = np.eye(2)  # constant-velocity transition of [φ, φ̇]; F[0, 1] = Δt
-        self._P2 = np.empty((E, 2))
         self._noise_maps: dict[float, np.ndarray] = {}
         self._Rc = np.diag(self._R_over_c)
         self._tmp = np.empty(E)
+        self._cell = np.empty(E, dtype=np.intp)
         self._Phi = np.empty((E, B, 1))
         self._HX = np.empty((E, self.m, 1))
-        self._HA = np.empty((E, self.m))
+        self._HAt = np.empty((self.m, E))  # (HA)ᵀ, C order: HA is its Fortran view for dtrsm
         self._Wp = np.empty((self.m, self.m))
         self._Dy = np.empty((E, self.m))
         self._GX = np.empty((self.m, S))
@@ -172,12 +173,17 @@ class PhaseEnKF:
     def _draw(self) -> tuple[np.ndarray, np.ndarray]:
         """Next step's pre-drawn noise: ε_x ~ N(0, Q) shape (E, 2), ε_y ~ N(0, R) shape (E, m).
 
-        Drawn for a block of steps at once, as one (block, E, 2 + m) array of standard normals
-        (float32: half the generator's work), scaled into two contiguous float64 arrays."""
-        if self._k >= self._noise_x.shape[0]:
-            z32 = self._rng.standard_normal((self._block, self.E, 2 + self.m), dtype=np.float32)
-            self._noise_x = z32[..., :2].astype(np.float64) @ self._L.T
-            self._noise_y = np.multiply(z32[..., 2:], self._sqrtR)  # float64 (√R is)
+        Drawn for a block of steps at once, as one (block, E, 2 + m) array of float32 standard
+        normals z, scaled into two contiguous float64 buffers: ε_x = L z[:2] (L lower
+        triangular, written out: a stacked (2, 2) matmul costs ten times more), ε_y = √R z[2:]."""
+        if self._k >= self._block:
+            z32 = self._rng.standard_normal(dtype=np.float32, out=self._z32)
+            (l00, _), (l10, l11) = self._L
+            ex, z0, z1 = self._noise_x, z32[..., 0], z32[..., 1]
+            np.multiply(z0, l00, out=ex[..., 0])
+            np.multiply(z0, l10, out=ex[..., 1])
+            ex[..., 1] += z1 * l11
+            np.multiply(z32[..., 2:], self._sqrtR, out=self._noise_y)  # float64 (√R is)
             self._k = 0
         k = self._k
         self._k = k + 1
@@ -195,13 +201,14 @@ class PhaseEnKF:
             self._noise_maps[dt] = M
         return M
 
-    def _reversion(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """Transition F (2, 2) and φ̇ offset (E,) of the mean-reverting velocity for step dt."""
+    def _reversion(self, dt: float) -> tuple[float, np.ndarray]:
+        """Decay e^(−Δt/τ) and φ̇ offset (1 − e^(−Δt/τ))·v, shape (E,), of the mean-reverting
+        velocity for step dt [s]."""
         cached = self._reversion_maps.get(dt)
         if cached is None:
             assert self.velocity_reversion_s is not None
             decay = float(np.exp(-dt / self.velocity_reversion_s))
-            cached = np.array([[1.0, dt], [0.0, decay]]), (1.0 - decay) * self._v0
+            cached = decay, (1.0 - decay) * self._v0
             self._reversion_maps[dt] = cached
         return cached
 
@@ -242,12 +249,14 @@ class PhaseEnKF:
             # (Φ read from the cached table, cell k holds Φ((k + ½) / resolution − PAD)).
             t = np.add(X[:, 0], self._PAD, out=self._tmp)
             t *= self._res
-            np.take(self._table, t.astype(np.intp), axis=0, out=self._Phi[:, :, 0], mode="clip")
+            np.copyto(self._cell, t, casting="unsafe")  # truncation, as astype(np.intp)
+            np.take(self._table, self._cell, axis=0, out=self._Phi[:, :, 0], mode="clip")
             # (E, m, B) @ (E, B, 1): one small product per member, batched.
             HX = np.matmul(self._W_obs, self._Phi, out=self._HX)[:, :, 0]
-            HA = np.matmul(self._C, HX, out=self._HA)  # paper eq. 4: deviations from the mean of h
+            # Paper eq. 4: deviations from the mean of h, HA = C HX, kept transposed (C = Cᵀ).
+            HAt = np.matmul(HX.T, self._C, out=self._HAt)
             # Paper eq. 5, W = 1/(E−1) HA (HA)ᵀ + R, kept as W' = (E−1) W = HAᵀHA + (E−1) R.
-            Wp = np.matmul(HA.T, HA, out=self._Wp)
+            Wp = np.matmul(HAt, HAt.T, out=self._Wp)
             # Innovation against perturbed observations y + ε_j, ε_j ~ N(0, R) (std √R).
             Dy = np.subtract(y, HX, out=self._Dy)
             if held:  # R / s²: perturbations of std √R / s
@@ -260,13 +269,16 @@ class PhaseEnKF:
             # X ← X + Dy Kᵀ equals X ← X + T A with T = Dy G, G = W'⁻¹ HAᵀ (one Cholesky
             # solve). The rows of T sum to zero (HA is centred), so T A = T X = Dy (G X): A and
             # the (E, E) matrix T are never formed, O(E·m·S) instead of O(E²·S). W' and HA are
-            # not needed afterwards: LAPACK factors W' (symmetric: W'ᵀ is its Fortran view) and
-            # writes G over HAᵀ in place.
-            _, G, info = dposv(Wp.T, HA.T, lower=1, overwrite_a=1, overwrite_b=1)
+            # not needed afterwards: LAPACK factors W' = L Lᵀ in place (symmetric: W'ᵀ is its
+            # Fortran view), then Gᵀ = HA L⁻ᵀ L⁻¹ overwrites HA, two triangular solves from the
+            # right (OpenBLAS solves these 2.4× faster than dposv's from the left, measured).
+            L, info = dpotrf(Wp.T, lower=1, overwrite_a=1, clean=0)
             if info != 0:
                 raise FilterDivergedError(
                     f"innovation covariance: expected positive definite, got LAPACK info={info}"
                 )
+            Gt = dtrsm(1.0, L, HAt.T, side=1, lower=1, trans_a=1, overwrite_b=1)
+            G = dtrsm(1.0, L, Gt, side=1, lower=1, trans_a=0, overwrite_b=1).T
             GX = np.matmul(G, X, out=self._GX)
             # Xᵀ ← Xᵀ + (G X)ᵀ Dyᵀ in place (BLAS dgemm, β = 1, on X's Fortran view).
             dgemm(1.0, GX.T, Dy.T, beta=1.0, c=X.T, overwrite_c=1)
@@ -290,17 +302,13 @@ class PhaseEnKF:
             eps_x = eps_x @ self._phase_noise_map(h).T
         if hold != 1.0:
             eps_x = eps_x * np.sqrt(hold)
-        # Constant velocity φ ← φ + Δt φ̇.
-        self._F[0, 1] = h
-        if self.velocity_reversion_s is None:
-            np.matmul(X[:, :2], self._F.T, out=self._P2)
-        else:  # φ̇ ← v + (φ̇ − v)·e^(−Δt/τ) (extension): F[1, 1] = e^(−Δt/τ), plus (1 − F[1, 1]) v
-            F, bias = self._reversion(h)
-            np.matmul(X[:, :2], F.T, out=self._P2)
-            self._P2[:, 1] += bias
-        if hold != 1.0:  # phase advance s·Δt·φ̇ instead of Δt·φ̇
-            self._P2[:, 0] -= (1.0 - hold) * h * X[:, 1]
-        np.add(self._P2, eps_x, out=X[:, :2])
+        p, v = X[:, 0], X[:, 1]
+        p += np.multiply(v, hold * h, out=self._tmp)  # constant velocity φ ← φ + s·Δt·φ̇
+        if self.velocity_reversion_s is not None:  # φ̇ ← v + (φ̇ − v)·e^(−Δt/τ) (extension)
+            decay, bias = self._reversion(h)
+            v *= decay
+            v += bias
+        X[:, :2] += eps_x
 
     def model_order_weights(self, mean_state: np.ndarray) -> np.ndarray:
         """Mean weights back in model dimension order, shape (D, B)."""
