@@ -26,6 +26,7 @@ import tempfile
 import threading
 import time
 from collections.abc import Iterator
+from typing import Any
 
 import httpx
 import numpy as np
@@ -76,7 +77,7 @@ class Watcher:
 
     def __init__(self, base: str) -> None:
         self.ws = connect(f"ws://{base}/ws/telemetry", max_size=None)
-        self.latest: dict | None = None
+        self.latest: dict[str, Any] | None = None
         self.count = 0
         self.rtfs: list[float] = []
         self.cond = threading.Condition()
@@ -101,7 +102,7 @@ class Watcher:
         self.thread.join(timeout=3.0)
 
 
-def _bracket(msg: dict) -> np.ndarray:
+def _bracket(msg: dict[str, Any]) -> np.ndarray:
     return np.asarray(msg["bracket"], dtype=float)
 
 
@@ -116,7 +117,7 @@ def _rot(q: np.ndarray) -> np.ndarray:
     )
 
 
-def _send(ws: ClientConnection, msg: dict) -> None:
+def _send(ws: ClientConnection, msg: dict[str, object]) -> None:
     ws.send(json.dumps(msg))
 
 

@@ -30,6 +30,7 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import httpx
 import numpy as np
@@ -177,7 +178,7 @@ def _serve_instrumented(port: int, data: Path, log_level: str) -> None:
     app = create_app(settings)
 
     @app.get("/bench/ticks", include_in_schema=False)
-    async def ticks() -> dict:  # async: on the event loop, whose CPU time it reports
+    async def ticks() -> dict[str, Any]:  # async: on the event loop, whose CPU time it reports
         with lock:
             values = np.array(per_tick) * 1e3
             per_tick.clear()

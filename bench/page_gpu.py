@@ -19,13 +19,17 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from typing import TYPE_CHECKING
 
 from bench.latency import serve
+
+if TYPE_CHECKING:
+    from playwright.sync_api import Browser, Page
 
 MODES = ("full", "low", "paused")
 
 
-def _click_until(page, selector: str, done_js: str) -> float:
+def _click_until(page: Page, selector: str, done_js: str) -> float:
     """Seconds from a real click on ``selector`` until ``done_js`` holds in the page."""
     t0 = time.perf_counter()
     page.click(selector, timeout=120_000)
@@ -33,7 +37,9 @@ def _click_until(page, selector: str, done_js: str) -> float:
     return time.perf_counter() - t0
 
 
-def measure(browser, base: str, mode: str, *, seconds: float, clicks: int) -> dict[str, float]:
+def measure(
+    browser: Browser, base: str, mode: str, *, seconds: float, clicks: int
+) -> dict[str, float]:
     ctx = browser.new_context(viewport={"width": 1100, "height": 700})
     ctx.add_init_script(f"localStorage.setItem('bimanual.view3d', '{mode}')")
     page = ctx.new_page()

@@ -93,7 +93,10 @@ def runtime_settings() -> Settings:
 def ours_filter(model: EnBIP, observed: list[str], s: Settings, seed: int) -> StepFn:
     """Step function of our EnBIP filter (observations in data units); returns φ̂."""
     v_bar = float(np.mean(1.0 / model.durations))
-    vb = None if s.velocity_range is None else tuple(r * v_bar for r in s.velocity_range)
+    vb: tuple[float, float] | None = None
+    if s.velocity_range is not None:
+        lo, hi = s.velocity_range
+        vb = (lo * v_bar, hi * v_bar)
     f = model.filter(
         observed=observed, ensemble_size=s.E, seed=seed, noise_scale=s.noise_scale,
         phase_noise=model.phase_noise * s.phase_noise_scale, velocity_bounds=vb,

@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 from collections.abc import Callable
+from typing import Literal, TypedDict
 
 import numpy as np
 
@@ -22,6 +24,32 @@ from learning.enbip import EnBIP
 from learning.enkf import PhaseEnKF
 
 OBS = ["y[0]", "y[1]"]
+
+
+class Variant(TypedDict, total=False):
+    """Options of one variant (each absent key: as our filter does it)."""
+
+    E: int
+    q_scale: float
+    resolution: int
+    R_true: float
+    R_scale: float
+    no_offset: bool
+    clip: bool
+    phi0: Literal["plus_dt", "intprim"]
+    vel: Literal["intprim"]
+    cls: Literal["f64", "explicit", "std_R"]
+    extra: Literal["textbook"]
+
+
+class SettingsOverrides(TypedDict, total=False):
+    """Fields of :class:`Settings` a run-time variant replaces."""
+
+    E: int | None
+    noise_scale: float
+    phase_noise_scale: float
+    velocity_reversion_s: float | None
+    velocity_range: tuple[float, float] | None
 
 
 class Float64NoiseEnKF(PhaseEnKF):
@@ -52,7 +80,9 @@ class ExplicitGainEnKF(PhaseEnKF):
     """PhaseEnKF with the update written as x_j + K (y + ε_j − h(x_j)), K = P_xh (P_hh + R)⁻¹,
     on the same pre-drawn noise (isolates the (G X) form)."""
 
-    def step(self, y: np.ndarray, dt: float | None = None):  # type: ignore[override]
+    def step(  # type: ignore[override]
+        self, y: np.ndarray, dt: float | None = None
+    ) -> tuple[float, float, np.ndarray]:
         X = self.X
         eps_x, eps_y = self._draw()
         if self._first:  # X0 is the state at the first observation (as PhaseEnKF.step)
@@ -79,7 +109,7 @@ def no_offset(model: EnBIP, train: list[np.ndarray]) -> EnBIP:
     return dataclasses.replace(model, weights=W, offset=np.zeros_like(model.offset))
 
 
-def run_variant(model: EnBIP, Y: np.ndarray, seed: int, s: Settings, v: dict) -> np.ndarray:
+def run_variant(model: EnBIP, Y: np.ndarray, seed: int, s: Settings, v: Variant) -> np.ndarray:
     """Phase estimates of our filter on one demo under variant options ``v``."""
     idx = model.index(OBS)
     rng = np.random.default_rng(seed)
@@ -101,7 +131,11 @@ def run_variant(model: EnBIP, Y: np.ndarray, seed: int, s: Settings, v: dict) ->
     R = model.R[idx] * s.noise_scale * v.get("R_scale", 1.0)
     if "R_true" in v:
         R = np.full(len(idx), v["R_true"] ** 2) * s.noise_scale
-    classes = {"f64": Float64NoiseEnKF, "explicit": ExplicitGainEnKF, "std_R": StdREnKF}
+    classes: dict[str | None, type[PhaseEnKF]] = {
+        "f64": Float64NoiseEnKF,
+        "explicit": ExplicitGainEnKF,
+        "std_R": StdREnKF,
+    }
     cls = classes.get(v.get("cls"), PhaseEnKF)
     vr = s.velocity_range
     enkf = cls(
@@ -115,7 +149,7 @@ def run_variant(model: EnBIP, Y: np.ndarray, seed: int, s: Settings, v: dict) ->
     return np.array([enkf.step(y - off)[0] for y in Y[:, idx]])
 
 
-VARIANTS: dict[str, dict] = {
+VARIANTS: dict[str, Variant] = {
     "baseline": {},
     "q x0.1": {"q_scale": 0.1},
     "q x0.3": {"q_scale": 0.3},
@@ -138,7 +172,8 @@ VARIANTS: dict[str, dict] = {
     "intprim init + std R": {"phi0": "intprim", "vel": "intprim", "cls": "std_R"},
     "explicit-gain update": {"cls": "explicit"},
 }
-RUNTIME_VARIANTS: dict[str, tuple[dict, dict]] = {  # (Settings overrides, variant options)
+# name: (Settings overrides, variant options)
+RUNTIME_VARIANTS: dict[str, tuple[SettingsOverrides, Variant]] = {
     "run-time baseline": ({}, {}),
     "  E 20 (not 60)": ({"E": 20}, {}),
     "  textbook extra members": ({}, {"extra": "textbook"}),
@@ -163,7 +198,12 @@ def textbook_run(model: EnBIP, Y: np.ndarray, seed: int, s: Settings) -> np.ndar
     return np.array([step(y) for y in Y[:, model.index(OBS)]])
 
 
-def maes(fn: Callable[[np.ndarray, int], np.ndarray], tests, truths, repeats: int) -> np.ndarray:
+def maes(
+    fn: Callable[[np.ndarray, int], np.ndarray],
+    tests: list[np.ndarray],
+    truths: list[np.ndarray],
+    repeats: int,
+) -> np.ndarray:
     return np.array([
         np.mean(np.abs(fn(Y, r * 100 + j) - t))
         for r in range(repeats) for j, (Y, t) in enumerate(zip(tests, truths, strict=True))
@@ -183,7 +223,7 @@ def main(argv: list[str] | None = None) -> int:
         task, train, tests, truths = standard_task(speed, args.held_out, seed=args.task_seed)
         model = EnBIP.fit(train, dim_names=task.dim_names(), n_basis=10, dt=task.dt)
         raw = no_offset(model, train)
-        rows: list[tuple[str, Settings, dict]] = []
+        rows: list[tuple[str, Settings, Variant]] = []
         if args.runtime:
             rt = runtime_settings()
             rows = [(n, dataclasses.replace(rt, **o), v) for n, (o, v) in RUNTIME_VARIANTS.items()]
@@ -191,14 +231,12 @@ def main(argv: list[str] | None = None) -> int:
             rows = [(n, Settings(E=20), v) for n, v in VARIANTS.items()]
         rows = [r for r in rows if not args.only or r[0].strip() in args.only or "baseline" in r[0]]
         s0 = rows[0][1]
-        tb = maes(lambda Y, sd, m=model, s0=s0: textbook_run(m, Y, sd, s0), tests, truths,
-                  args.repeats)  # fmt: skip
+        tb = maes(functools.partial(textbook_run, model, s=s0), tests, truths, args.repeats)
         print(f"{label}: textbook {tb.mean():.4f}  (E={s0.E})")
         base = None
         for name, s, v in rows:
             m = raw if v.get("no_offset") else model
-            e = maes(lambda Y, sd, m=m, s=s, v=v: run_variant(m, Y, sd, s, v), tests, truths,
-                     args.repeats)  # fmt: skip
+            e = maes(functools.partial(run_variant, m, s=s, v=v), tests, truths, args.repeats)
             base = e if base is None else base
             d = e - base
             print(

@@ -52,11 +52,15 @@ def main(argv: list[str] | None = None) -> int:
     world.phase_gt = 0.0
     recorder = Recorder(world, rate_hz=100.0)
     recorder.start(operator="example", scene=config.scene, seed=args.seed)
+
+    def tick(_w: World) -> None:
+        recorder.tick()
+
     ok = scripted_insertion(
         world,
         np.random.default_rng(args.seed),
         duration_s=args.duration,
-        on_tick=lambda _w: recorder.tick(),
+        on_tick=tick,
     )
     if not recorder.recording:
         print(f"diverged: {world.last_reset_reason}")

@@ -21,6 +21,7 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from fastapi.testclient import TestClient
@@ -28,7 +29,14 @@ from fastapi.testclient import TestClient
 from server.app import create_app
 from server.seat_gate import SEAT_HEADER
 from server.settings import ServerSettings
+from server.state import AppState, current_state
 from sim.vocabulary import PUSH_DIRECTIONS, PUSH_TARGETS
+
+if TYPE_CHECKING:
+    from fastapi import FastAPI
+
+    from sim.bracket import BracketLayout
+    from sim.world import World
 
 TWIST_HZ = 50.0
 """Rate at which the 'user' sends twists / drag targets [Hz]."""
@@ -49,12 +57,20 @@ class Sample:
     tcp: np.ndarray  # (n_arms, 7)
 
 
-def _waypoints(world) -> list[np.ndarray]:
+def _waypoints(world: World) -> list[np.ndarray]:
     """Bracket targets a person aims for: above the pegs, then seated (world frame) [m]."""
     L = world.scene.layout
     above = np.array([*L.fixture_xy, L.peg_tip_z_m + 0.03])
     seat = np.array([*L.fixture_xy, L.seated_z_m - 0.004])
     return [above, seat]
+
+
+def _state(client: TestClient) -> AppState:
+    """The shared state of the app ``client`` runs (``create_app``'s, its lifespan started)."""
+    state = current_state(cast("FastAPI", client.app))
+    if state is None:
+        raise RuntimeError("the app's lifespan has not started: no AppState yet")
+    return state
 
 
 def _rot(q: np.ndarray) -> np.ndarray:
@@ -76,7 +92,7 @@ def record(
 
     Once aligned above the pegs (within 2 mm) the 'user' lets go of the input for ``pause_s``
     [s] of sim time, as people stop and look before they descend."""
-    session = client.app.state.bm.session
+    session = _state(client).session
     client.post("/api/reset", json={"seed": seed})
     with client.websocket_connect("/ws/control") as ws:
         hello = json.loads(ws.receive_text())
@@ -131,7 +147,7 @@ def record(
     r.raise_for_status()
     demo = r.json()
     print(f"  {mode:12s} demo {demo['id']}: {demo['n_samples']} samples, inserted={frame.inserted}")
-    return demo["id"]
+    return int(demo["id"])
 
 
 def teach(client: TestClient, n_sm: int, n_k: int, pause_s: float = 0.0) -> int | None:
@@ -161,9 +177,11 @@ def train(client: TestClient, ids: list[int]) -> int | None:
     return int(status["model_id"])
 
 
-def run(client: TestClient, model_id: int, args: argparse.Namespace) -> tuple[list[Sample], dict]:
+def run(
+    client: TestClient, model_id: int, args: argparse.Namespace
+) -> tuple[list[Sample], dict[str, Any]]:
     """Run the policy with the disturbances of ``args``; returns the trace and the run record."""
-    session = client.app.state.bm.session
+    session = _state(client).session
     client.post("/api/reset", json={"seed": args.seed})
     rec = client.post("/api/runs", json={"model_id": model_id}).json()
     t0 = session.latest().t
@@ -221,7 +239,7 @@ def report(
     trace: list[Sample],
     name: str,
     window: tuple[int, int],
-    layout,
+    layout: BracketLayout,
     backwards: np.ndarray,
     base: list[Sample] | None,
 ) -> None:
@@ -367,7 +385,7 @@ def main() -> int:
             print(f"  outcome: {base_final.get('outcome')}")
         print(f"running model {model_id} (seed {args.seed}) with the disturbances...")
         trace, final = run(client, model_id, args)
-        world = client.app.state.bm.session.world
+        world = _state(client).session.world
         layout = world.scene.layout
     if args.trace_out is not None:
         save_trace(args.trace_out, trace)

@@ -44,7 +44,7 @@ def free_port() -> int:
 
 
 @contextlib.contextmanager
-def running_app(data_dir: Path, **settings: object) -> Iterator[tuple[str, object]]:
+def running_app(data_dir: Path, **settings: Any) -> Iterator[tuple[str, object]]:
     """Start ``server.app.create_app`` under uvicorn in a thread; yield (base URL, app)."""
     import uvicorn
 
@@ -52,7 +52,7 @@ def running_app(data_dir: Path, **settings: object) -> Iterator[tuple[str, objec
     from server.settings import ServerSettings
 
     port = free_port()
-    opts: dict[str, object] = {"scene": "single", "data_dir": data_dir, "spacemouse": "off"}
+    opts: dict[str, Any] = {"scene": "single", "data_dir": data_dir, "spacemouse": "off"}
     opts.update(settings)
     with mock.patch("viser._client_autobuild.ensure_client_is_built"):
         app = create_app(ServerSettings(host="127.0.0.1", port=port, **opts))
