@@ -192,8 +192,7 @@ def compare(
         f" ours/textbook: time {o.mean / t.mean:5.2f} (best runs {o.best / t.best:4.2f}),"
         f" MAE {ratio:4.2f} ± {se:4.2f}"
     )
-    return {"ours_ms": o.mean, "ours_best_ms": o.best, "ours_mae": o_mae, "text_ms": t.mean,
-            "text_mae": t_mae}  # fmt: skip
+    return {"ours_ms": o.mean, "ours_mae": o_mae, "text_ms": t.mean, "text_mae": t_mae}
 
 
 def standard_task(
