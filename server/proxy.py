@@ -98,6 +98,9 @@ def viser_proxy_router(
         except httpx.InvalidURL:  # e.g. control characters: no such file upstream
             return Response("no such file in the viser client", status_code=404)
         except httpx.HTTPError as exc:
+            log.warning(
+                "viser proxy: GET /%s failed upstream: %s: %s", path, type(exc).__name__, exc
+            )
             return Response(f"viser server unreachable: {exc}", status_code=502)
         out_headers = {k: v for k, v in upstream.headers.items() if k.lower() not in _HOP | own}
         return Response(content=body, status_code=upstream.status_code, headers=out_headers)

@@ -9,6 +9,7 @@ model files are written atomically (``sim.atomic_write.write_file_atomic``).
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import logging
 import os
@@ -16,9 +17,13 @@ import secrets
 import sqlite3
 from collections.abc import Callable
 from pathlib import Path
+from typing import cast
 
-from fastapi import FastAPI, Request
+from fastapi import FastAPI, WebSocket
 from fastapi.responses import JSONResponse, Response
+from starlette.requests import HTTPConnection
+from starlette.types import ExceptionHandler
+from starlette.websockets import WebSocketState
 
 from server.errors import ServerError
 
@@ -88,11 +93,29 @@ def save_via_temp(path: Path, write: Callable[[Path], object], what: str) -> Non
         raise
 
 
-async def _storage_error(request: Request, exc: Exception) -> Response:
+async def _close_socket(ws: WebSocket, exc: Exception) -> None:
+    """A websocket handler failed (e.g. its client vanished mid-send: uvicorn raises an
+    ``OSError``): log it and close the socket with 1011 if it is still open. No HTTP response."""
+    log.warning("websocket %s ended by %s: %s", ws.url.path, type(exc).__name__, exc)
+    if ws.application_state == WebSocketState.CONNECTED and (
+        ws.client_state == WebSocketState.CONNECTED
+    ):
+        with contextlib.suppress(OSError, RuntimeError):  # the peer is gone already
+            await ws.close(code=1011, reason=type(exc).__name__)
+    elif ws.application_state == WebSocketState.CONNECTING:
+        with contextlib.suppress(OSError, RuntimeError):
+            await ws.close(code=1011)  # refuses the handshake
+
+
+async def _storage_error(conn: HTTPConnection, exc: Exception) -> Response | None:
+    if isinstance(conn, WebSocket):
+        await _close_socket(conn, exc)
+        return None
     if is_disk_full(exc):
         detail = str(exc) if isinstance(exc, StorageFullError) else f"disk full: {exc}"
         return JSONResponse({"detail": detail}, status_code=507)
-    log.error("storage error on %s %s: %s", request.method, request.url.path, exc)
+    method = conn.scope.get("method", "?")
+    log.error("storage error on %s %s: %s", method, conn.url.path, exc)
     what = "catalogue" if isinstance(exc, sqlite3.Error) else "file"
     return JSONResponse(
         {"detail": f"{what} error in the data folder: {type(exc).__name__}: {exc}"},
@@ -100,17 +123,24 @@ async def _storage_error(request: Request, exc: Exception) -> Response:
     )
 
 
-async def _unexpected(request: Request, exc: Exception) -> Response:
-    """Last resort: a JSON 500 naming the error type (the traceback goes to the log)."""
-    if is_disk_full(exc):
-        return await _storage_error(request, exc)
-    log.exception("unhandled error on %s %s", request.method, request.url.path, exc_info=exc)
+async def _unexpected(conn: HTTPConnection, exc: Exception) -> Response | None:
+    """Last resort: a JSON 500 naming the error type (the traceback goes to the log); a
+    websocket is closed with 1011 instead."""
+    if isinstance(conn, WebSocket) or is_disk_full(exc):
+        return await _storage_error(conn, exc)
+    method = conn.scope.get("method", "?")
+    log.exception("unhandled error on %s %s", method, conn.url.path, exc_info=exc)
     detail = f"internal error: {type(exc).__name__}: {exc}"
     return JSONResponse({"detail": detail}, status_code=500)
 
 
 def install_storage_errors(app: FastAPI) -> None:
     """507/500 JSON handlers for OSError and SQLite errors, and a JSON last resort."""
-    app.add_exception_handler(OSError, _storage_error)
-    app.add_exception_handler(sqlite3.Error, _storage_error)
-    app.add_exception_handler(Exception, _unexpected)
+    # Starlette calls one handler for requests and websockets alike (its type says either-or).
+    storage, unexpected = (
+        cast(ExceptionHandler, _storage_error),
+        cast(ExceptionHandler, _unexpected),
+    )
+    app.add_exception_handler(OSError, storage)
+    app.add_exception_handler(sqlite3.Error, storage)
+    app.add_exception_handler(Exception, unexpected)

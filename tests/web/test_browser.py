@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import base64
 import io
+import re
 import time
 import urllib.request
 from collections.abc import Iterator
@@ -17,6 +18,7 @@ import pytest
 from PIL import Image
 
 from tests.web.live import (
+    FUNCTIONAL,
     SHOTS,
     app_page,
     claim_seat,
@@ -56,10 +58,7 @@ def test_page_and_3d_view_load_through_one_origin(page, live) -> None:
     assert src.startswith("/viser/")
     viewer = frame_el.element_handle().content_frame()
     viewer.wait_for_url(lambda url: "/viser/" in url, timeout=10000)  # mounted on `hello`
-    viewer.wait_for_function(
-        "[...document.querySelectorAll('canvas')].some(c => c.width > 100 && c.height > 100)",
-        timeout=40000,
-    )
+    _wait_for_canvas(page, viewer)
     # Meshes and the environment map arrive over the proxied websocket: poll the WebGL canvas
     # right after a render (an element screenshot of software WebGL takes tens of seconds on a
     # loaded machine) until it shows the scene.
@@ -83,6 +82,31 @@ def test_page_and_3d_view_load_through_one_origin(page, live) -> None:
     # Every request the page made went to the app's origin.
     urls = page.evaluate("performance.getEntriesByType('resource').map(e => e.name)")
     assert urls and all(u.startswith(base) or u.startswith("data:") for u in urls), urls
+
+
+CANVAS = "[...document.querySelectorAll('canvas')].some(c => c.width > 100 && c.height > 100)"
+
+
+def _wait_for_canvas(page, viewer, timeout_ms: int = 90000) -> None:
+    """Wait for the viser client's WebGL canvas; on timeout fail with what the frame holds."""
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
+    try:
+        viewer.wait_for_function(CANVAS, timeout=timeout_ms)
+    except PlaywrightTimeout:
+        held = page.evaluate(
+            """() => { const f = document.getElementById('viser'); const d = f.contentDocument;
+              const nav = f.contentWindow?.performance.getEntriesByType('navigation')[0];
+              return { src: f.src, url: d?.URL, type: d?.contentType, state: d?.readyState,
+                status: nav?.responseStatus, title: d?.title,
+                text: (d?.body?.innerText ?? '').slice(0, 200),
+                canvases: d ? d.querySelectorAll('canvas').length : -1,
+                failedLoads: window.bimanual.viewer.failedLoads,
+                mounts: window.bimanual.viewer.mounts, frames: window.bimanual.state.frames }; }"""
+        )
+        raise AssertionError(
+            f"no 3D canvas after {timeout_ms / 1000:g} s; the frame: {held}"
+        ) from None
 
 
 def _canvas_png(viewer) -> bytes:
@@ -164,6 +188,46 @@ def test_quality_changes_while_the_3d_view_holds_no_html_page(page) -> None:
         page.remove_listener("pageerror", on_error)
         page.select_option("#view3d", "paused")  # software WebGL: keep the cores for the rest
     assert not [e for e in errors if "gpu.js" in e], errors
+
+
+def test_3d_view_that_failed_to_load_is_retried(browser, live) -> None:
+    """The proxy answers the view's page 502 twice (viser busy or restarting): the header says
+    the 3D view did not load and retries with a growing delay; the third load shows the view."""
+    base, _ = live
+    answered = {"failed": 0}
+
+    def flaky(route) -> None:
+        if answered["failed"] < 2:
+            answered["failed"] += 1
+            route.fulfill(
+                status=502, body="viser server unreachable: test", content_type="text/plain"
+            )
+        else:
+            route.continue_()
+
+    ctx = browser.new_context(viewport={"width": 1100, "height": 700}, **FUNCTIONAL)
+    try:
+        ctx.route("**/viser/?websocket=*", flaky)
+        pg = ctx.new_page()
+        pg.goto(base + "/")
+        pg.wait_for_function("window.bimanual?.viewer.failedLoads >= 1", timeout=30000)
+        status = pg.locator("#viewStatus")
+        assert status.is_visible()
+        # 1 s after the first failure, 2 s after the second (the pill may show either by now)
+        assert re.fullmatch(
+            r"3D view did not load \(HTTP 502\): retrying in [12] s", status.inner_text()
+        )
+        pg.wait_for_function("window.bimanual.viewer.failedLoads >= 2", timeout=30000)
+        viewer = pg.locator("#viser").element_handle().content_frame()
+        _wait_for_canvas(pg, viewer)
+        assert answered["failed"] == 2
+        pg.wait_for_function("document.getElementById('viewStatus').hidden", timeout=30000)
+        assert pg.evaluate("window.bimanual.viewer.delayS") == 1  # backoff reset by the success
+        assert "view_key=" in pg.evaluate(
+            "decodeURIComponent(document.getElementById('viser').src)"
+        )
+    finally:
+        ctx.close()  # stops its software-WebGL drawing
 
 
 def test_camera_presets_move_the_3d_view(page, live) -> None:

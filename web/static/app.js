@@ -3,6 +3,7 @@
 import { Alignment } from "./alignment.js";
 import { api, LiveSocket, setSeatKey, toast } from "./api.js";
 import { ViewQuality } from "./gpu.js";
+import { ViewerFrame } from "./viewer.js";
 import { GhostPanel } from "./ghost.js";
 import { LearnPanel } from "./learn.js";
 import { PhaseDistPlot, PhasePlot, WrenchPlot } from "./plots.js";
@@ -21,22 +22,9 @@ const state = {
 };
 const plots = { phase: null, dist: null, wrench: null };
 
-// ---- 3D view: viser through the same origin. Its client derives the websocket URL from the
-// page URL; we pass it explicitly so the sub-path and a trailing slash can never confuse it.
-// The URL carries this page's secret view key (from the control `hello`): the server lets a
-// gizmo drag through only from the driver's own 3D view. Without a key the view is watch-only.
-const viewer = { key: undefined, fallback: null };
+// ---- 3D view (viewer.js): mounted with this page's view key once the control link says hello
 let quality = null;  // the 3D view's quality setting (gpu.js), made once the page is set up
-function mountViewer(viewKey, { again = false } = {}) {
-  if (viewer.key === viewKey && !again) return;
-  viewer.key = viewKey;
-  clearTimeout(viewer.fallback);
-  if (quality?.mode === "paused") return;  // no-GPU mode: not drawn until resumed
-  const proto = location.protocol === "https:" ? "wss:" : "ws:";
-  const query = viewKey ? `?view_key=${encodeURIComponent(viewKey)}` : "";
-  const ws = encodeURIComponent(`${proto}//${location.host}/viser/${query}`);
-  $("viser").src = `/viser/?websocket=${ws}&hideViserLogo`;
-}
+const viewer = new ViewerFrame(() => quality?.mode === "paused");
 
 // ---- control websocket: driver seat, modes, twists, server errors
 const control = new LiveSocket("/ws/control", {
@@ -44,7 +32,7 @@ const control = new LiveSocket("/ws/control", {
     if (msg.type === "hello") {
       state.clientId = msg.client_id ?? null;
       state.driver = msg.driver ?? null;
-      mountViewer(msg.view_key ?? null);  // a new control link has a new key: remount
+      viewer.mount(msg.view_key ?? null);  // a new control link has a new key: remount
       setSeatKey(msg.view_key ?? null);  // the same key proves to REST that we drive
       state.you = state.clientId !== null && state.driver === state.clientId;
       renderDriver();
@@ -298,11 +286,10 @@ setInterval(() => {
   }
 }, 66);
 
-quality = new ViewQuality(() => { if (viewer.key !== undefined) mountViewer(viewer.key, { again: true }); });
+quality = new ViewQuality(() => { if (viewer.key !== undefined) viewer.mount(viewer.key, { again: true }); });
 api("GET", "/api/health", undefined, { quiet: true })
   .then((h) => { if (h && !h.ui) quality.viewAbsent(); }).catch(() => null);
-// Show the 3D view (watch-only) even if the control link is slow to say hello.
-viewer.fallback = setTimeout(() => { if (viewer.key === undefined) mountViewer(null); }, 3000);
+viewer.mountLater(3000);  // watch-only even if the control link is slow to say hello
 renderDriver();
 loadScene();
 loadDisturbances();
@@ -311,5 +298,5 @@ learn.refresh();
 learn.refreshRuns();
 window.bimanual = {
   state, plots, control, telemetry, showTab, spacemouse, replay, learn, alignment, quality,
-  ghost, replayPhase,
+  ghost, replayPhase, viewer,
 };
