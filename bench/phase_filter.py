@@ -42,6 +42,7 @@ import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -49,7 +50,7 @@ from learning.enbip import EnBIP
 from learning.fake_demos import fake_demos
 from learning.features import demo_matrix
 from learning.reference_enkf import TextbookEnKF, textbook_initial_ensemble
-from learning.registry import PolicySettings
+from learning.registry import PolicySettings, reversion_time_s
 from learning.synthetic import SyntheticTask
 
 StepFn = Callable[[np.ndarray], float]
@@ -77,8 +78,9 @@ class Settings:
     E: int | None
     noise_scale: float = 1.0
     phase_noise_scale: float = 1.0
-    velocity_reversion_s: float | None = None
+    velocity_reversion_s: float | Literal["demos"] | None = None
     velocity_range: tuple[float, float] | None = None
+    learned_rate: bool = False
 
 
 def runtime_settings() -> Settings:
@@ -87,6 +89,7 @@ def runtime_settings() -> Settings:
     return Settings(
         E=s.ensemble_size, noise_scale=s.noise_scale, phase_noise_scale=s.phase_noise_scale,
         velocity_reversion_s=s.velocity_reversion_s, velocity_range=s.velocity_range,
+        learned_rate=s.learned_rate,
     )  # fmt: skip
 
 
@@ -100,7 +103,8 @@ def ours_filter(model: EnBIP, observed: list[str], s: Settings, seed: int) -> St
     f = model.filter(
         observed=observed, ensemble_size=s.E, seed=seed, noise_scale=s.noise_scale,
         phase_noise=model.phase_noise * s.phase_noise_scale, velocity_bounds=vb,
-        velocity_reversion_s=s.velocity_reversion_s,
+        velocity_reversion_s=reversion_time_s(s.velocity_reversion_s, model.durations),
+        learned_rate=s.learned_rate,
     )  # fmt: skip
     return lambda y: f.step(y).phase_mean
 

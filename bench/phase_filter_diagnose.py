@@ -22,6 +22,7 @@ from bench.phase_filter import Settings, runtime_settings, standard_task, textbo
 from learning.basis import fit_weights
 from learning.enbip import EnBIP
 from learning.enkf import PhaseEnKF
+from learning.registry import reversion_time_s
 
 OBS = ["y[0]", "y[1]"]
 
@@ -48,7 +49,7 @@ class SettingsOverrides(TypedDict, total=False):
     E: int | None
     noise_scale: float
     phase_noise_scale: float
-    velocity_reversion_s: float | None
+    velocity_reversion_s: float | Literal["demos"] | None
     velocity_range: tuple[float, float] | None
 
 
@@ -143,7 +144,7 @@ def run_variant(model: EnBIP, Y: np.ndarray, seed: int, s: Settings, v: Variant)
         q=model.phase_noise * s.phase_noise_scale * v.get("q_scale", 1.0), dt=model.dt, rng=rng,
         clip_phase=v.get("clip", True), resolution=v.get("resolution", 10_000),
         velocity_bounds=None if vr is None else (vr[0] * v_bar, vr[1] * v_bar),
-        velocity_reversion_s=s.velocity_reversion_s,
+        velocity_reversion_s=reversion_time_s(s.velocity_reversion_s, model.durations),
     )  # fmt: skip
     off = model.offset[idx]
     return np.array([enkf.step(y - off)[0] for y in Y[:, idx]])

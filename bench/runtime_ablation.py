@@ -26,6 +26,8 @@ def variants() -> dict[str, Settings]:
         "no reversion": dataclasses.replace(rt, velocity_reversion_s=None),
         "no bound": dataclasses.replace(rt, velocity_range=None),
         "neither": dataclasses.replace(rt, velocity_reversion_s=None, velocity_range=None),
+        "learned rate": dataclasses.replace(rt, learned_rate=True),
+        "learned, no bound": dataclasses.replace(rt, learned_rate=True, velocity_range=None),
     }
 
 

@@ -52,8 +52,8 @@ def _eval_flags() -> tuple[
     policy = ConfigFlags(
         PolicySettings,
         ("lookahead", "noise_scale", "phase_noise_scale", "velocity_reversion_s",
-         "ensemble_size", "velocity_range"),
-        notes={"velocity_reversion_s": "0: constant velocity"},
+         "learned_rate", "ensemble_size", "velocity_range"),
+        notes={"velocity_reversion_s": "0: constant velocity; demos: their mean duration"},
         metavars={"velocity_range": "LO,HI"},
         optional=True,
     )  # fmt: skip

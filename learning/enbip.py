@@ -254,13 +254,15 @@ class EnBIP:
         clip_phase: bool = True,
         velocity_bounds: tuple[float, float] | None = None,
         velocity_reversion_s: float | None = None,
+        learned_rate: bool = False,
     ) -> EnBIPFilter:
         """Start a filter observing the named dimensions (the rest are latent).
 
         ``dt`` [s] default step (None → the training sample interval); ``noise_scale`` multiplies R
         of the observed dimensions; ``phase_noise`` overrides q [1/s³]; ``velocity_bounds``
         [1/s] clips the members' phase velocity (None: unbounded); ``velocity_reversion_s`` [s]
-        makes φ̇ revert to each member's prior rate (None: the paper's constant velocity).
+        makes φ̇ revert to each member's prior rate (None: the paper's constant velocity), or with
+        ``learned_rate`` to a rate the filter estimates (:class:`learning.enkf.PhaseEnKF`).
         """
         observed = tuple(observed)
         idx = self.index(observed)
@@ -276,6 +278,7 @@ class EnBIP:
             clip_phase=clip_phase,
             velocity_bounds=velocity_bounds,
             velocity_reversion_s=velocity_reversion_s,
+            learned_rate=learned_rate,
         )
         return EnBIPFilter(self, enkf, observed)
 

@@ -74,6 +74,11 @@ class PhaseEnKF:
         Where the demonstrations are stationary the observations carry no phase information;
         constant velocity then keeps whatever φ̇ the last update left (zero after a tracking
         lag or a push), reversion lets the prior rate take over again within ≈τ.
+    learned_rate: with reversion, revert each member's φ̇ to a rate u_j that is itself a state
+        of the filter (extension): u_j starts at the member's prior rate and the EnKF update
+        corrects it like every other state (an extra ensemble column), so the target follows
+        the rate the observations show and reversion stops pulling towards a wrong prior rate
+        (an Ornstein–Uhlenbeck phase velocity with a learned mean). False: the fixed prior.
     """
 
     _PAD = 0.01  # phase margin of the cached basis table beyond [0, 1]
@@ -92,6 +97,7 @@ class PhaseEnKF:
         resolution: int = 10_000,
         velocity_bounds: tuple[float, float] | None = None,
         velocity_reversion_s: float | None = None,
+        learned_rate: bool = False,
     ) -> None:
         X0 = np.asarray(X0, dtype=float)
         B = spec.n_basis
@@ -114,9 +120,14 @@ class PhaseEnKF:
         cols = (2 + self.dim_order[:, None] * B + np.arange(B)).ravel()
         self.E, self.S, self.D, self.B, self.m = E, S, D, B, observed.size
         # The ensemble, updated in place; h(X) reads the observed weights as a view (E, m, B).
-        self._X = np.empty((E, S))
+        # With a learned reversion rate, u rides as one more column after the weights.
+        self._learned = learned_rate and velocity_reversion_s is not None
+        self._Xu = np.empty((E, S + 1 if self._learned else S))
+        self._X = self._Xu[:, :S]
         self._X[:, :2] = X0[:, :2]
         self._X[:, 2:] = X0[:, cols]
+        if self._learned:
+            self._Xu[:, S] = X0[:, 1]
         self._W_obs = self._X[:, 2 : 2 + self.m * B].reshape(E, self.m, B)
         self.R = R.copy()
         self._c = 1.0 / (E - 1)
@@ -156,7 +167,7 @@ class PhaseEnKF:
         self._HAt = np.empty((self.m, E))  # (HA)ᵀ, C order: HA is its Fortran view for dtrsm
         self._Wp = np.empty((self.m, self.m))
         self._Dy = np.empty((E, self.m))
-        self._GX = np.empty((self.m, S))
+        self._GX = np.empty((self.m, self._Xu.shape[1]))
         self._C = np.eye(E) - 1.0 / E  # centring: C @ M subtracts the ensemble mean of M
         self._mean_w = np.full(E, 1.0 / E)
 
@@ -164,6 +175,14 @@ class PhaseEnKF:
     def X(self) -> np.ndarray:
         """The current ensemble in internal order, shape (E, S) (a live buffer, do not keep)."""
         return self._X
+
+    @property
+    def reversion_rates(self) -> np.ndarray | None:
+        """Copy of each member's reversion target u_j [1/s], shape (E,): the learned rates
+        (``learned_rate``), the prior rates (fixed reversion) or None (constant velocity)."""
+        if self._learned:
+            return self._Xu[:, -1].copy()
+        return None if self.velocity_reversion_s is None else self._v0.copy()
 
     def cached_basis(self, phases: np.ndarray) -> np.ndarray:
         """Φ from the cached table (what h uses) at the phases (shape (P,)), shape (P, B)."""
@@ -230,7 +249,7 @@ class PhaseEnKF:
 
         Returns (phase mean, phase variance, mean state in internal order shape (S,)).
         """
-        X, m = self._X, self.m
+        X, m = self._Xu, self.m
         eps_x, eps_y = self._draw()
         h = self._dt
         if dt is not None and dt != h:
@@ -290,7 +309,7 @@ class PhaseEnKF:
             v = X[:, 1]
             np.maximum(v, self.velocity_bounds[0], out=v)
             np.minimum(v, self.velocity_bounds[1], out=v)
-        mean = self._mean_w @ X
+        mean = self._mean_w @ self._X
         mu = float(mean[0])
         var = max(float(p @ p) - self.E * mu * mu, 0.0) * self._c
         return mu, var, mean
@@ -304,7 +323,13 @@ class PhaseEnKF:
             eps_x = eps_x * np.sqrt(hold)
         p, v = X[:, 0], X[:, 1]
         p += np.multiply(v, hold * h, out=self._tmp)  # constant velocity φ ← φ + s·Δt·φ̇
-        if self.velocity_reversion_s is not None:  # φ̇ ← v + (φ̇ − v)·e^(−Δt/τ) (extension)
+        if self._learned:  # φ̇ ← u + (φ̇ − u)·e^(−Δt/τ), u the learned rate (extension)
+            decay, _ = self._reversion(h)
+            u = X[:, -1]
+            v -= u
+            v *= decay
+            v += u
+        elif self.velocity_reversion_s is not None:  # φ̇ ← v + (φ̇ − v)·e^(−Δt/τ) (extension)
             decay, bias = self._reversion(h)
             v *= decay
             v += bias

@@ -84,6 +84,7 @@ class EnBIPPolicy:
         velocity_range: tuple[float, float] | None = None,
         phase_noise_scale: float = 1.0,
         velocity_reversion_s: float | None = None,
+        learned_rate: bool = False,
         tracking: TrackingModel | None = None,
         seed: int = 0,
     ) -> None:
@@ -107,6 +108,7 @@ class EnBIPPolicy:
             raise ConfigError(f"phase_noise_scale: expected > 0, got {phase_noise_scale}")
         self._q = model.phase_noise * phase_noise_scale
         self.velocity_reversion_s = velocity_reversion_s
+        self.learned_rate = learned_rate
         self.tracking = tracking
         self.inputs = self.observed
         if tracking is not None:  # monitored: tool and reference positions of every arm
@@ -127,7 +129,7 @@ class EnBIPPolicy:
         self._filter: EnBIPFilter = self.model.filter(
             observed=self.observed, ensemble_size=self.ensemble_size, seed=seed,
             noise_scale=self.noise_scale, velocity_bounds=self._vb, phase_noise=self._q,
-            velocity_reversion_s=self.velocity_reversion_s,
+            velocity_reversion_s=self.velocity_reversion_s, learned_rate=self.learned_rate,
         )  # fmt: skip
         self.last_estimate = None
 

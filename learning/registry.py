@@ -61,11 +61,18 @@ class PolicySettings:
     the paper's push; with ``tracking_hold`` the hold comes from the tracking deviation, and
     300× let the robot's own lag pull φ̇ to zero after a push at the start (4 of 5 trials
     stalled; 1× and 30×: none, docs/phase_robustness.md)."""
-    velocity_reversion_s: float | None = 1.5
-    """EnBIP: time constant [s] of the phase velocity's reversion to each member's prior rate
-    (None = the paper's constant-velocity transition). With the larger phase noise a push or a
-    stationary stretch of the demos drives φ̇ towards zero, and constant velocity then keeps it
-    there; reversion lets the demonstrated rate take over again within ≈τ."""
+    velocity_reversion_s: float | Literal["demos"] | None = "demos"
+    """EnBIP: time constant τ [s] of the phase velocity's reversion to each member's prior rate;
+    ``"demos"``: τ = the mean duration of the training demos (what the phase velocity is a rate
+    of); None = the paper's constant-velocity transition. A push or a stationary stretch of the
+    demos drives φ̇ towards zero, and constant velocity then keeps it there; reversion lets the
+    demonstrated rate take over again within ≈τ. Until session 9 τ was 1.5 s for every dataset,
+    chosen on 8–10 s scripted demos: on 43 s space-mouse demos it pulled φ̇ back within a
+    thirtieth of the task and 5 of 30 runs stalled under the push (docs/results.md)."""
+    learned_rate: bool = False
+    """EnBIP with reversion: revert φ̇ to a rate the filter learns from the observations (an
+    extra state, :class:`learning.enkf.PhaseEnKF`) instead of each member's fixed prior rate.
+    Session 9 experiment: off by default until its closed-loop rows are measured."""
     tracking_hold: bool = True
     """EnBIP: hold the phase while the robot is further from its reference than the demos ever
     were at that phase (push, obstruction, jam; :mod:`learning.tracking`; extension). False: the
@@ -75,8 +82,22 @@ class PolicySettings:
     (a guard against closed-loop runaway; None = unbounded)."""
 
 
-SettingValue = float | bool | tuple[float, float] | None
+SettingValue = float | bool | str | tuple[float, float] | None
 """The value type of a :class:`PolicySettings` field (``make_policy`` overrides)."""
+
+
+def reversion_time_s(
+    setting: float | Literal["demos"] | None, durations: np.ndarray
+) -> float | None:
+    """The velocity-reversion time constant τ [s] a setting means for demos of ``durations``
+    [s], shape (N,): ``"demos"`` → their mean; a number or None as given."""
+    if setting == "demos":
+        return float(np.mean(durations))
+    if isinstance(setting, str):
+        raise ConfigError(
+            f"velocity_reversion_s: expected a time constant [s], 'demos' or None, got {setting!r}"
+        )
+    return setting
 
 
 @dataclass(frozen=True)
@@ -144,7 +165,7 @@ class TrainedModel:
                          "velocity_range": s.velocity_range,
                          "phase_noise_scale": s.phase_noise_scale,
                          "velocity_reversion_s": s.velocity_reversion_s,
-                         "tracking_hold": s.tracking_hold},
+                         "learned_rate": s.learned_rate, "tracking_hold": s.tracking_hold},
         }  # fmt: skip
         return save_model_file(path, kind=self.kind, meta=meta, arrays=arrays)
 
@@ -158,7 +179,8 @@ class TrainedModel:
                 m, observed=self.observed, controls=self.controls, ensemble_size=s.ensemble_size,
                 lookahead=s.lookahead, noise_scale=s.noise_scale, velocity_range=s.velocity_range,
                 phase_noise_scale=s.phase_noise_scale,
-                velocity_reversion_s=s.velocity_reversion_s,
+                velocity_reversion_s=reversion_time_s(s.velocity_reversion_s, m.durations),
+                learned_rate=s.learned_rate,
                 tracking=self.tracking if s.tracking_hold else None, seed=seed,
             )  # fmt: skip
         if self.kind in ("promp", "promp_dtw"):

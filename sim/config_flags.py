@@ -6,6 +6,7 @@ A field becomes one ``argparse`` option:
   ``_n2``) dropped into the metavar (``tolerance_mm`` → ``--tolerance MM``); ``_hz`` stays in the
   name (``--policy-hz``). A ``rename`` gives another name (``data_dir`` → ``--data``).
 - type: from the annotation: ``int``, ``float``, ``str``, ``Path``; a ``Literal`` gives choices;
+  ``float | Literal["word"]`` takes the word or a number;
   ``tuple[T, ...]`` (or a fixed ``tuple[T, T]``) a comma-separated list; ``X | None`` takes X.
   ``bool``: ``--flag`` when the default is False, ``--no-flag`` when it is True, both
   (``BooleanOptionalAction``) for ``bool | None``.
@@ -96,8 +97,8 @@ def _strip_none(annotation: Any) -> tuple[Any, bool]:
     """(the annotation without ``None``, whether ``None`` was allowed)."""
     if get_origin(annotation) in (Union, types.UnionType):
         args = [a for a in get_args(annotation) if a is not type(None)]
-        if len(args) == 1:
-            return args[0], len(args) < len(get_args(annotation))
+        nullable = len(args) < len(get_args(annotation))
+        return (args[0] if len(args) == 1 else Union[tuple(args)]), nullable  # noqa: UP007
     return annotation, False
 
 
@@ -119,8 +120,34 @@ def _scalar(annotation: Any, field: str) -> tuple[Callable[[str], Any], tuple[An
         return type(choices[0]), choices
     if annotation in (int, float, str, Path):
         return annotation, None
+    if get_origin(annotation) in (Union, types.UnionType):
+        return _word_or_number(annotation, field), None
     kinds = "int, float, str, Path, bool, Literal or tuple"
     raise TypeError(f"{field}: expected {kinds}, got {annotation}")
+
+
+def _word_or_number(annotation: Any, field: str) -> Callable[[str], Any]:
+    """The argparse type of ``float | Literal["word", ...]`` (or ``int | ...``): a listed word,
+    else a number."""
+    members = get_args(annotation)
+    words = [v for m in members if (lit := _literal_values(m)) is not None for v in lit]
+    numbers = [m for m in members if m in (int, float)]
+    if len(numbers) != 1 or len(words) + 1 != len(members):
+        raise TypeError(f"{field}: expected a number type or Literal words, got {annotation}")
+    number = numbers[0]
+
+    def parse(text: str) -> Any:
+        if text in words:
+            return text
+        try:
+            return number(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"expected a {number.__name__} or one of {', '.join(map(str, words))}, got {text!r}"
+            ) from None
+
+    parse.__name__ = f"{number.__name__} or {'/'.join(map(str, words))}"
+    return parse
 
 
 def comma_list(

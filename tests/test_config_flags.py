@@ -268,3 +268,16 @@ def test_eval_policy_overrides_are_the_flags_given() -> None:
     )
     _, _, policy = learning_cli._eval_flags()
     assert policy.values(args) == {"lookahead": 0.1, "velocity_reversion_s": 0.0}
+
+
+def test_velocity_reversion_takes_demos_or_seconds(capsys: pytest.CaptureFixture[str]) -> None:
+    _, _, policy = learning_cli._eval_flags()
+    for given, value in (("demos", "demos"), ("2.5", 2.5), ("0", 0.0)):
+        args = build_parser().parse_args(["eval", "--velocity-reversion", given, "--out", "x"])
+        assert policy.values(args) == {"velocity_reversion_s": value}
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["eval", "--velocity-reversion", "demo", "--out", "x"])
+    assert (
+        "argument --velocity-reversion: expected a float or one of demos, got 'demo'"
+        in capsys.readouterr().err
+    )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -131,6 +132,32 @@ def test_velocity_reversion_relaxes_phase_velocity_to_each_members_prior(model: 
     np.testing.assert_array_equal(cv.X[:, 1], 0.0)
     with pytest.raises(ConfigError, match="velocity_reversion_s: expected a positive time"):
         PhaseEnKF(X0, rng=np.random.default_rng(0), velocity_reversion_s=0.0, **kw)
+
+
+def test_learned_reversion_rate_follows_a_faster_demo(model: EnBIP, task: SyntheticTask) -> None:
+    """With ``learned_rate`` the reversion target is corrected by the observations: filtering a
+    demo faster than every training demo moves the targets' mean most of the way from the prior
+    rate to the demo's, and the phase error drops; the fixed target stays at the prior rates."""
+    lo = task.duration_range[0] / 1.6  # training demos last 4–8 s: this one ≈ 2.5 s
+    fast = SyntheticTask(n_dims=4, dt=task.dt, duration_range=(lo, lo * 1.05), seed=task.seed)
+    Ys, phases = fast.sample(1, np.random.default_rng(5))
+    Y, truth = Ys[0], phases[0]
+    true_rate = 1.0 / ((len(Y) - 1) * task.dt)  # [1/s]
+    kw: dict[str, Any] = dict(observed=OBS, ensemble_size=40, seed=1, velocity_reversion_s=1.5)
+    learned, fixed = model.filter(learned_rate=True, **kw), model.filter(**kw)
+    prior = fixed.enkf.reversion_rates
+    assert prior is not None and true_rate > 1.0 / task.duration_range[0]
+    np.testing.assert_array_equal(learned.enkf.reversion_rates, prior)  # starts at the prior
+    err: dict[str, list[float]] = {"learned": [], "fixed": []}
+    for y, ph in zip(Y[:, :2], truth, strict=True):
+        err["learned"].append(abs(learned.step(y).phase_mean - ph))
+        err["fixed"].append(abs(fixed.step(y).phase_mean - ph))
+    u = learned.enkf.reversion_rates
+    assert u is not None
+    assert abs(u.mean() - true_rate) < 0.5 * abs(prior.mean() - true_rate)
+    np.testing.assert_array_equal(fixed.enkf.reversion_rates, prior)
+    assert np.mean(err["learned"]) < np.mean(err["fixed"])
+    assert model.filter(observed=OBS, learned_rate=True).enkf.reversion_rates is None  # no τ
 
 
 def test_more_members_than_demos_come_from_the_gaussian_prior(model: EnBIP) -> None:
