@@ -72,7 +72,9 @@ class PolicySettings:
     learned_rate: bool = False
     """EnBIP with reversion: revert φ̇ to a rate the filter learns from the observations (an
     extra state, :class:`learning.enkf.PhaseEnKF`) instead of each member's fixed prior rate.
-    Session 9 experiment: off by default until its closed-loop rows are measured."""
+    Off: it removes reversion's open-loop cost on the synthetic bench, but closed loop it let
+    1 of 30 pushed runs on space-mouse demos stall where the fixed target let none (session 9,
+    docs/results.md)."""
     tracking_hold: bool = True
     """EnBIP: hold the phase while the robot is further from its reference than the demos ever
     were at that phase (push, obstruction, jam; :mod:`learning.tracking`; extension). False: the
