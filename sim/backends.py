@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import signal
+import sys
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from functools import cache
@@ -185,11 +186,14 @@ def _map_ray(
             for ref in done:
                 yield index[ref], ray.get(ref)
     finally:
-        for ref in pending:  # Ctrl-C, a failed job or an abandoned generator
+        unwinding = sys.exc_info()[0] is not None  # Ctrl-C, a failed job or an abandoned generator
+        for ref in pending:
             with contextlib.suppress(Exception):
                 ray.cancel(ref, force=True)
         if started:
-            ray.shutdown()
+            # While a Ctrl-C or a job's error unwinds, a failing shutdown must not replace it.
+            with contextlib.suppress(Exception) if unwinding else contextlib.nullcontext():
+                ray.shutdown()
 
 
 def add_backend_arguments(parser: argparse.ArgumentParser) -> None:

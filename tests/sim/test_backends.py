@@ -91,9 +91,10 @@ def test_ctrl_c_stops_the_driver_and_every_running_job(kind: str, tmp_path: Path
     script = tmp_path / "cancel.py"
     script.write_text(_CANCEL_SCRIPT)
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[2])}
+    err_log = (tmp_path / "stderr.txt").open("w")  # a file: a pipe could fill and block it
     proc = subprocess.Popen(
         [sys.executable, str(script), str(tmp_path), kind],
-        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=env,
+        stdout=subprocess.PIPE, stderr=err_log, text=True, env=env,
     )  # fmt: skip
     assert proc.stdout is not None
     for _ in range(1200):  # until a blocking job runs (Ray may take a while to start)
@@ -103,7 +104,9 @@ def test_ctrl_c_stops_the_driver_and_every_running_job(kind: str, tmp_path: Path
     workers = [int(p.name.split("-")[1]) for p in started]
     proc.send_signal(2)  # SIGINT, as Ctrl-C in a terminal
     rest, _ = proc.communicate(timeout=120)
-    assert proc.returncode == 130 and "cancelled" in rest
+    err_log.close()
+    err = (tmp_path / "stderr.txt").read_text()[-3000:]
+    assert proc.returncode == 130 and "cancelled" in rest, f"exit {proc.returncode}: {err}"
     assert "done 1" not in rest and "done 2" not in rest
     for _ in range(200):  # terminated workers may take a moment to be reaped
         if not any(_alive(p) for p in workers):
