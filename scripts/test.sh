@@ -40,4 +40,9 @@ if [ "$UNDER_LOAD" = 1 ]; then
   done
   echo "test.sh: ${#HOGS[@]} CPU hogs running (pids ${HOGS[*]})"
 fi
-python -m pytest -q "${ARGS[@]}"
+# Two pytest workers (tests/conftest.py: browser tests on one worker in file order, other tests
+# with their module); BIMANUAL_TEST_WORKERS=0 runs serially.
+WORKERS="${BIMANUAL_TEST_WORKERS:-2}"
+XDIST=()
+[ "$WORKERS" != 0 ] && XDIST=(-n "$WORKERS" --dist loadgroup)
+python -m pytest -q "${XDIST[@]}" "${ARGS[@]}"

@@ -121,15 +121,26 @@ def frame_arrays(demo: Demo) -> dict[str, np.ndarray]:
     }
 
 
-def feature_stats(x: np.ndarray) -> dict[str, np.ndarray]:
-    """LeRobot's statistics of one feature over frames, ``x`` shape (N, D) → each (D,)."""
+def stats_frames(n: int) -> np.ndarray:
+    """Indices of the frames an episode's image statistics are taken over, shape (K,).
+
+    LeRobot's rule (``lerobot.datasets.compute_stats``, 0.4): K = n**0.75 evenly spaced frames,
+    at least min(n, 100), at most 10,000 (a 4 s demo at 100 Hz: 100 of 401; 40 s: 1,000).
+    """
+    k = max(min(n, 100), min(int(n**0.75), 10_000))
+    return np.round(np.linspace(0, n - 1, k)).astype(int)
+
+
+def feature_stats(x: np.ndarray, count: int | None = None) -> dict[str, np.ndarray]:
+    """LeRobot's statistics of one feature over frames, ``x`` shape (N, D) → each (D,);
+    ``count``: the number of samples to report (None: N)."""
     x = np.asarray(x, dtype=np.float64)
     stats = {
         "min": x.min(0),
         "max": x.max(0),
         "mean": x.mean(0),
         "std": x.std(0),
-        "count": np.array([x.shape[0]]),
+        "count": np.array([x.shape[0] if count is None else count]),
     }
     for q, v in zip(QUANTILES, np.quantile(x, QUANTILES, axis=0), strict=True):
         stats[f"q{round(q * 100):02d}"] = v
@@ -178,7 +189,7 @@ def _png(frame: np.ndarray) -> bytes:
     from PIL import Image
 
     buf = io.BytesIO()
-    Image.fromarray(frame).save(buf, format="PNG")
+    Image.fromarray(frame).save(buf, format="PNG", compress_level=1)  # PIL's 6: 2× the time
     return buf.getvalue()
 
 
@@ -245,10 +256,11 @@ def export_lerobot(
             columns.setdefault(CAMERA_KEY, []).extend(
                 {"bytes": _png(f), "path": None} for f in stack
             )
-            # LeRobot's image stats: per channel in [0, 1], shape (3, 1, 1)
-            numeric[CAMERA_KEY] = stack.reshape(-1, 3) / 255.0
+            # LeRobot's image stats: per channel in [0, 1], shape (3, 1, 1), over sampled frames
+            numeric[CAMERA_KEY] = stack[stats_frames(n)].reshape(-1, 3) / 255.0
         for key, x in numeric.items():
-            st = feature_stats(x)
+            count = len(stats_frames(n)) if key == CAMERA_KEY else None
+            st = feature_stats(x, count)
             if key == CAMERA_KEY:
                 st = {k: (v.reshape(3, 1, 1) if k != "count" else v) for k, v in st.items()}
             for stat, v in st.items():
@@ -295,12 +307,13 @@ def export_lerobot(
             for k, x in per_feature.items()
         }
         if images is not None:
-            pixels = np.concatenate([np.asarray(i).reshape(-1, 3) for i in images]) / 255.0
+            sampled = [np.asarray(i)[stats_frames(len(i))] for i in images]
+            pixels = np.concatenate([i.reshape(-1, 3) for i in sampled]) / 255.0
             stats[CAMERA_KEY] = {
                 k: np.asarray(v).reshape(-1, 1, 1).tolist()
                 if k != "count"
                 else np.asarray(v).tolist()
-                for k, v in feature_stats(pixels).items()
+                for k, v in feature_stats(pixels, sum(map(len, sampled))).items()
             }
         _write_json(tmp / "meta/stats.json", stats)
         info = {

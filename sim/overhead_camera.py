@@ -42,6 +42,10 @@ class OverheadCamera:
     """Elevation [deg] (−90: straight down)."""
     azimuth_deg: float = 90.0
     """Azimuth [deg] about world z."""
+    shadows: bool = False
+    """Cast the scene lights' shadows. Off: without a GPU (Mesa's software EGL) each frame
+    renders the scene's 4096² shadow map, 205 ms per 128 × 96 frame against 8.5 ms without
+    (measured 2026-12-18, single-arm scene, 2-core VM)."""
 
 
 def render_overhead(demo: Demo, camera: OverheadCamera = OverheadCamera()) -> np.ndarray:
@@ -57,6 +61,8 @@ def render_overhead(demo: Demo, camera: OverheadCamera = OverheadCamera()) -> np
         start_margin_m=float(np.asarray(a.get("start_margin_m", 0.01))),
     )
     model = build_scene(config).model
+    if not camera.shadows:
+        model.light_castshadow[:] = False
     data = mujoco.MjData(model)
     spec = int(np.asarray(a.get("state_spec", int(mujoco.mjtState.mjSTATE_FULLPHYSICS))))
     size = mujoco.mj_stateSize(model, spec)

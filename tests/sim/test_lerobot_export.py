@@ -16,7 +16,14 @@ import pytest
 
 from server.cli import main
 from sim.dataset import load_demos, save_demos
-from sim.lerobot_export import ExportError, export_lerobot, frame_arrays, state_names
+from sim.lerobot_export import (
+    CAMERA_KEY,
+    ExportError,
+    export_lerobot,
+    frame_arrays,
+    state_names,
+    stats_frames,
+)
 from tests.extras import require
 from tests.sim.test_dataset import make_demo
 
@@ -166,3 +173,12 @@ def test_lerobot_loads_the_export_with_the_hdf5_values_and_camera_frames(
     assert set(meta["stats"]) >= {"observation.state", "action", "observation.images.overhead"}
     action_min = np.concatenate([d.actions for d in demos]).min(0)
     np.testing.assert_allclose(arrays["stats/action/min"], action_min, rtol=1e-6)
+    image_stats = json.loads((root / "meta/stats.json").read_text())[CAMERA_KEY]
+    assert image_stats["count"] == [sum(len(stats_frames(d.n_samples)) for d in demos)]
+
+
+def test_image_statistics_sample_frames_as_lerobot_does() -> None:
+    assert stats_frames(50).tolist() == list(range(50))  # fewer than 100: every frame
+    few = stats_frames(401)
+    assert len(few) == 100 and few[0] == 0 and few[-1] == 400 and np.all(np.diff(few) > 0)
+    assert len(stats_frames(10_000)) == 1000 and len(stats_frames(10**7)) == 10_000
