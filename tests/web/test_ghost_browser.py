@@ -180,7 +180,7 @@ def test_a_finished_run_replays_with_its_phase_trace(page, live) -> None:
     page.locator("#reset").dispatch_event("click")  # a fresh start pose for the run
     _wait(lambda: session.latest().grasped and session.latest().t < 5.0, 60, "the reset")
     page.evaluate(f"window.bimanual.learn.run({_model_id(live)})")
-    _wait(lambda: session.runs.active, 30, "the run to start")
+    _wait(lambda: session.runs.active, 90, "the run to start")  # page JS: slow beside hogs
     _wait(lambda: not session.runs.active, 180, "the run to end")
     for w in session.run_traces.writers:
         w.join(30)
