@@ -13,6 +13,7 @@ from fastapi.testclient import TestClient
 
 from server.seat_gate import SEAT_HEADER
 from server.settings import ServerSettings, SettingsError
+from sim.bracket import start_pose
 from tests.server.conftest import make_client, receive_json, receive_until, wait_for
 from tests.server.test_models import _record_demo
 
@@ -65,15 +66,22 @@ def test_training_on_one_demo_is_refused_up_front(client: TestClient) -> None:
 def test_reset_without_seed_gives_a_new_start_pose(client: TestClient) -> None:
     """Bug 13: "Reset (new start pose)" always gave the same pose (the scene's fixed seed)."""
     session = client.app.state.bm.session  # type: ignore[attr-defined]
-    poses, seeds = [], []
+    world = session.world
+    seeds, live = [], []
     for _ in range(3):
         assert client.post("/api/reset").status_code == 200
-        poses.append(session.world.bracket_pose()[:2].copy())
         seeds.append(session.world.seed)
+        live.append(session.world.bracket_pose()[:2].copy())
     assert len(set(seeds)) == 3
-    assert min(np.linalg.norm(poses[i] - poses[i - 1]) for i in (1, 2)) > 1e-3
+    # The start pose each seed gives; the live bracket moves on from it while the reset picks it
+    # up in real time (how far by the time it is read depends on the machine's load: 0.5 mm
+    # between two reads once in CI), so the live pose is checked to within 2 mm of it.
+    starts = [start_pose(world.scene.layout, world.config.start_margin_m, s)[:2] for s in seeds]
+    assert min(np.linalg.norm(starts[i] - starts[i - 1]) for i in (1, 2)) > 1e-3
+    assert all(np.linalg.norm(p - p0) < 2e-3 for p, p0 in zip(live, starts, strict=True))
     assert client.post("/api/reset", json={"seed": seeds[0]}).status_code == 200  # a given seed
-    np.testing.assert_allclose(session.world.bracket_pose()[:2], poses[0], atol=2e-4)  # sim runs on
+    assert session.world.seed == seeds[0]
+    assert np.linalg.norm(session.world.bracket_pose()[:2] - starts[0]) < 2e-3
     assert client.get("/api/scene").json()["seed"] == seeds[0]  # the pose can be reproduced
 
 
