@@ -40,9 +40,11 @@ if [ "$UNDER_LOAD" = 1 ]; then
   done
   echo "test.sh: ${#HOGS[@]} CPU hogs running (pids ${HOGS[*]})"
 fi
-# Two pytest workers (tests/conftest.py: browser tests on one worker in file order, other tests
-# with their module); BIMANUAL_TEST_WORKERS=0 runs serially.
-WORKERS="${BIMANUAL_TEST_WORKERS:-2}"
+# BIMANUAL_TEST_WORKERS=2: two pytest workers (tests/conftest.py: browser tests on one worker in
+# file order, other tests with their module; 10-12 min instead of 16 on 2 cores). Serial by
+# default: beside a second worker the software-WebGL page starved and two timing-bound tests
+# failed in 2 of 3 clean runs (docs/results.md, session 10).
+WORKERS="${BIMANUAL_TEST_WORKERS:-0}"
 XDIST=()
 [ "$WORKERS" != 0 ] && XDIST=(-n "$WORKERS" --dist loadgroup)
 python -m pytest -q "${XDIST[@]}" "${ARGS[@]}"

@@ -1,6 +1,7 @@
 """Suite-wide collection rules.
 
-Under pytest-xdist (``scripts/test.sh`` runs ``-n 2 --dist loadgroup``) every browser test runs
+Under pytest-xdist (``BIMANUAL_TEST_WORKERS=2 scripts/test.sh``: ``-n 2 --dist loadgroup``) every
+browser test runs
 on one worker, in file order, as in a serial run (one headless Chromium at a time: two software-
 rendered WebGL views at once on a 2-core machine starve each other's frame deadlines), and the
 other tests stay with their module (module-scoped servers and worlds are built once and their
