@@ -221,6 +221,8 @@ def export_lerobot(
     columns: dict[str, list[Any]] = {}
     episode_rows: list[dict[str, Any]] = []
     per_feature: dict[str, list[np.ndarray]] = {}
+    image_pixels: list[np.ndarray] = []  # per episode: its sampled frames' pixels, (K·H·W, 3)
+    image_frames = 0  # frames sampled over all episodes (the images' stats count)
     start = 0
     for e, demo in enumerate(demos):
         n = demo.n_samples
@@ -257,10 +259,12 @@ def export_lerobot(
                 {"bytes": _png(f), "path": None} for f in stack
             )
             # LeRobot's image stats: per channel in [0, 1], shape (3, 1, 1), over sampled frames
-            numeric[CAMERA_KEY] = stack[stats_frames(n)].reshape(-1, 3) / 255.0
+            picks = stats_frames(n)
+            numeric[CAMERA_KEY] = stack[picks].reshape(-1, 3) / 255.0
+            image_pixels.append(numeric[CAMERA_KEY])
+            image_frames += len(picks)
         for key, x in numeric.items():
-            count = len(stats_frames(n)) if key == CAMERA_KEY else None
-            st = feature_stats(x, count)
+            st = feature_stats(x, len(picks) if key == CAMERA_KEY else None)
             if key == CAMERA_KEY:
                 st = {k: (v.reshape(3, 1, 1) if k != "count" else v) for k, v in st.items()}
             for stat, v in st.items():
@@ -307,13 +311,11 @@ def export_lerobot(
             for k, x in per_feature.items()
         }
         if images is not None:
-            sampled = [np.asarray(i)[stats_frames(len(i))] for i in images]
-            pixels = np.concatenate([i.reshape(-1, 3) for i in sampled]) / 255.0
             stats[CAMERA_KEY] = {
                 k: np.asarray(v).reshape(-1, 1, 1).tolist()
                 if k != "count"
                 else np.asarray(v).tolist()
-                for k, v in feature_stats(pixels, sum(map(len, sampled))).items()
+                for k, v in feature_stats(np.concatenate(image_pixels), image_frames).items()
             }
         _write_json(tmp / "meta/stats.json", stats)
         info = {
