@@ -40,8 +40,8 @@ def _eval_flags() -> tuple[
     config = ConfigFlags(
         EvalConfig,
         ("scene", "models", "trials", "seed", "tolerance_mm", "disturbance", "push_mean_n",
-         "push_var_n2", "push_direction", "varied_start", "observe", "train_path", "n_demos",
-         "n_basis", "workers", "backend", "ray_address", "policy_hz"),
+         "push_var_n2", "push_direction", "push_trigger", "varied_start", "observe", "train_path",
+         "n_demos", "n_basis", "workers", "backend", "ray_address", "policy_hz"),
         rename={"train_path": "--train"},
         metavars={"train_path": "DEMOS.hdf5", "ray_address": "ADDR"},
     )  # fmt: skip

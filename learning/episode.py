@@ -139,6 +139,8 @@ class EpisodeResult:
     """Bracket poses at the policy queries, shape (n, 7)."""
     push_forces_w: tuple[np.ndarray | None, ...] = ()
     """World force (3,) [N] of each planned push, None for one that never started."""
+    push_started_t: tuple[float | None, ...] = ()
+    """Run time [s] at which each planned push started, None for one that never started."""
 
 
 def single_thread_blas() -> Any:
@@ -287,5 +289,6 @@ class Episode:
             phase_var=np.asarray(self._pv, dtype=float),
             bracket=np.asarray(self._br, dtype=float).reshape(-1, 7),
             push_forces_w=tuple(self.schedule.forces_w),
+            push_started_t=tuple(self.schedule.started_t),
         )
         return self.result

@@ -6,6 +6,10 @@ and writes ``results.json``, ``results.csv`` and the paper-style phase-progressi
 (every trial grey, mean red, ±1 standard-deviation band blue). The push is the paper's: a
 constant horizontal force between 4.5 and 7.5 s whose magnitude is drawn from N(1.75 N, 0.5)
 — 0.5 read as the *variance* [N²] as the paper says, i.e. standard deviation √0.5 ≈ 0.71 N.
+With ``push_trigger="over_pegs"`` the same push starts instead at the first moment after the
+window's start that the bracket is over the pegs (``sim.disturbance.over_pegs``), and lasts the
+window's length: the paper's 4.5 s met the descent of its short demos, which a fixed time does
+not on demos two to five times longer.
 """
 
 from __future__ import annotations
@@ -37,6 +41,7 @@ from sim.vocabulary import (
     TOLERANCE_MM,
     LayoutPushDirection,
     PushTarget,
+    PushTrigger,
     SceneKind,
 )
 
@@ -75,6 +80,10 @@ class EvalConfig:
     """Push end [s] after the policy run begins (paper: 7.5 s)."""
     push_direction: LayoutPushDirection = "backwards"
     """Horizontal push direction: backwards along the approach (paper) or perpendicular to it."""
+    push_trigger: PushTrigger = "time"
+    """"time": the push starts at the window's start; "over_pegs": at the first moment after it
+    that the bracket is aligned over the pegs, for the window's length (the paper's push met the
+    descent of its short demos; on slower demos a fixed time falls in the approach)."""
     varied_start: bool = False
     """Bracket start varied within ±3 cm instead of ±1 cm."""
     observe: tuple[ObserveGroup, ...] = ("joints", "ft")
@@ -135,6 +144,7 @@ class EvalConfig:
         return PushSpec(
             target=self.push_target, magnitude_n=max(0.0, float(magnitude_n)),
             t_start=self.push_start_s, t_end=self.push_end_s, direction=self.push_direction,
+            trigger=self.push_trigger,
         )  # fmt: skip
 
 
@@ -200,6 +210,7 @@ def run_trial(task: dict[str, Any]) -> dict[str, Any]:
         "duration_s": r.duration_s,
         "release_t": r.release_t,
         "push_n": task["push_n"],
+        "push_t": r.push_started_t[0] if r.push_started_t else None,
         "error": r.detail,
         "wall_s": time.perf_counter() - t0,
         "t": r.t[keep].round(3).tolist(),
@@ -323,11 +334,13 @@ def evaluate(config: EvalConfig, out: str | Path, *, progress: bool = True) -> d
     model_dir = out / "models"
     paths: dict[str, str] = {}
     t_train = {}
+    settings: dict[str, dict[str, Any]] = {}
     for kind in config.models:
         t0 = time.perf_counter()
         tm = train(kind, demos, observe=config.observe, seed=config.seed, n_basis=config.n_basis)
         t_train[kind] = time.perf_counter() - t0
         paths[kind] = str(tm.save(model_dir / f"{kind}.npz"))
+        settings[kind] = asdict(tm.policy_settings(**config.policy_overrides))
     feedforward = config.episode.for_model(
         demo_durations=None, teleoperated=demos_teleoperated(demos)
     ).reference_feedforward  # what each trial's ``run_model`` resolves for these demos
@@ -358,10 +371,11 @@ def evaluate(config: EvalConfig, out: str | Path, *, progress: bool = True) -> d
     summary = summarise(records, config.models)
     cfg = asdict(config)
     result = {"config": cfg, "n_demos": len(demos), "train_s": t_train, "summary": summary,
-              "feedforward": feedforward, "trials": records}  # fmt: skip
+              "feedforward": feedforward, "policy_settings": settings,
+              "trials": records}  # fmt: skip
     with (out / "results.csv").open("w", newline="") as fh:
         cols = ["model", "trial", "seed", "outcome", "success", "inserted", "duration_s",
-                "release_t", "push_n", "wall_s", "error"]  # fmt: skip
+                "release_t", "push_n", "push_t", "wall_s", "error"]  # fmt: skip
         w = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore")
         w.writeheader()
         w.writerows(records)

@@ -171,9 +171,13 @@ class TrainedModel:
         }  # fmt: skip
         return save_model_file(path, kind=self.kind, meta=meta, arrays=arrays)
 
+    def policy_settings(self, **overrides: SettingValue) -> PolicySettings:
+        """The settings this model's policies run with: its own, ``overrides`` replacing fields."""
+        return PolicySettings(**{**self.settings.__dict__, **overrides})
+
     def make_policy(self, *, seed: int = 0, **overrides: SettingValue) -> Policy:
         """A fresh policy of this model; ``overrides`` replace fields of :class:`PolicySettings`."""
-        s = PolicySettings(**{**self.settings.__dict__, **overrides})
+        s = self.policy_settings(**overrides)
         m = self.model
         if self.kind == "enbip":
             assert isinstance(m, EnBIP)

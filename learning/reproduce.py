@@ -23,6 +23,7 @@ from typing import Any, Literal, get_args
 from learning.episode import EpisodeSettings
 from learning.errors import ConfigError
 from learning.evaluate import EvalConfig, evaluate
+from learning.registry import PolicySettings
 from sim.backends import BackendConfig, backend_session
 from sim.vocabulary import Modality
 
@@ -164,11 +165,20 @@ def _settings(config: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in plain.items() if k not in EXECUTION_FIELDS}
 
 
+def _policy_settings(cfg: EvalConfig) -> dict[str, dict[str, Any]]:
+    """The settings each model of ``cfg`` runs with: the defaults a freshly trained model gets
+    (:class:`learning.registry.PolicySettings`) and the config's overrides."""
+    s = asdict(PolicySettings(**cfg.policy_overrides))
+    return {kind: s for kind in cfg.models}
+
+
 def _finished(out: Path, cfg: EvalConfig) -> dict[str, Any] | None:
     """The results of an earlier evaluation in ``out`` with ``cfg``'s settings, if any."""
     try:
         earlier = json.loads((out / "results.json").read_text())
         same = _settings(earlier["config"]) == _settings(asdict(cfg))
+        # ... and with the policy settings of today's defaults (which the config does not hold)
+        same = same and earlier["policy_settings"] == _settings(_policy_settings(cfg))
     except (OSError, ValueError, KeyError, TypeError):
         return None  # none, unreadable or from another version: evaluate again
     return earlier if same else None
@@ -298,7 +308,11 @@ def format_report(
         f"Date: {now}, commit `{_commit()}`, backend `{b.kind}` "
         f"({b.ray_address or f'{b.workers} workers'}).  ",
         f"{config.n_demos} demos per dataset (seed {config.seed}), {config.trials} trials per "
-        f"row (evaluation seed {config.eval_seed}), {config.timeout_s:g} s timeout.",
+        f"row (evaluation seed {config.eval_seed}), {config.timeout_s:g} s timeout.  ",
+        "Policy settings (`learning.registry.PolicySettings` defaults of this commit; each "
+        "condition's results.json records the settings it ran with): "
+        + ", ".join(f"{k} = {v}" for k, v in asdict(PolicySettings()).items())
+        + ".",
         "",
     ]
     if not complete:

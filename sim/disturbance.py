@@ -15,15 +15,20 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from sim.bracket import PEG_HEIGHT_M, PEG_RADIUS_M, BracketLayout, grommet_offsets
 from sim.errors import SimError
-from sim.vocabulary import PUSH_DIRECTIONS, PushDirection, PushTarget
+from sim.vocabulary import PUSH_DIRECTIONS, PUSH_TRIGGERS, PushDirection, PushTarget, PushTrigger
 
 if TYPE_CHECKING:
-    from sim.bracket import BracketLayout
     from sim.world import World
 
 BACKWARDS_MIN_DIST_M = 0.02
 """Closer than this to the fixture centre (plan view), "backwards" is the layout's direction [m]."""
+OVER_PEGS_XY_M = 0.01
+"""``over_pegs``: every grommet within this of its peg's axis in plan view [m]."""
+OVER_PEGS_HEIGHT_M = 0.005
+"""``over_pegs``: the plate's bottom at most this far above the peg tips [m]: below where operators
+hover to align (1-3 cm, ``sim.operator_params``), so the push meets the descent itself."""
 
 
 class DisturbanceError(SimError, ValueError):
@@ -66,6 +71,18 @@ def push_xy(
     return u if direction == "backwards" else np.array([-u[1], u[0]])
 
 
+def over_pegs(layout: BracketLayout, T_wb: np.ndarray) -> bool:
+    """The bracket (pose (7,)) is aligned over the pegs and about to go onto them: every grommet
+    within ``OVER_PEGS_XY_M`` of its peg in plan view, the plate bottom at most
+    ``OVER_PEGS_HEIGHT_M`` above the peg tips (the moment a descent onto the pegs begins)."""
+    off = grommet_offsets(layout, T_wb)  # (n_holes, 3): dx, dy, plate bottom above the fixture
+    tip = PEG_HEIGHT_M + PEG_RADIUS_M
+    return bool(
+        np.all(np.hypot(off[:, 0], off[:, 1]) <= OVER_PEGS_XY_M)
+        and np.all(off[:, 2] <= tip + OVER_PEGS_HEIGHT_M)
+    )
+
+
 def push_force_w(
     world: World, magnitude_n: float, direction: PushDirection, angle_rad: float | None = None
 ) -> np.ndarray:
@@ -95,7 +112,9 @@ def start_push(
 @dataclass(frozen=True, kw_only=True)
 class PushSpec:
     """A constant horizontal push during [t_start, t_end) [s] of a run (the paper's disturbance:
-    4.5 to 7.5 s, magnitude drawn from N(1.75 N, variance 0.5 N²) by ``bimanual eval``)."""
+    4.5 to 7.5 s, magnitude drawn from N(1.75 N, variance 0.5 N²) by ``bimanual eval``), or with
+    ``trigger="over_pegs"`` for t_end − t_start seconds from the first moment at or after t_start
+    that the bracket is over the pegs (:func:`over_pegs`; never, if it does not get there)."""
 
     target: PushTarget = "ur5_gripper"
     """Body pushed."""
@@ -109,8 +128,19 @@ class PushSpec:
     """See :func:`push_xy`; evaluated when the push starts."""
     angle_rad: float | None = None
     """Direction about world z [rad] of a ``random`` push."""
+    trigger: PushTrigger = "time"
+    """``time``: start at t_start; ``over_pegs``: at the bracket's arrival over the pegs."""
+
+    @property
+    def duration_s(self) -> float:
+        """How long the push lasts once started [s]."""
+        return self.t_end - self.t_start
 
     def __post_init__(self) -> None:
+        if self.trigger not in PUSH_TRIGGERS:
+            raise DisturbanceError(
+                f"push: expected a trigger in {PUSH_TRIGGERS}, got {self.trigger!r}"
+            )
         if not (math.isfinite(self.magnitude_n) and self.magnitude_n >= 0):
             raise DisturbanceError(f"push: expected a magnitude >= 0 N, got {self.magnitude_n}")
         if not 0 <= self.t_start < self.t_end:
@@ -168,23 +198,34 @@ class DisturbanceSchedule:
         self._obstructed = False
         self.forces_w: list[np.ndarray | None] = [None] * len(plan.pushes)
         """The force (3,) [N] of each push once started, else None."""
+        self.started_t: list[float | None] = [None] * len(plan.pushes)
+        """Run time [s] at which each push started, else None."""
 
     def update(self, t: float) -> None:
         """Start due pushes and set the obstruction for run time ``t`` [s]."""
         w, eps = self.world, self._eps
         for i, p in enumerate(self.plan.pushes):
-            if not self._started[i] and t + eps >= p.t_start:
+            if self._started[i] or t + eps < p.t_start:
+                continue
+            if p.trigger == "time":
                 self._started[i] = True
                 if t + eps < p.t_end:
-                    f = push_force_w(w, p.magnitude_n, p.direction, p.angle_rad)
-                    w.add_push(p.target, f, w.time, self.t0 + p.t_end)
-                    self.forces_w[i] = f
+                    self._start(i, p, t, end_w=self.t0 + p.t_end)
+            elif over_pegs(w.scene.layout, w.bracket_pose()):
+                self._started[i] = True
+                self._start(i, p, t, end_w=w.time + p.duration_s)
         ob = self.plan.obstruction
         if ob is not None:
             want = ob.t_on <= t + eps < ob.t_off
             if want != self._obstructed:
                 w.set_obstruction(want)
                 self._obstructed = want
+
+    def _start(self, i: int, p: PushSpec, t: float, *, end_w: float) -> None:
+        w = self.world
+        f = push_force_w(w, p.magnitude_n, p.direction, p.angle_rad)
+        w.add_push(p.target, f, w.time, end_w)
+        self.forces_w[i], self.started_t[i] = f, t
 
     def finish(self) -> None:
         """Remove an obstruction this schedule placed."""

@@ -14,6 +14,7 @@ __all__ = [
     "MODALITIES",
     "PUSH_DIRECTIONS",
     "PUSH_TARGETS",
+    "PUSH_TRIGGERS",
     "SCENE_KINDS",
     "START_MARGIN_M",
     "TOLERANCE_MM",
@@ -21,6 +22,7 @@ __all__ = [
     "Modality",
     "PushDirection",
     "PushTarget",
+    "PushTrigger",
     "Range",
     "SceneKind",
 ]
@@ -45,6 +47,12 @@ LAYOUT_PUSH_DIRECTIONS: tuple[LayoutPushDirection, ...] = get_args(LayoutPushDir
 PushDirection = Literal[LayoutPushDirection, "random"]
 """A layout direction or ``random``: a seeded horizontal direction (the app's sessions)."""
 PUSH_DIRECTIONS: tuple[PushDirection, ...] = get_args(PushDirection)
+
+PushTrigger = Literal["time", "over_pegs"]
+"""When a push starts: at its window's start (``time``), or at the first moment after it that
+the bracket is aligned over the pegs and about to go onto them (``over_pegs``: the same point of
+the task for demos of any speed, ``sim.disturbance.over_pegs``)."""
+PUSH_TRIGGERS: tuple[PushTrigger, ...] = get_args(PushTrigger)
 
 
 @dataclass(frozen=True)

@@ -87,14 +87,23 @@ def test_push_is_backwards_and_its_magnitude_has_the_papers_distribution(world) 
 def test_evaluation_harness_writes_results_table_and_figures(demo_file: Path, tmp_path) -> None:
     episode = EpisodeSettings(timeout_s=15.0)
     cfg = EvalConfig(scene="single", models=("enbip", "promp"), trials=1, seed=0, workers=1,
-                     train_path=str(demo_file), episode=episode)  # fmt: skip
+                     train_path=str(demo_file), episode=episode, disturbance="push",
+                     push_trigger="over_pegs", push_start_s=1.0, push_end_s=2.0,
+                     policy_overrides={"ensemble_size": 40})  # fmt: skip
     res = evaluate(cfg, tmp_path, progress=False)
     saved = json.loads((tmp_path / "results.json").read_text())
     assert saved["summary"] == res["summary"]
+    # the settings the policies ran with: the trained models' own, the override replacing one
+    ran = saved["policy_settings"]["enbip"]
+    assert ran["ensemble_size"] == 40 and ran["velocity_reversion_s"] == "demos"
+    assert saved["policy_settings"]["promp"]["noise_scale"] == 1000.0
+    # the push waited for the bracket to arrive over the pegs (the approach takes seconds)
+    assert all(r["push_t"] is not None and r["push_t"] > 2.0 for r in saved["trials"])
     assert {r["model"] for r in saved["trials"]} == {"enbip", "promp"}
     assert res["summary"]["enbip"]["n"] == 1
     rows = (tmp_path / "results.csv").read_text().strip().splitlines()
     assert rows[0].startswith("model,trial,seed,outcome,success") and len(rows) == 3
+    assert "push_t" in rows[0].split(",")
     assert (tmp_path / "phase_enbip.png").stat().st_size > 1000
     assert (tmp_path / "models" / "enbip.npz").is_file()
 

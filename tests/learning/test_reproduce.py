@@ -19,6 +19,7 @@ from typing import Any
 import pytest
 
 from learning.evaluate import EvalConfig
+from learning.registry import PolicySettings
 from learning.reproduce import PAPER_TABLE_I, PAPER_TABLE_II, TABLE_II_CONDITIONS, table_one_rows
 from server.cli import main
 
@@ -94,7 +95,10 @@ def _fake_evaluate(calls: list[Path]) -> Callable[..., dict[str, Any]]:
         calls.append(out)
         n = cfg.trials
         summary = {m: {"success_rate": 100.0, "successes": n, "n": n} for m in cfg.models}
-        result = {"config": asdict(cfg), "summary": summary}
+        # evaluate's record of what freshly trained models (default settings) ran with
+        settings = asdict(PolicySettings(**cfg.policy_overrides))
+        policy = {m: json.loads(json.dumps(settings)) for m in cfg.models}
+        result = {"config": asdict(cfg), "summary": summary, "policy_settings": policy}
         (out / "results.json").write_text(json.dumps(result))
         return result
 
@@ -128,8 +132,17 @@ def test_resume_reuses_only_conditions_evaluated_with_the_same_settings(
         report = (tmp_path / "report.md").read_text()
         assert "Resumed: 2 conditions" in report and report.rstrip().endswith("png)")
         assert "--resume" in report.split("\n")[2]
+        assert "velocity_reversion_s = demos" in report  # the policy settings it ran with
+        # A condition run with other policy defaults (before session 9: tau = 1.5 s) is redone.
+        path = tmp_path / "table2" / "scripted" / "5mm" / "results.json"
+        old = json.loads(path.read_text())
+        for s in old["policy_settings"].values():
+            s["velocity_reversion_s"] = 1.5
+        path.write_text(json.dumps(old))
+        assert run("--workers", "2", "--resume") == 0
+        assert calls[7:] == [tmp_path / "table2" / "scripted" / "5mm"]
         assert run("--resume", "--eval-seed", "32") == 0  # another setting: nothing reused
-        assert len(calls) == 10
+        assert len(calls) == 11
 
 
 def test_a_run_cut_short_leaves_a_report_of_what_it_finished(

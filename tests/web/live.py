@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import socket
 import tempfile
 import threading
@@ -35,6 +36,11 @@ FUNCTIONAL = {"bypass_csp": True}
 """Browser-context options of the functional browser tests: Playwright's ``wait_for_function``
 compiles its predicate with ``eval``, which the page's Content-Security-Policy forbids, so these
 tests bypass it; ``tests/web/test_csp_browser.py`` checks the pages under the policy."""
+
+
+_GPU_JS = Path(__file__).resolve().parents[2] / "web" / "static" / "gpu.js"
+VIEW3D_KEY = re.search(r'const STORE_KEY = "([^"]+)"', _GPU_JS.read_text()).group(1)  # type: ignore[union-attr]
+"""The page's localStorage key of the 3D view's quality, read from ``web/static/gpu.js``."""
 
 
 def free_port() -> int:
@@ -111,11 +117,23 @@ def wait_until(pred: Callable[[], bool], timeout: float, what: str) -> None:
 
 
 @contextlib.contextmanager
-def app_page(browser: object, base: str, *, height: int = 700) -> Iterator[object]:
-    """The app's page in a fresh context, loaded and live; fails on uncaught page errors."""
+def app_page(
+    browser: object, base: str, *, height: int = 700, view3d: str | None = "low"
+) -> Iterator[object]:
+    """The app's page in a fresh context, loaded and live; fails on uncaught page errors.
+
+    ``view3d``: the 3D view's quality the page starts with (as if chosen on an earlier visit;
+    None: the page's own default, full). Tests of the page's controls start it at "low", the
+    mode the page itself suggests without a GPU: full-rate software WebGL draws on the page's
+    thread and takes a core from the server under test (clicks took 20-60 s, issue 11)."""
     ctx = browser.new_context(  # type: ignore[attr-defined]
         viewport={"width": 1100, "height": height}, **FUNCTIONAL
     )
+    if view3d is not None:  # only before the first choice: a test's own choice then persists
+        ctx.add_init_script(
+            f"if (!localStorage.getItem({VIEW3D_KEY!r})) "
+            f"localStorage.setItem({VIEW3D_KEY!r}, {view3d!r});"
+        )
     pg = ctx.new_page()
     errors: list[str] = []
     pg.on("pageerror", lambda e: errors.append(str(e)))

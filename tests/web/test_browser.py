@@ -40,7 +40,7 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, object
 
 @pytest.fixture(scope="module")
 def page(browser, live) -> Iterator[object]:
-    with app_page(browser, live[0]) as pg:
+    with app_page(browser, live[0], view3d=None) as pg:  # first visit: full quality
         yield pg
 
 
