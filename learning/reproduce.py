@@ -34,18 +34,31 @@ COLLECTIONS: tuple[Collection, ...] = ("scripted", *get_args(Modality))
 PAPER_TABLE_II: dict[tuple[str, str], float] = {
     ("promp", "5mm"): 100.0,
     ("promp", "5mm_push"): 0.0,
+    ("promp", "5mm_push_pegs"): 0.0,
     ("promp", "1mm"): 33.33,
     ("enbip", "5mm"): 100.0,
     ("enbip", "5mm_push"): 100.0,
+    ("enbip", "5mm_push_pegs"): 100.0,
     ("enbip", "1mm"): 90.0,
 }
-"""Paper's Table II ("Results in simulated experiments"): success [%] by (model, condition)."""
+"""Paper's Table II ("Results in simulated experiments"): success [%] by (model, condition).
+The paper has one push; both of ours are read against it."""
 TABLE_II_CONDITIONS: dict[str, dict[str, Any]] = {
     "5mm": {"tolerance_mm": 5.0},
     "5mm_push": {"tolerance_mm": 5.0, "disturbance": "push"},
+    "5mm_push_pegs": {"tolerance_mm": 5.0, "disturbance": "push", "push_trigger": "over_pegs"},
     "1mm": {"tolerance_mm": 1.0},
 }
-"""Table II conditions as `EvalConfig` fields (single arm, trained on 1 mm demos)."""
+"""Table II conditions as `EvalConfig` fields (single arm, trained on 1 mm demos): the paper's
+push at its 4.5–7.5 s, and the same push started when the bracket is over the pegs (the point of
+the task the paper's window met in its short demos; ``sim.disturbance.over_pegs``)."""
+TABLE_II_LABELS: dict[str, str] = {
+    "5mm": "5mm",
+    "5mm_push": "5mm + push",
+    "5mm_push_pegs": "5mm + push at the pegs",
+    "1mm": "1mm",
+}
+"""How the report names each Table II condition."""
 PAPER_TABLE_I: dict[tuple[str, bool, bool, bool], float] = {
     ("space_mouse", False, False, False): 100.0,
     ("space_mouse", False, False, True): 13.33,
@@ -345,7 +358,7 @@ def format_report(
                     for c in cols
                 ]
                 paper = f"{PAPER_TABLE_II[(model, cond)]:.1f} %"
-                label = cond.replace("_push", " + push")
+                label = TABLE_II_LABELS[cond]
                 lines.append(f"| {model} | {label} | " + " | ".join(cells) + f" | {paper} |")
         lines += ["", "Phase over time (every trial grey, mean red, ±1 std blue):", ""]
         for c in cols:

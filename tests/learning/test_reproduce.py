@@ -20,7 +20,13 @@ import pytest
 
 from learning.evaluate import EvalConfig
 from learning.registry import PolicySettings
-from learning.reproduce import PAPER_TABLE_I, PAPER_TABLE_II, TABLE_II_CONDITIONS, table_one_rows
+from learning.reproduce import (
+    PAPER_TABLE_I,
+    PAPER_TABLE_II,
+    TABLE_II_CONDITIONS,
+    TABLE_II_LABELS,
+    table_one_rows,
+)
 from server.cli import main
 
 SMOKE = ("--trials", "3", "--n-demos", "3", "--workers", "2", "--no-progress")
@@ -57,11 +63,11 @@ def test_table_two_has_every_row_with_our_rate_beside_the_paper_s(tmp_path: Path
                 _rate(tmp_path / "table2" / c / cond / "results.json", model)
                 for c in ("scripted", "kinesthetic")
             ]
-            label = cond.replace("_push", " + push")
+            label = TABLE_II_LABELS[cond]
             paper = PAPER_TABLE_II[(model, cond)]
             assert f"| {model} | {label} | {ours[0]} | {ours[1]} | {paper:.1f} % |" in report
     assert "## Table I:" not in report
-    assert len(_figures_exist(tmp_path, report)) == 2 * 3 * 2
+    assert len(_figures_exist(tmp_path, report)) == 2 * len(TABLE_II_CONDITIONS) * 2
 
 
 @pytest.mark.slow
@@ -123,14 +129,15 @@ def test_resume_reuses_only_conditions_evaluated_with_the_same_settings(
 
     with contextlib.redirect_stdout(io.StringIO()):
         assert run("--workers", "1") == 0
-        assert len(calls) == 3 and "Resumed" not in (tmp_path / "report.md").read_text()
+        n = len(TABLE_II_CONDITIONS)
+        assert len(calls) == n and "Resumed" not in (tmp_path / "report.md").read_text()
         assert run("--workers", "2") == 0  # no --resume: everything again
-        assert len(calls) == 6
+        assert len(calls) == 2 * n
         (tmp_path / "table2" / "scripted" / "1mm" / "results.json").write_text("{trunc")
         assert run("--workers", "2", "--resume") == 0
-        assert calls[6:] == [tmp_path / "table2" / "scripted" / "1mm"]
+        assert calls[2 * n :] == [tmp_path / "table2" / "scripted" / "1mm"]
         report = (tmp_path / "report.md").read_text()
-        assert "Resumed: 2 conditions" in report and report.rstrip().endswith("png)")
+        assert f"Resumed: {n - 1} conditions" in report and report.rstrip().endswith("png)")
         assert "--resume" in report.split("\n")[2]
         assert "velocity_reversion_s = demos" in report  # the policy settings it ran with
         # A condition run with other policy defaults (before session 9: tau = 1.5 s) is redone.
@@ -140,9 +147,9 @@ def test_resume_reuses_only_conditions_evaluated_with_the_same_settings(
             s["velocity_reversion_s"] = 1.5
         path.write_text(json.dumps(old))
         assert run("--workers", "2", "--resume") == 0
-        assert calls[7:] == [tmp_path / "table2" / "scripted" / "5mm"]
+        assert calls[2 * n + 1 :] == [tmp_path / "table2" / "scripted" / "5mm"]
         assert run("--resume", "--eval-seed", "32") == 0  # another setting: nothing reused
-        assert len(calls) == 11
+        assert len(calls) == 3 * n + 2
 
 
 def test_a_run_cut_short_leaves_a_report_of_what_it_finished(
@@ -172,7 +179,7 @@ def test_a_run_cut_short_leaves_a_report_of_what_it_finished(
     for model in ("promp", "enbip"):
         assert f"| {model} | {first} | 100.0 % (3/3) |" in report
         for cond in rest:
-            assert f"| {model} | {cond.replace('_push', ' + push')} | pending |" in report
+            assert f"| {model} | {TABLE_II_LABELS[cond]} | pending |" in report
     monkeypatch.setattr(rp, "evaluate", fake)
     with contextlib.redirect_stdout(io.StringIO()):
         assert main(["reproduce", *base, "--no-progress", "--resume"]) == 0
