@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sim.bracket import PEG_HEIGHT_M, PEG_RADIUS_M, BracketLayout, grommet_offsets
+from sim.bracket import FIXTURE_HEIGHT_M, BracketLayout, grommet_offsets
 from sim.errors import SimError
 from sim.vocabulary import PUSH_DIRECTIONS, PUSH_TRIGGERS, PushDirection, PushTarget, PushTrigger
 
@@ -76,7 +76,7 @@ def over_pegs(layout: BracketLayout, T_wb: np.ndarray) -> bool:
     within ``OVER_PEGS_XY_M`` of its peg in plan view, the plate bottom at most
     ``OVER_PEGS_HEIGHT_M`` above the peg tips (the moment a descent onto the pegs begins)."""
     off = grommet_offsets(layout, T_wb)  # (n_holes, 3): dx, dy, plate bottom above the fixture
-    tip = PEG_HEIGHT_M + PEG_RADIUS_M
+    tip = layout.peg_tip_z_m - FIXTURE_HEIGHT_M  # the tips' height above the fixture, as off's
     return bool(
         np.all(np.hypot(off[:, 0], off[:, 1]) <= OVER_PEGS_XY_M)
         and np.all(off[:, 2] <= tip + OVER_PEGS_HEIGHT_M)
