@@ -177,16 +177,15 @@ def test_a_finished_run_replays_with_its_phase_trace(page, live) -> None:
     same bar, with the phase the run estimated at the cursor."""
     app = live[1]
     session, catalog = app.state.bm.session, app.state.bm.catalog
-    page.locator("#reset").dispatch_event("click")  # a fresh start pose for the run
-    _wait(lambda: session.latest().grasped and session.latest().t < 5.0, 60, "the reset")
-    page.evaluate(f"window.bimanual.learn.run({_model_id(live)})")
-    _wait(lambda: session.runs.active, 90, "the run to start")  # page JS: slow beside hogs
-    _wait(lambda: not session.runs.active, 180, "the run to end")
+    session.reset(seed=11)  # a fresh start pose for the run, the same one every time
+    started = page.evaluate(f"window.bimanual.learn.run({_model_id(live)})")
+    assert started is not None, page.evaluate("window.bimanual.learn.runError")
+    # the run's row is completed by its end hook, after the session stops running it (a wait
+    # on the row, not on the session's active run: that may come and go between two polls)
+    _wait(lambda: catalog.get_run(started["id"]).outcome is not None, 240, "the run's outcome")
     for w in session.run_traces.writers:
         w.join(30)
-    # the run's row is completed by its end hook, after the session stops running it
-    _wait(lambda: catalog.list_runs()[-1].outcome is not None, 60, "the run's stored outcome")
-    run = catalog.list_runs()[-1]
+    run = catalog.get_run(started["id"])
     assert run.outcome == "success", run
     page.evaluate("window.bimanual.showTab('learn')")
     page.evaluate("window.bimanual.learn.refreshRuns()")

@@ -143,12 +143,17 @@ export class LearnPanel {
     }
   }
 
+  /** Start model `modelId`'s policy: its run record, or null (the error is toasted and kept
+   * in `runError`). */
   async run(modelId) {
-    const r = await api("POST", "/api/runs", { model_id: modelId }).catch(() => null);
+    this.runError = null;
+    const r = await api("POST", "/api/runs", { model_id: modelId })
+      .catch((e) => { this.runError = e.message; return null; });
     if (r) {
       toast(`Policy of model #${modelId} running`, "ok");
       document.dispatchEvent(new CustomEvent("bimanual:run-started", { detail: r }));
     }
+    return r;
   }
 
   async refreshRuns() {
