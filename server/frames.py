@@ -66,6 +66,7 @@ class Frame:
     obstruction: bool = False  # the obstruction block is in place
     rec_notice: str | None = None  # how the last recording stopped by itself (server.autostop)
     alignment: dict[str, float | bool] | None = None  # bracket-to-peg offset (sim.alignment)
+    push_armed: bool = False  # a push waits for the bracket over the pegs (server.armed_push)
 
     def to_json(self) -> dict[str, object]:
         """Everything but ``xpos``/``xquat`` as plain JSON values (NaN → None)."""
@@ -94,6 +95,7 @@ class Frame:
             "obstruction": self.obstruction,
             "rec_notice": self.rec_notice,
             "alignment": self.alignment,
+            "push_armed": self.push_armed,
         }
 
 
@@ -202,6 +204,7 @@ def build_frame(
     last_reset_reason: str | None,
     last_error: str | None,
     rec_notice: str | None = None,
+    push_armed: bool = False,
 ) -> Frame:
     """Snapshot ``world`` (call under the world lock) into an immutable ``Frame``."""
     obs = world.observe()
@@ -234,6 +237,7 @@ def build_frame(
         obstruction=bool(getattr(world, "obstruction", False)),
         rec_notice=rec_notice,
         alignment=_alignment(world, obs.bracket),
+        push_armed=push_armed,
     )
 
 

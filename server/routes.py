@@ -26,7 +26,7 @@ from server.jobs import ProgressFn
 from server.recording import load_demo, mark_demo_success
 from server.state import AppState, State
 from server.storage import need_space, save_via_temp
-from sim.vocabulary import PUSH_DIRECTIONS
+from sim.vocabulary import PUSH_DIRECTIONS, PUSH_TRIGGERS
 
 Id = Annotated[int, Path(ge=1, le=2**62, description="catalogue id")]
 MIN_TRAIN_DEMOS = 2
@@ -214,7 +214,9 @@ def api_router(hot: HotReads) -> APIRouter:
                 "max_push_n": float(min(c.max_push_n, s.PUSH_CEILING_N)),
                 "max_push_s": float(min(c.max_push_s, s.PUSH_CEILING_S)),
                 "directions": list(PUSH_DIRECTIONS),
+                "triggers": list(PUSH_TRIGGERS),
                 "obstruction": bool(session.world.obstruction),
+                "push_armed": session.teleop.armed.armed,
             }
         )
 
@@ -225,8 +227,13 @@ def api_router(hot: HotReads) -> APIRouter:
             force_n=body.force_n,
             duration_s=body.duration_s,
             direction=body.direction,
+            trigger=body.trigger,
         )
         return {"ok": True}
+
+    @r.delete("/disturbance/push", response_model=s.Disarmed, tags=["disturbance"])
+    def cancel_armed_push(st: State) -> dict[str, object]:
+        return {"was_armed": st.session.cancel_armed_push()}
 
     @r.post("/disturbance/obstruction", response_model=s.Ok, tags=["disturbance"])
     def obstruction(body: s.ObstructionRequest, st: State) -> dict[str, object]:

@@ -8,7 +8,14 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from learning.kinds import ModelKind, ObserveGroup
 from server.jobs import JobStatus
-from sim.vocabulary import START_MARGIN_M, TOLERANCE_MM, PushDirection, PushTarget, SceneKind
+from sim.vocabulary import (
+    START_MARGIN_M,
+    TOLERANCE_MM,
+    PushDirection,
+    PushTarget,
+    PushTrigger,
+    SceneKind,
+)
 
 PUSH_CEILING_N = 50.0
 """Largest push force the request schema accepts [N] (``SessionConfig.max_push_n`` may be lower)."""
@@ -192,6 +199,12 @@ class PushRequest(_Strict):
         description="horizontal: backwards along the approach (from the pegs towards the "
         "bracket), sideways (that turned +90° about z) or random (seeded)",
     )
+    trigger: PushTrigger = Field(
+        default="time",
+        description="time: at the next tick; over_pegs: armed until the bracket is aligned over "
+        "the pegs and about to go onto them, then started (as bimanual eval --push-trigger "
+        "over_pegs); a new armed push replaces the armed one, DELETE cancels it",
+    )
 
 
 class ObstructionRequest(_Strict):
@@ -202,7 +215,13 @@ class Disturbances(BaseModel):
     max_push_n: float = Field(description="largest accepted push force [N]")
     max_push_s: float = Field(description="longest accepted push [s]")
     directions: list[PushDirection]
+    triggers: list[PushTrigger]
     obstruction: bool = Field(description="whether the obstruction is in place")
+    push_armed: bool = Field(description="whether a push waits for the bracket over the pegs")
+
+
+class Disarmed(BaseModel):
+    was_armed: bool = Field(description="whether a push was armed (it is not any more)")
 
 
 class Ok(BaseModel):

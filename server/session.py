@@ -73,6 +73,7 @@ class Session(SimHost):
         self.set_mode, self.command_twist = t.set_mode, t.command_twist
         self.set_drag_target, self.set_gripper = t.set_drag_target, t.set_gripper
         self.push, self.set_obstruction = t.push, t.set_obstruction
+        self.cancel_armed_push = t.cancel_armed_push
         self.start_recording, self.stop_recording = rec.start_recording, rec.stop_recording
         self.discard_recording, self.load_demo_states = rec.discard_recording, rec.load_demo_states
         self.start_run, self.stop_run = r.start_run, r.stop_run
@@ -91,6 +92,7 @@ class Session(SimHost):
             last_reset_reason=self.reset_reason,
             last_error=self.last_error,
             rec_notice=rec.guard.notice,
+            push_armed=self.teleop.armed.armed,
         )
 
     def load_run_states(self, run_id: int) -> tuple[np.ndarray, np.ndarray]:

@@ -1,5 +1,5 @@
 """The operator's side of a session: the driver seat and the driver's inputs (mode, twist, drag,
-grippers) plus the disturbance buttons (push, obstruction).
+grippers) plus the disturbance buttons (push now or armed for the pegs, obstruction).
 
 ``TeleopService`` queues world commands on the ``SimHost`` and feeds the held twist and drag
 spring to the world through the host's tick hooks. Mode and gripper changes are refused while a
@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from server.armed_push import ArmedPush
 from server.driver import DriverSeat
 from server.frames import (
     InvalidCommandError,
@@ -23,8 +24,8 @@ from server.frames import (
 )
 from server.grip import GRIP_ACTIONS, grip_problem
 from server.inputs import OperatorInputs
-from sim.disturbance import start_push
-from sim.vocabulary import PushDirection, PushTarget
+from sim.disturbance import PushSpec, start_push
+from sim.vocabulary import PUSH_TRIGGERS, PushDirection, PushTarget, PushTrigger
 
 if TYPE_CHECKING:
     from server.sim_host import SimHost
@@ -40,6 +41,8 @@ class TeleopService:
         self.inputs = OperatorInputs()
         self._run_active = run_active
         self._rng = np.random.default_rng(host.config.seed)
+        self.armed = ArmedPush(host)
+        """The push armed for the bracket's arrival over the pegs (``trigger="over_pegs"``)."""
         h = host.hooks
         h.before_ticks.append(lambda w: self.inputs.apply_twist(w, self.host.config))
         h.before_chunk.append(self._drag)
@@ -114,26 +117,44 @@ class TeleopService:
         force_n: float = 5.0,
         duration_s: float = 1.0,
         direction: PushDirection = "backwards",
+        trigger: PushTrigger = "time",
     ) -> None:
         """Constant horizontal push of ``force_n`` [N] for ``duration_s`` [s] on a gripper or the
-        bracket, starting at the next tick.
+        bracket.
 
         ``direction`` (``sim.disturbance.PushDirection``, the rule eval's pushes use):
         ``backwards`` along the approach, from the pegs towards the bracket where it is when the
         push starts (the paper's push); ``sideways``, that turned +90° about world z;
         ``random``, a direction drawn from the session's seeded generator.
+        ``trigger``: ``time`` starts it at the next tick; ``over_pegs`` arms it
+        (``server.armed_push``, replacing an armed one) to start when the bracket is over the
+        pegs, as ``bimanual eval --push-trigger over_pegs`` does.
         """
         cfg = self.host.config
         validate_push(target, force_n, duration_s, max_n=cfg.max_push_n, max_s=cfg.max_push_s,
                       direction=direction)  # fmt: skip
+        if trigger not in PUSH_TRIGGERS:
+            raise InvalidCommandError(
+                f"trigger must be one of {list(PUSH_TRIGGERS)}, got {trigger!r}"
+            )
         ang = float(self._rng.uniform(0.0, 2.0 * np.pi)) if direction == "random" else None
         mag, dur = float(force_n), float(duration_s)
+        if trigger == "over_pegs":
+            spec = PushSpec(target=target, magnitude_n=mag, t_start=0.0, t_end=dur,
+                            direction=direction, angle_rad=ang, trigger=trigger)  # fmt: skip
+            self.host.enqueue(lambda w: self.armed.arm_locked(w, spec))
+            return
 
         def command(w: World) -> None:
             start_push(w, target, magnitude_n=mag, duration_s=dur, direction=direction,
                        angle_rad=ang)  # fmt: skip
 
         self.host.enqueue(command)
+
+    def cancel_armed_push(self) -> bool:
+        """Disarm the push waiting for the pegs now; True if one was armed."""
+        with self.host.lock:
+            return self.armed.cancel_locked()
 
     def set_obstruction(self, enabled: bool) -> None:
         """Place or remove the obstruction."""

@@ -100,7 +100,9 @@ def test_disturbance_api_reports_limits_and_state(client: TestClient) -> None:
         "max_push_n": 50.0,
         "max_push_s": 5.0,
         "directions": ["backwards", "sideways", "random"],
+        "triggers": ["time", "over_pegs"],
         "obstruction": False,
+        "push_armed": False,
     }
     assert client.post("/api/disturbance/obstruction", json={"enabled": True}).status_code == 200
     wait_for(lambda: client.get("/api/disturbance").json()["obstruction"])

@@ -117,3 +117,52 @@ def test_monitor_push_form_and_obstruction_reach_the_world(page, live) -> None:
     page.wait_for_function("window.bimanual.plots.phase.spans.obstruct.length > 0")
     page.uncheck("#obstruction")
     _wait(lambda: not session.world.obstruction, 5.0, "the obstruction to be removed")
+
+
+def test_a_push_armed_for_the_pegs_meets_the_policy_s_descent(page, live) -> None:
+    """ "When over the pegs": the form arms the push (the panel says so, Cancel disarms it);
+    armed again, it waits through the run's approach and starts when the policy brings the
+    bracket over the pegs (the trigger of ``bimanual eval --push-trigger over_pegs``), shaded
+    in the phase plot."""
+    from sim.disturbance import over_pegs
+
+    session = session_of(live)
+    page.click(".tabs button[data-tab=monitor]")
+    page.fill("#pushForm input[name=force_n]", "2")
+    page.fill("#pushForm input[name=duration_s]", "1.5")
+    page.select_option("#pushForm select[name=direction]", "backwards")
+    page.select_option("#pushForm select[name=trigger]", "over_pegs")
+    page.click("[data-push=ur5_gripper]")
+    page.locator("#pushArmed").wait_for(state="visible", timeout=10000)
+    text = page.locator("#pushArmedText").inner_text()
+    assert (
+        text == "Armed: push ur5 gripper: 2 N backwards for 1.5 s when the bracket is over the pegs"
+    )
+    page.click("#pushDisarm")
+    page.locator("#pushArmed").wait_for(state="hidden", timeout=10000)
+    page.wait_for_selector(".toast:has-text('Armed push cancelled')", timeout=5000)
+    assert not session.teleop.armed.armed
+
+    session.reset(seed=4)  # a start pose for the run, held (the last run was stopped midway)
+    page.click("[data-push=ur5_gripper]")
+    _wait(lambda: session.teleop.armed.armed, 10.0, "the push to be armed")
+    page.click(".tabs button[data-tab=learn]")
+    page.click("#modelTable tbody tr button:has-text('Run')")
+    page.wait_for_function("window.bimanual.state.frame.mode === 'policy'", timeout=15000)
+    t_run = session.latest().t
+    _wait(lambda: session.teleop.armed.started_t is not None, 60.0, "the armed push to start")
+    started = session.teleop.armed.started_t
+    assert started > t_run + 1.0  # not at the run's start: the approach came first
+    with session.lock:
+        w = session.world
+        assert over_pegs(w.scene.layout, w.bracket_pose()) or w.time > started  # (moved on)
+        push = w.forces.pushes[-1]
+    assert push.t_start == pytest.approx(started) and push.t_end - started == pytest.approx(1.5)
+    page.wait_for_function(  # shaded from when it started (spans: [t0, t1, open])
+        f"window.bimanual.plots.phase.spans.push.some((s) => Math.abs(s[0] - {started}) < 0.1)",
+        timeout=30000,
+    )
+    page.locator("#pushArmed").wait_for(state="hidden", timeout=10000)
+    screenshot(page, "armed_push_monitor")
+    page.click("#monStop")
+    page.wait_for_function("window.bimanual.state.frame.mode !== 'policy'", timeout=15000)

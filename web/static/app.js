@@ -201,13 +201,25 @@ for (const b of document.querySelectorAll("[data-push]")) {
   b.addEventListener("click", async () => {
     const el = pushForm.elements;
     const body = { target: b.dataset.push, force_n: Number(el.force_n.value),
-      duration_s: Number(el.duration_s.value), direction: el.direction.value };
+      duration_s: Number(el.duration_s.value), direction: el.direction.value,
+      trigger: el.trigger.value };
     const r = await api("POST", "/api/disturbance/push", body).catch(() => null);
-    if (r !== null) {
-      toast(`Pushed ${b.dataset.push.replace("_", " ")}: ${body.force_n} N ${body.direction} for ${body.duration_s} s`);
+    if (r === null) return;
+    const what = `${b.dataset.push.replace("_", " ")}: ${body.force_n} N ${body.direction} for ${body.duration_s} s`;
+    if (body.trigger === "over_pegs") {
+      // The same push as `bimanual eval --push-trigger over_pegs`: it starts when the bracket
+      // is aligned over the pegs, just above the tips (server/armed_push.py).
+      $("pushArmedText").textContent = `Armed: push ${what} when the bracket is over the pegs`;
+      toast(`Armed: push ${what} when the bracket is over the pegs`);
+    } else {
+      toast(`Pushed ${what}`);
     }
   });
 }
+$("pushDisarm").addEventListener("click", async () => {
+  const r = await api("DELETE", "/api/disturbance/push").catch(() => null);
+  if (r !== null) toast(r.was_armed ? "Armed push cancelled" : "No push was armed");
+});
 $("obstruction").addEventListener("change", async (ev) => {
   const enabled = ev.target.checked;
   const r = await api("POST", "/api/disturbance/obstruction", { enabled }).catch(() => null);
@@ -247,6 +259,8 @@ function onFrame(f) {
   state.lastError = f.last_error ?? null;
   // Keep the checkbox true to the world (another client or a reset may have changed it).
   if (prev && f.obstruction !== undefined && f.obstruction !== prev.obstruction) $("obstruction").checked = f.obstruction;
+  $("pushArmed").hidden = !f.push_armed;
+  if (prev && prev.push_armed && !f.push_armed && f.pushing) toast("Armed push started: the bracket is over the pegs");
   if (prev && prev.recording && !f.recording) record.refresh();
   // A recording that stopped by itself (driver left, maximum length): say so, list the demo.
   const notice = f.rec_notice ?? null;
