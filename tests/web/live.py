@@ -123,9 +123,9 @@ def app_page(
     """The app's page in a fresh context, loaded and live; fails on uncaught page errors.
 
     ``view3d``: the 3D view's quality the page starts with (as if chosen on an earlier visit;
-    None: the page's own default, full). Tests of the page's controls start it at "low", the
-    mode the page itself suggests without a GPU: full-rate software WebGL draws on the page's
-    thread and takes a core from the server under test (clicks took 20-60 s, issue 11)."""
+    None: the page's own default, low with software WebGL as here). Tests of the page's
+    controls start it at "low" either way: full-rate software WebGL draws on the page's thread
+    and takes a core from the server under test (clicks took 20-60 s, issue 11)."""
     ctx = browser.new_context(  # type: ignore[attr-defined]
         viewport={"width": 1100, "height": height}, **FUNCTIONAL
     )

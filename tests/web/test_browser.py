@@ -20,6 +20,7 @@ from PIL import Image
 from tests.web.live import (
     FUNCTIONAL,
     SHOTS,
+    VIEW3D_KEY,
     app_page,
     claim_seat,
     get_json,
@@ -40,7 +41,7 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, object
 
 @pytest.fixture(scope="module")
 def page(browser, live) -> Iterator[object]:
-    with app_page(browser, live[0], view3d=None) as pg:  # first visit: full quality
+    with app_page(browser, live[0], view3d="full") as pg:  # full chosen on an earlier visit
         yield pg
 
 
@@ -157,6 +158,21 @@ def test_no_gpu_mode_throttles_or_pauses_the_3d_view(page) -> None:
     page.wait_for_function("document.getElementById('viser').src.includes('/viser/?websocket=')")
     # Software WebGL eats the two shared cores: stop rendering for the remaining tests.
     page.select_option("#view3d", "paused")
+
+
+def test_first_visit_without_a_gpu_starts_the_3d_view_low(browser, live) -> None:
+    """No quality chosen yet and software WebGL: the page starts the 3D view at low by itself
+    (throttled, no hint) without storing it, so a later visit with a GPU gets full. (Full
+    software 3D held the page's thread for up to 5 s: the driver seat's heartbeat lapsed.)"""
+    with app_page(browser, live[0], view3d=None) as pg:
+        assert "swiftshader" in pg.evaluate("window.bimanual.quality.renderer").lower()
+        assert pg.locator("#view3d").input_value() == "low"
+        assert not pg.locator("#gpuHint").is_visible()
+        assert pg.evaluate(f"localStorage.getItem({VIEW3D_KEY!r})") is None
+        throttled = "(() => { const w = document.getElementById('viser').contentWindow;"
+        throttled += " return w.__bimanualRaf && w.requestAnimationFrame !== w.__bimanualRaf; })()"
+        pg.wait_for_function(throttled, timeout=90000)
+        pg.select_option("#view3d", "paused")  # the shared cores again
 
 
 def test_quality_changes_while_the_3d_view_holds_no_html_page(page) -> None:

@@ -1,7 +1,8 @@
 // The 3D view's quality setting: full, low (a third of the resolution in each direction, scaled
 // up, its drawing throttled to LOW_FPS) or paused (not drawn at all), so that without a GPU
 // (software WebGL draws on the page's own thread) the page's controls stay responsive.
-// Software WebGL is detected from the renderer's name and no-GPU mode suggested.
+// Software WebGL is detected from the renderer's name: the page then starts at low unless a
+// quality was chosen before, and suggests low while full is chosen.
 
 const $ = (id) => document.getElementById(id);
 export const LOW_FPS = 2;
@@ -28,6 +29,11 @@ export class ViewQuality {
     this.drawn = 0;  // animation frames the 3D view drew (for the bench and tests)
     const saved = localStorage.getItem(STORE_KEY);
     if (saved && [...this.el.options].some((o) => o.value === saved)) this.el.value = saved;
+    // No GPU and no choice made yet: start light. Full software 3D held the page's thread for
+    // up to 5 s at a time, long enough to miss the driver seat's heartbeat (server/heartbeat.py)
+    // and the websockets' pings: the seat was lost mid-run (2026-12-18). Not stored, so a later
+    // visit with a GPU gets full; choosing full here is remembered (and the hint shows).
+    else if (this.software) this.el.value = "low";
     this.el.addEventListener("change", () => this.set(this.el.value));
     $("viser").addEventListener("load", () => this.hook());
     const hint = $("gpuHint");
