@@ -5,12 +5,16 @@ bracket aligned over the pegs and about to go onto them (``sim.disturbance.over_
 moment of the task where a fixed-phase policy cannot tell a push from progress. The page arms
 the same push for whatever drives the session (a policy run, an operator): :class:`ArmedPush`
 keeps one ``sim.disturbance.DisturbanceSchedule`` of a single ``PushSpec(trigger="over_pegs")``
-and updates it at eval's resolution, every ``control_hz / policy_hz`` ticks, until it starts. A
-reset, the world resetting itself, a scene change or :meth:`ArmedPush.cancel` disarms it.
+and updates it every ``control_hz / policy_hz`` ticks until it starts. While a policy runs, the
+checks fall on the run's own policy steps, just before the episode steps (this hook goes first),
+so a run with a push armed behaves as the episode with that push in its plan, i.e. as eval's
+trial (``tests/learning/test_eval_parity.py``). A reset, the world resetting itself, a scene
+change or :meth:`ArmedPush.cancel_locked` disarms it.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from sim.disturbance import Disturbances, DisturbanceSchedule, PushSpec
@@ -24,14 +28,17 @@ class ArmedPush:
     """At most one armed push on ``host``'s world (all methods ending ``_locked``: caller holds
     the host's lock; the hooks run under it)."""
 
-    def __init__(self, host: SimHost) -> None:
+    def __init__(self, host: SimHost, *, step_origin: Callable[[], int | None]) -> None:
+        """``step_origin()``: the clock tick at which the active run's policy steps count from
+        (None: no run)."""
         self.host = host
+        self._step_origin = step_origin
         self._schedule: DisturbanceSchedule | None = None
         self._tick0 = 0
         self.started_t: float | None = None
         """Sim time [s] at which the last armed push started (None: none started yet)."""
         h = host.hooks
-        h.before_chunk.append(self._before_chunk)
+        h.before_chunk.insert(0, self._before_chunk)  # before a policy step of the same tick
         h.on_reset.append(self._disarm)
         h.on_world_reset.append(lambda _reason: self._disarm())
         h.on_world_replaced.append(lambda _w: self._disarm())
@@ -72,7 +79,8 @@ class ArmedPush:
             self._schedule = None
             return None
         every = self._every
-        due = (ticks - self._tick0) % every
+        origin = self._step_origin()
+        due = (ticks - (self._tick0 if origin is None else origin)) % every
         if due == 0:
             schedule.update(w.time - schedule.t0)
             started = schedule.started_t[0]

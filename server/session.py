@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from server.armed_push import ArmedPush
 from server.frames import (
     Frame,
     InvalidCommandError,
@@ -58,7 +59,8 @@ class Session(SimHost):
         super().__init__(config, world_factory=world_factory)
         self.catalog = catalog
         self.runs = r = RunService(self, catalog=catalog)
-        self.teleop = t = TeleopService(self, run_active=lambda: r.active)
+        armed = ArmedPush(self, step_origin=lambda: r.step_origin)
+        self.teleop = t = TeleopService(self, run_active=lambda: r.active, armed=armed)
         self.recording = rec = RecordingService(self, seat=t.seat, catalog=catalog)
         r.on_start.append(t.inputs.clear)
         self.run_traces = None if catalog is None else RunTraces(self, r, catalog)

@@ -59,6 +59,12 @@ class RunService:
         return None if run is None else run.model_id
 
     @property
+    def step_origin(self) -> int | None:
+        """Clock tick the active run's policy steps count from (every ``every`` ticks), or None."""
+        run = self._run
+        return None if run is None else run.tick0
+
+    @property
     def phase(self) -> tuple[float | None, float | None]:
         """Phase estimate and variance of the active run, None where unknown."""
         run = self._run

@@ -33,15 +33,16 @@ if TYPE_CHECKING:
 
 
 class TeleopService:
-    """Driver seat and inputs on ``host``; ``run_active()`` tells whether a policy drives."""
+    """Driver seat and inputs on ``host``; ``run_active()`` tells whether a policy drives,
+    ``armed`` holds the push armed for the pegs."""
 
-    def __init__(self, host: SimHost, *, run_active: Callable[[], bool]) -> None:
+    def __init__(self, host: SimHost, *, run_active: Callable[[], bool], armed: ArmedPush) -> None:
         self.host = host
         self.seat = DriverSeat()
         self.inputs = OperatorInputs()
         self._run_active = run_active
         self._rng = np.random.default_rng(host.config.seed)
-        self.armed = ArmedPush(host)
+        self.armed = armed
         """The push armed for the bracket's arrival over the pegs (``trigger="over_pegs"``)."""
         h = host.hooks
         h.before_ticks.append(lambda w: self.inputs.apply_twist(w, self.host.config))

@@ -141,3 +141,54 @@ def test_a_second_evaluation_in_one_process_uses_the_new_model(
     _, phase = _trace(second)
     np.testing.assert_allclose(direct.phase_mean[::KEEP], phase, rtol=0, atol=PHASE_TOL)
     assert first["phase_mean"] != second["phase_mean"]
+
+
+def test_a_push_armed_in_the_app_is_the_episode_s_over_pegs_push(demo_file: Path) -> None:
+    """A run started with a push armed for the pegs (the page's Monitor, ``server.armed_push``)
+    is the episode with ``PushSpec(t_start=0, trigger="over_pegs")`` in its plan, which is what
+    ``bimanual eval --push-trigger over_pegs`` runs: the push starts at the same policy step and
+    the two runs are the same run (armed before the run starts, its checks fall on the run's
+    policy steps from then on)."""
+    from learning.registry import train
+    from server.session import Session
+    from server.settings import SessionConfig
+    from sim.dataset import load_demos
+    from sim.scene import SceneConfig
+
+    tm = train("enbip", list(load_demos(demo_file)), observe=["joints", "ft"])
+    push = PushSpec(target="ur5_gripper", magnitude_n=3.0, t_start=0.0, t_end=2.0,
+                    trigger="over_pegs")  # fmt: skip
+    seed = 8
+
+    def run(armed: bool) -> tuple[Session, object]:
+        session = Session(SessionConfig(scene=SceneConfig(scene="single"), policy_hz=POLICY_HZ))
+        ended: list[object] = []
+        session.on_run_end.append(lambda _id, result: ended.append(result))
+        session.reset(seed=seed)
+        settings = session.config.run.for_model(
+            demo_durations=tm.demo_durations, teleoperated=tm.teleoperated
+        )
+        if armed:  # the page's push form, "when over the pegs", then ▶ Run
+            session.push(push.target, force_n=push.magnitude_n, duration_s=push.duration_s,
+                         trigger="over_pegs")  # fmt: skip
+        session.advance(7)  # armed 7 ticks before the run: checks must move to its steps
+        plan = Disturbances() if armed else Disturbances(pushes=(push,))
+        session.start_run(tm.make_policy(seed=seed), run_id=1, model_id=1, settings=settings,
+                          disturbances=plan, seed=seed)  # fmt: skip
+        t0 = session.world.time
+        for _ in range(20_000):
+            if ended:
+                break
+            session.advance(25)
+        (result,) = ended
+        return session, (t0, result)
+
+    app, (t0_app, in_app) = run(armed=True)
+    _, (t0_eval, in_eval) = run(armed=False)
+    (started,) = in_eval.push_started_t  # type: ignore[attr-defined]
+    assert started is not None and started > 1.0  # the push met the descent, not the start
+    assert app.teleop.armed.started_t == pytest.approx(t0_app + started, abs=1e-9)
+    assert t0_app == t0_eval
+    assert in_app.outcome == in_eval.outcome  # type: ignore[attr-defined]
+    np.testing.assert_array_equal(in_app.phase_mean, in_eval.phase_mean)  # type: ignore[attr-defined]
+    np.testing.assert_array_equal(in_app.bracket, in_eval.bracket)  # type: ignore[attr-defined]
