@@ -62,7 +62,9 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         return 2
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    with tqdm(total=config.n, desc="demos", unit="demo", file=sys.stderr) as bar:
+    with tqdm(
+        total=config.n, desc="demos", unit="demo", file=sys.stderr, disable=args.no_progress
+    ) as bar:
         try:
             demos, attempts = generate_demos(
                 config, backend=backend, on_done=lambda _d: bar.update()
@@ -135,7 +137,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add ``demos generate`` and ``sim bench`` to the ``bimanual`` parser."""
     demos = sub.add_parser("demos", help="demonstrations (robomimic HDF5): generate, export")
     demos_sub = demos.add_subparsers(dest="demos_command", required=True, metavar="ACTION")
-    gen = demos_sub.add_parser("generate", help="record scripted Bézier insertions")
+    gen_help = "record demos: scripted Bézier insertions or synthetic human operators"
+    gen = demos_sub.add_parser("generate", help=gen_help)
     _GENERATE_FLAGS.add_to(gen)
     gen.add_argument(
         "--rate-hz", type=float, default=None,
@@ -143,6 +146,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )  # fmt: skip
     gen.add_argument("--out", required=True, metavar="DIR", help="writes DIR/demos.hdf5")
     gen.add_argument("--workers", type=int, default=1, help="worker processes")
+    gen.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_backend_arguments(gen)
     gen.set_defaults(func=_cmd_generate)
     exp = demos_sub.add_parser("export", help="write demos in another dataset format")

@@ -56,6 +56,15 @@ def test_cli_writes_successful_demos_and_reports_the_count(generated) -> None:
         assert z[-1] < z[0] - 0.05  # went down onto the pegs
 
 
+def test_cli_without_progress_bar_prints_only_the_summary(tmp_path: Path) -> None:
+    err = io.StringIO()
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
+        rc = main(["demos", "generate", "--scene", "single", "--n", "1", "--duration", "3",
+                   "--no-progress", "--out", str(tmp_path)])  # fmt: skip
+    assert rc == 0 and (tmp_path / "demos.hdf5").is_file()
+    assert "demos:" not in err.getvalue(), err.getvalue()
+
+
 def test_demos_are_contact_rich_and_driven_through_admittance(generated) -> None:
     demo = load_demos(generated[3])[0]
     force = np.linalg.norm(demo.obs["ft"].reshape(-1, 2, 6)[:, :, :3], axis=2).max(axis=1)
