@@ -59,7 +59,7 @@ def test_cli_writes_successful_demos_and_reports_the_count(generated) -> None:
 def test_cli_without_progress_bar_prints_only_the_summary(tmp_path: Path) -> None:
     err = io.StringIO()
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
-        rc = main(["demos", "generate", "--scene", "single", "--n", "1", "--duration", "3",
+        rc = main(["demos", "generate", "--scene", "single", "--n", "1", "--seed", "3",
                    "--no-progress", "--out", str(tmp_path)])  # fmt: skip
     assert rc == 0 and (tmp_path / "demos.hdf5").is_file()
     assert "demos:" not in err.getvalue(), err.getvalue()
