@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING
 from sim.disturbance import Disturbances, DisturbanceSchedule, PushSpec
 
 if TYPE_CHECKING:
+    from server.runs import PolicyRun
     from server.sim_host import SimHost
     from sim.world import World
 
@@ -28,11 +29,10 @@ class ArmedPush:
     """At most one armed push on ``host``'s world (all methods ending ``_locked``: caller holds
     the host's lock; the hooks run under it)."""
 
-    def __init__(self, host: SimHost, *, step_origin: Callable[[], int | None]) -> None:
-        """``step_origin()``: the clock tick at which the active run's policy steps count from
-        (None: no run)."""
+    def __init__(self, host: SimHost, *, active_run: Callable[[], PolicyRun | None]) -> None:
+        """``active_run()``: the policy run whose steps the checks fall on (None: no run)."""
         self.host = host
-        self._step_origin = step_origin
+        self._active_run = active_run
         self._schedule: DisturbanceSchedule | None = None
         self._tick0 = 0
         self.started_t: float | None = None
@@ -47,12 +47,6 @@ class ArmedPush:
     def armed(self) -> bool:
         """True while a push waits for the bracket to be over the pegs."""
         return self._schedule is not None
-
-    @property
-    def _every(self) -> int:
-        """Ticks between two checks: eval's policy step."""
-        cfg = self.host.config
-        return max(1, round(cfg.control_hz / cfg.policy_hz))
 
     def arm_locked(self, w: World, spec: PushSpec) -> None:
         """Arm ``spec`` (``trigger="over_pegs"``; its window counts from now) on ``w``,
@@ -71,21 +65,22 @@ class ArmedPush:
         self._schedule = None
 
     def _before_chunk(self, w: World, ticks: int) -> int | None:
-        """Check the trigger every policy step; cap the chunk at the next check."""
+        """Check the trigger every policy step (the active run's, else every
+        ``SessionConfig.policy_every`` ticks from arming); cap the chunk at the next check."""
         schedule = self._schedule
         if schedule is None:
             return None
         if schedule.world is not w:  # the world was replaced under it
             self._schedule = None
             return None
-        every = self._every
-        origin = self._step_origin()
-        due = (ticks - (self._tick0 if origin is None else origin)) % every
-        if due == 0:
+        run = self._active_run()
+        every = self.host.config.policy_every if run is None else run.every
+        to_check = -(ticks - self._tick0) % every if run is None else run.ticks_to_step(ticks)
+        if to_check == 0:
             schedule.update(w.time - schedule.t0)
             started = schedule.started_t[0]
             if started is not None:
                 self.started_t = schedule.t0 + started
                 self._schedule = None
                 return None
-        return every - due
+        return to_check or every

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Literal, get_args
 import numpy as np
 
 from server.errors import ConflictError, ForbiddenError, InvalidInputError
-from sim.vocabulary import PUSH_DIRECTIONS, PUSH_TARGETS, Modality
+from sim.vocabulary import PUSH_DIRECTIONS, PUSH_TARGETS, PUSH_TRIGGERS, Modality
 
 if TYPE_CHECKING:
     from sim.observation import Observation
@@ -177,15 +177,18 @@ def validate_push(
     max_n: float,
     max_s: float,
     direction: object = "backwards",
+    trigger: object = "time",
 ) -> None:
-    """A push on a known target, in a known direction, with force in [0, max_n] N for
-    (0, max_s] s."""
+    """A push on a known target, in a known direction, with a known trigger, with force in
+    [0, max_n] N for (0, max_s] s."""
     if target not in PUSH_TARGETS:
         raise InvalidCommandError(f"target must be one of {list(PUSH_TARGETS)}, got {target!r}")
     if direction not in PUSH_DIRECTIONS:
         raise InvalidCommandError(
             f"direction must be one of {list(PUSH_DIRECTIONS)}, got {direction!r}"
         )
+    if trigger not in PUSH_TRIGGERS:
+        raise InvalidCommandError(f"trigger must be one of {list(PUSH_TRIGGERS)}, got {trigger!r}")
     if not (math.isfinite(force_n) and 0.0 <= force_n <= max_n):
         raise InvalidCommandError(f"force_n must be in [0, {max_n}] N, got {force_n}")
     if not (math.isfinite(duration_s) and 0.0 < duration_s <= max_s):

@@ -59,7 +59,7 @@ class Session(SimHost):
         super().__init__(config, world_factory=world_factory)
         self.catalog = catalog
         self.runs = r = RunService(self, catalog=catalog)
-        armed = ArmedPush(self, step_origin=lambda: r.step_origin)
+        armed = ArmedPush(self, active_run=lambda: r.current)
         self.teleop = t = TeleopService(self, run_active=lambda: r.active, armed=armed)
         self.recording = rec = RecordingService(self, seat=t.seat, catalog=catalog)
         r.on_start.append(t.inputs.clear)

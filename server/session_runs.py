@@ -59,10 +59,9 @@ class RunService:
         return None if run is None else run.model_id
 
     @property
-    def step_origin(self) -> int | None:
-        """Clock tick the active run's policy steps count from (every ``every`` ticks), or None."""
-        run = self._run
-        return None if run is None else run.tick0
+    def current(self) -> PolicyRun | None:
+        """The active run, or None."""
+        return self._run
 
     @property
     def phase(self) -> tuple[float | None, float | None]:
@@ -105,7 +104,7 @@ class RunService:
         cfg = host.config
         if settings is None:
             settings = cfg.run.for_model(demo_durations=None, teleoperated=None)
-        every = max(1, round(cfg.control_hz / cfg.policy_hz))
+        every = cfg.policy_every
         with host.lock:
             if self._run is not None:
                 raise SessionStateError(f"run {self._run.run_id} is active; stop it first")

@@ -25,7 +25,7 @@ from server.frames import (
 from server.grip import GRIP_ACTIONS, grip_problem
 from server.inputs import OperatorInputs
 from sim.disturbance import PushSpec, start_push
-from sim.vocabulary import PUSH_TRIGGERS, PushDirection, PushTarget, PushTrigger
+from sim.vocabulary import PushDirection, PushTarget, PushTrigger
 
 if TYPE_CHECKING:
     from server.sim_host import SimHost
@@ -133,11 +133,7 @@ class TeleopService:
         """
         cfg = self.host.config
         validate_push(target, force_n, duration_s, max_n=cfg.max_push_n, max_s=cfg.max_push_s,
-                      direction=direction)  # fmt: skip
-        if trigger not in PUSH_TRIGGERS:
-            raise InvalidCommandError(
-                f"trigger must be one of {list(PUSH_TRIGGERS)}, got {trigger!r}"
-            )
+                      direction=direction, trigger=trigger)  # fmt: skip
         ang = float(self._rng.uniform(0.0, 2.0 * np.pi)) if direction == "random" else None
         mag, dur = float(force_n), float(duration_s)
         if trigger == "over_pegs":

@@ -185,3 +185,8 @@ class SessionConfig:
     """A recording stops and is saved at this length [s of sim time] (``server.autostop``)."""
     trim: TrimConfig = field(default_factory=TrimConfig)
     """How the idle lead-in and tail of a recording are trimmed when it stops (``sim.trim``)."""
+
+    @property
+    def policy_every(self) -> int:
+        """Control ticks per policy step (a policy is queried every this many ticks)."""
+        return max(1, round(self.control_hz / self.policy_hz))

@@ -16,11 +16,11 @@ from fastapi.testclient import TestClient
 from server.frames import InvalidCommandError
 from server.session import Session
 from server.settings import SessionConfig
-from sim.bracket import PLATE_THICKNESS_M
 from sim.disturbance import over_pegs
 from sim.scene import SceneConfig
 from sim.world import World
 from tests.server.conftest import wait_for
+from tests.sim.test_push_trigger import _pose_over_pegs
 
 
 @pytest.fixture(scope="module")
@@ -37,9 +37,7 @@ def _frame(s: Session):
 
 def _hover(s: Session, above_tips_m: float) -> None:
     """Reference of the bracket centred over the pegs, plate bottom ``above_tips_m`` over them."""
-    L = s.world.scene.layout
-    z = L.peg_tip_z_m + above_tips_m + PLATE_THICKNESS_M / 2
-    pose = np.array([L.fixture_xy[0], L.fixture_xy[1], z, 1.0, 0.0, 0.0, 0.0])
+    _, pose = _pose_over_pegs(s.config.scene.scene, above_tips_m=above_tips_m)
 
     def command(w: World) -> None:
         w.set_mode("scripted")

@@ -209,8 +209,9 @@ for (const b of document.querySelectorAll("[data-push]")) {
     if (body.trigger === "over_pegs") {
       // The same push as `bimanual eval --push-trigger over_pegs`: it starts when the bracket
       // is aligned over the pegs, just above the tips (server/armed_push.py).
-      $("pushArmedText").textContent = `Armed: push ${what} when the bracket is over the pegs`;
-      toast(`Armed: push ${what} when the bracket is over the pegs`);
+      const armed = `Armed: push ${what} when the bracket is over the pegs`;
+      $("pushArmedText").textContent = armed;
+      toast(armed);
     } else {
       toast(`Pushed ${what}`);
     }
