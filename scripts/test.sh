@@ -40,11 +40,21 @@ if [ "$UNDER_LOAD" = 1 ]; then
   done
   echo "test.sh: ${#HOGS[@]} CPU hogs running (pids ${HOGS[*]})"
 fi
-# BIMANUAL_TEST_WORKERS=2: two pytest workers (tests/conftest.py: browser tests on one worker in
-# file order, other tests with their module; 10-12 min instead of 16 on 2 cores). Serial by
-# default: beside a second worker the software-WebGL page starved and two timing-bound tests
-# failed in 2 of 3 clean runs (docs/results.md, session 10).
-WORKERS="${BIMANUAL_TEST_WORKERS:-0}"
-XDIST=()
-[ "$WORKERS" != 0 ] && XDIST=(-n "$WORKERS" --dist loadgroup)
-python -m pytest -q "${XDIST[@]}" "${ARGS[@]}"
+# Two passes. First every test but the browser tests, on BIMANUAL_TEST_WORKERS pytest workers
+# (default 2; tests/conftest.py keeps each module on one worker, its tests in order); then the
+# browser tests alone, serially in file order: a software-WebGL page beside a second busy worker
+# starved and timing-bound waits failed (docs/results.md, sessions 10 and 13). 0 = one serial run.
+WORKERS="${BIMANUAL_TEST_WORKERS:-2}"
+if [ "$WORKERS" = 0 ]; then
+  python -m pytest -q "${ARGS[@]}"
+  exit
+fi
+RC=0
+pass_() {  # one pytest pass; "no tests collected" (5: arguments naming only the other kind) is fine
+  local rc=0
+  python -m pytest -q "$@" || rc=$?
+  if [ "$rc" != 0 ] && [ "$rc" != 5 ] && [ "$RC" = 0 ]; then RC=$rc; fi
+}
+pass_ -n "$WORKERS" --dist loadgroup -m "not browser" "${ARGS[@]}"
+pass_ -m browser "${ARGS[@]}"
+exit "$RC"

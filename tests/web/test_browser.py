@@ -296,7 +296,7 @@ def test_space_mouse_pad_moves_bracket_in_commanded_direction(page, live) -> Non
     page.mouse.move(cx, cy)
     page.mouse.down()
     page.mouse.move(cx, cy - box["height"] * 0.45, steps=4)  # up on the pad = bracket +x
-    _wait(lambda: session.latest().mode == "space_mouse", 3.0, "mode switch to space_mouse")
+    _wait(lambda: session.latest().mode == "space_mouse", 30, "mode switch to space_mouse")
     page.wait_for_timeout(1500)
     page.mouse.up()
     page.wait_for_timeout(400)
@@ -377,8 +377,8 @@ def test_kinesthetic_mode_is_one_click_and_drag_pulls_bracket(page, live) -> Non
     ui = live[1].state.bm.ui
     claim_seat(page)
     page.click("#modes button[data-mode=kinesthetic]")
-    _wait(lambda: session.latest().mode == "kinesthetic", 5.0, "kinesthetic mode")
-    _wait(lambda: ui.gizmo.visible, 3.0, "drag gizmo on the bracket")
+    _wait(lambda: session.latest().mode == "kinesthetic", 30, "kinesthetic mode")
+    _wait(lambda: ui.gizmo.visible, 30, "drag gizmo on the bracket")
     start = np.array(session.latest().bracket)
     target = start.copy()
     target[2] += 0.05
@@ -389,7 +389,7 @@ def test_kinesthetic_mode_is_one_click_and_drag_pulls_bracket(page, live) -> Non
     dz = float(session.latest().bracket[2] - start[2])
     assert dz > 0.01, f"bracket did not follow the drag target up (dz = {dz:.4f})"
     page.click("#modes button[data-mode=idle]")
-    _wait(lambda: session.latest().mode == "idle", 5.0, "idle mode")
+    _wait(lambda: session.latest().mode == "idle", 30, "idle mode")
 
 
 def test_recording_saves_demo_with_expected_samples(page, live, tmp_path) -> None:
@@ -423,6 +423,37 @@ def test_recording_saves_demo_with_expected_samples(page, live, tmp_path) -> Non
     assert demo_obj.obs["time"].shape[0] == demo["n_samples"]
 
 
+# Holds the answers of the page's status polls (GET /api/replay) sent before the user picks a
+# speed until 0.5 s after the pick, as a loaded machine may, and logs every speed the page writes
+# into its speed picker after the pick (Playwright's pick itself selects the option, not `.value`).
+_HOLD_STALE_POLLS_AND_LOG_SPEED_WRITES = """() => {
+  window.__fetch = window.fetch;
+  window.__held = 0;
+  window.__pollsAfterPick = 0;
+  window.__speedWrites = [];
+  let picked = false;
+  const held = [];
+  window.fetch = (url, opts) => {
+    const answer = window.__fetch(url, opts);
+    if (!String(url).endsWith('/api/replay') || (opts?.method ?? 'GET') !== 'GET') return answer;
+    if (picked) return answer.then((r) => { window.__pollsAfterPick += 1; return r; });
+    window.__held += 1;
+    return answer.then((r) => new Promise((done) => held.push(() => done(r))));
+  };
+  const sel = document.getElementById('replaySpeed');
+  const value = Object.getOwnPropertyDescriptor(HTMLSelectElement.prototype, 'value');
+  Object.defineProperty(sel, 'value', {
+    configurable: true,
+    get() { return value.get.call(this); },
+    set(v) { if (picked) window.__speedWrites.push(String(v)); value.set.call(this, v); },
+  });
+  sel.addEventListener('change', () => {
+    picked = true;
+    setTimeout(() => held.splice(0).forEach((release) => release()), 500);
+  });
+}"""
+
+
 def test_replay_bar_loads_demo_and_scrubs(page, live) -> None:
     base, app = live
     demo = get_json(base, "/api/demos")[0]
@@ -439,7 +470,7 @@ def test_replay_bar_loads_demo_and_scrubs(page, live) -> None:
     # Scrub like a user: drag the slider's value to 60 % of the demo.
     target = round(0.6 * status["duration"], 2)
     page.locator("#replayScrub").fill(str(target))
-    _wait(lambda: abs(get_json(base, "/api/replay")["t"] - target) < 0.011, 5, "the seek to arrive")
+    _wait(lambda: abs(get_json(base, "/api/replay")["t"] - target) < 0.011, 30, "the seek")
     # The page learns the new cursor from its next status poll: wait for it, do not race it.
     page.wait_for_function(
         f"document.getElementById('replayTime').textContent.includes('{target:.2f} /')",
@@ -447,10 +478,17 @@ def test_replay_bar_loads_demo_and_scrubs(page, live) -> None:
     )
     assert app.state.bm.ui.replay.cursor == pytest.approx(target, abs=0.011)
     screenshot(page, "03b_replay")
+    # Pick a speed while status polls sent before the pick answer late: their old speed must not
+    # go back into the picker (the Play click would send it).
+    page.evaluate(_HOLD_STALE_POLLS_AND_LOG_SPEED_WRITES)
+    page.wait_for_function("window.__held >= 1", timeout=30000)
     page.select_option("#replaySpeed", "4")
+    page.wait_for_function("window.__pollsAfterPick >= 2", timeout=30000)
     page.click("#replayPlay")
-    _wait(lambda: get_json(base, "/api/replay")["speed"] == 4.0, 5, "speed 4")
-    _wait(lambda: not get_json(base, "/api/replay")["playing"], 10, "playback to reach the end")
+    _wait(lambda: get_json(base, "/api/replay")["speed"] == 4.0, 30, "speed 4")
+    assert set(page.evaluate("window.__speedWrites")) <= {"4"}
+    page.evaluate("window.fetch = window.__fetch")
+    _wait(lambda: not get_json(base, "/api/replay")["playing"], 60, "playback to reach the end")
     assert get_json(base, "/api/replay")["t"] == pytest.approx(status["duration"], abs=1e-3)
     page.click("#replayLive")
     page.wait_for_function("window.bimanual.replay.status?.active === false", timeout=10000)

@@ -53,7 +53,7 @@ def test_page_and_3d_view_run_under_the_policy(context, live) -> None:
         "() => { const s = document.createElement('script'); s.textContent = 'window.__pwned = 1';"
         " document.head.appendChild(s); }"
     )
-    wait_until(lambda: pg.evaluate("window.__csp.length > 0"), 5, "the violation report")
+    wait_until(lambda: pg.evaluate("window.__csp.length > 0"), 30, "the violation report")
     assert pg.evaluate("window.__pwned") is None
     pg.close()
 

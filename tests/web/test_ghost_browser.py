@@ -121,7 +121,7 @@ def test_ghost_path_shows_the_models_prediction_and_goes_away(page, live) -> Non
     _wait(lambda: session.latest().t > t0 + 1.0, 30, "1 s of sim time with S held")
     page.keyboard.up("s")
     _wait(lambda: app.state.bm.ghost.updates >= updates0 + 2, 30, "two more ghost updates")
-    _wait(lambda: ui.ghost.shown is not None, 10, "the ghost drawn")
+    _wait(lambda: ui.ghost.shown is not None, 30, "the ghost drawn")
     names = set(ui.server.scene._handle_from_node_name)
     assert set(GHOST_NODES) <= names, sorted(n for n in names if "ghost" in n)
     mean, band = ui.ghost.shown
@@ -137,7 +137,7 @@ def test_ghost_path_shows_the_models_prediction_and_goes_away(page, live) -> Non
     screenshot(page, "ghost_path")
     page.locator("#ghostToggle").dispatch_event("click")
     page.wait_for_function("document.getElementById('ghostStatus').textContent === 'off'")
-    _wait(lambda: ui.ghost.shown is None, 10, "the ghost removed")
+    _wait(lambda: ui.ghost.shown is None, 30, "the ghost removed")
     assert not set(GHOST_NODES) & set(ui.server.scene._handle_from_node_name)
     page.locator("#modes button[data-mode=idle]").dispatch_event("click")
 

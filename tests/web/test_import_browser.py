@@ -71,7 +71,7 @@ def test_import_cli_demos_and_export_a_selection(page, live, cli_files, tmp_path
     originals = load_demos(demos_file)
     page.wait_for_selector(f'#demoTable tbody tr[data-id="{new[-1]}"]')
     page.locator(f'#demoTable tr[data-id="{new[0]}"] input[data-ok]').uncheck()  # mark one bad
-    _wait(lambda: not catalog.get_demo(new[0]).success, 10, "the ok mark to be cleared")
+    _wait(lambda: not catalog.get_demo(new[0]).success, 30, "the ok mark to be cleared")
     for i in new:
         page.locator(f'#demoTable tr[data-id="{i}"] input[data-pick]').check()
     with page.expect_download() as dl:

@@ -85,11 +85,11 @@ def test_release_and_grasp_from_the_teleop_tab_and_key_g(page, live) -> None:
     page.wait_for_function("!document.getElementById('grip').disabled", timeout=5000)
     assert page.locator("#grip").inner_text() == "Release grippers (G)"
     page.click("#grip")
-    _wait(lambda: not session.latest().grasped, 5, "the grippers to open")
+    _wait(lambda: not session.latest().grasped, 30, "the grippers to open")
     page.wait_for_function("document.getElementById('grip').textContent === 'Grasp (G)'")
     page.wait_for_function("document.getElementById('gripState').textContent === 'released'")
     # let go in mid-air, the bracket fell to the table: key G refuses to grasp it there
-    _wait(lambda: session.latest().bracket[2] < 0.01, 5, "the released bracket to fall")
+    _wait(lambda: session.latest().bracket[2] < 0.01, 30, "the released bracket to fall")
     page.locator("h1").click()  # focus the page, not a field
     page.keyboard.press("g")
     page.wait_for_function(
@@ -98,7 +98,7 @@ def test_release_and_grasp_from_the_teleop_tab_and_key_g(page, live) -> None:
     )
     assert not session.latest().grasped
     page.click("#reset")  # picks it up again
-    _wait(lambda: session.latest().grasped, 20, "the reset to pick the bracket up")
+    _wait(lambda: session.latest().grasped, 30, "the reset to pick the bracket up")
     page.wait_for_function("document.getElementById('gripState').textContent === 'held'")
 
 
@@ -124,10 +124,10 @@ def test_closing_the_page_while_recording_stops_and_saves(page, browser, live) -
     claim_seat(other)
     other.evaluate("window.bimanual.showTab('record')")
     other.click("#recStart")
-    _wait(lambda: session.latest().recording, 5, "the recording to start")
+    _wait(lambda: session.latest().recording, 30, "the recording to start")
     time.sleep(0.5)
     ctx.close()  # the driver leaves mid-recording
-    _wait(lambda: not session.latest().recording, 10, "the recording to stop")
+    _wait(lambda: not session.latest().recording, 30, "the recording to stop")
     page.wait_for_function(
         "document.getElementById('toasts').innerText.includes('saved as demo')", timeout=10000
     )
@@ -176,7 +176,7 @@ def test_run_after_the_bracket_was_let_go_says_press_reset(page, live) -> None:
     claim_seat(page)
     page.wait_for_function("!document.getElementById('grip').disabled", timeout=5000)
     page.click("#grip")  # how a successful run leaves the cell: the grippers let go
-    _wait(lambda: not session.latest().grasped, 5, "the grippers to open")
+    _wait(lambda: not session.latest().grasped, 30, "the grippers to open")
     n_runs = len(app.state.bm.catalog.list_runs())
     page.evaluate("window.bimanual.showTab('learn')")
     page.click("#modelsRefresh")
@@ -186,4 +186,4 @@ def test_run_after_the_bracket_was_let_go_says_press_reset(page, live) -> None:
     )
     assert session.latest().run_id is None and len(app.state.bm.catalog.list_runs()) == n_runs
     page.click("#reset")
-    _wait(lambda: session.latest().grasped, 20, "the reset to pick the bracket up")
+    _wait(lambda: session.latest().grasped, 30, "the reset to pick the bracket up")

@@ -147,7 +147,7 @@ def test_keyboard_demo_inserts_releases_and_downloads_as_a_success(page, live, t
     assert not start["alignment"]["aligned"] or start["alignment"]["z_mm"] > 5
 
     page.keyboard.press("Space")  # record
-    _wait(lambda: session.latest().recording, 20, "the recording to start")
+    _wait(lambda: session.latest().recording, 30, "the recording to start")
     page.wait_for_function("document.getElementById('recPill').dataset.state === 'rec'")
     t_start = _frame(page)["t"]
     _align(page)
@@ -209,7 +209,7 @@ def test_stop_and_save_on_success_ends_the_recording_by_itself(page, live) -> No
     page.locator("h1").click()
     n = len(catalog.list_demos())
     page.keyboard.press("Space")  # record
-    _wait(lambda: session.latest().recording, 20, "the recording to start")
+    _wait(lambda: session.latest().recording, 30, "the recording to start")
     _after_sim(page, 1.0, "a second of recording while held")
     assert session.latest().recording and not session.latest().success
     page.keyboard.press("g")  # release: seated and released is a success

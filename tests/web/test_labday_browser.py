@@ -93,7 +93,7 @@ def test_obstruction_band_stays_inside_the_phase_plot(page, live) -> None:
     )
     screenshot(page, "bug11_obstruction_band", "#phasePlot")
     page.uncheck("#obstruction")
-    _wait(lambda: not session.latest().obstruction, 10, "the obstruction to go")
+    _wait(lambda: not session.latest().obstruction, 30, "the obstruction to go")
     inside, past = outside
     assert inside > 0, "the obstruction band is not drawn at all"
     assert past == 0, f"{past} red pixels right of the plotting area"
@@ -282,7 +282,7 @@ def test_record_from_the_teleop_tab_with_keys_rec_in_the_header_idle_trimmed(pag
     assert page.locator("#recPill").inner_text() == "not recording"
     page.locator("h1").click()
     page.keyboard.press("Space")  # record
-    _wait(lambda: session.latest().recording, 10, "the recording to start")
+    _wait(lambda: session.latest().recording, 30, "the recording to start")
     page.wait_for_function("document.getElementById('recPill').dataset.state === 'rec'")
     t0 = session.latest().t
     _wait(lambda: session.latest().t > t0 + 1.5, 30, "1.5 s of idle lead-in")
@@ -291,11 +291,11 @@ def test_record_from_the_teleop_tab_with_keys_rec_in_the_header_idle_trimmed(pag
     )
     screenshot(page, "rec_header_teleop_tab")
     page.keyboard.press("x")  # discard
-    _wait(lambda: not session.latest().recording, 10, "the recording to be discarded")
+    _wait(lambda: not session.latest().recording, 30, "the recording to be discarded")
     page.wait_for_function("document.getElementById('recPill').textContent === 'not recording'")
     n_demos = len(catalog.list_demos())
     page.keyboard.press("Space")
-    _wait(lambda: session.latest().recording, 10, "the second recording to start")
+    _wait(lambda: session.latest().recording, 30, "the second recording to start")
     t0 = session.latest().t
     _wait(lambda: session.latest().t > t0 + 1.5, 30, "1.5 s of idle lead-in")
     moved = _hold_key(page, session, "w", sim_s=1.0)  # camera frame (start view): away
@@ -304,7 +304,7 @@ def test_record_from_the_teleop_tab_with_keys_rec_in_the_header_idle_trimmed(pag
     recorded_s = session.latest().rec_duration
     page.locator("h1").click()
     page.keyboard.press("Space")  # stop and save
-    _wait(lambda: len(catalog.list_demos()) == n_demos + 1, 20, "the demo to be saved")
+    _wait(lambda: len(catalog.list_demos()) == n_demos + 1, 30, "the demo to be saved")
     page.wait_for_function("document.getElementById('recPill').textContent === 'not recording'")
     demo = load_demo(catalog, catalog.list_demos()[-1].id)
     lead, tail = demo.attrs["trimmed_s"]
@@ -314,7 +314,7 @@ def test_record_from_the_teleop_tab_with_keys_rec_in_the_header_idle_trimmed(pag
     assert kept + lead + tail >= recorded_s - 0.05  # it recorded on until the key reached it
     seed = app.state.bm.session.config.scene.seed
     page.keyboard.press("n")  # next start pose
-    _wait(lambda: app.state.bm.session.config.scene.seed != seed, 20, "a reset with a new seed")
+    _wait(lambda: app.state.bm.session.config.scene.seed != seed, 30, "a reset with a new seed")
 
 
 def test_demo_list_shows_quality_a_summary_and_sorts(page, live) -> None:

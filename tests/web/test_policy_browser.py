@@ -113,10 +113,10 @@ def test_monitor_push_form_and_obstruction_reach_the_world(page, live) -> None:
     page.click("[data-push=bracket]")
     page.wait_for_selector(".toast.error:has-text('less than or equal to 50')", timeout=5000)
     page.check("#obstruction")
-    _wait(lambda: session.world.obstruction, 5.0, "the obstruction to be placed")
+    _wait(lambda: session.world.obstruction, 30, "the obstruction to be placed")
     page.wait_for_function("window.bimanual.plots.phase.spans.obstruct.length > 0")
     page.uncheck("#obstruction")
-    _wait(lambda: not session.world.obstruction, 5.0, "the obstruction to be removed")
+    _wait(lambda: not session.world.obstruction, 30, "the obstruction to be removed")
 
 
 def test_a_push_armed_for_the_pegs_meets_the_policy_s_descent(page, live) -> None:
@@ -145,7 +145,7 @@ def test_a_push_armed_for_the_pegs_meets_the_policy_s_descent(page, live) -> Non
 
     session.reset(seed=4)  # a start pose for the run, held (the last run was stopped midway)
     page.click("[data-push=ur5_gripper]")
-    _wait(lambda: session.teleop.armed.armed, 10.0, "the push to be armed")
+    _wait(lambda: session.teleop.armed.armed, 30, "the push to be armed")
     page.click(".tabs button[data-tab=learn]")
     page.click("#modelTable tbody tr button:has-text('Run')")
     page.wait_for_function("window.bimanual.state.frame.mode === 'policy'", timeout=15000)

@@ -2,6 +2,7 @@
 // frame pad and key input is read in (camera: screen-right moves the bracket screen-right; world).
 
 import { api, toast } from "./api.js";
+import { Freshness } from "./fresh.js";
 import { typing } from "./spacemouse.js";
 
 const $ = (id) => document.getElementById(id);
@@ -26,6 +27,7 @@ export class Alignment {
     this.frameOf = frameOf;
     this.right = [1, 0];  // world xy of screen-right in the 3D view (server's answer)
     this.preset = "start";
+    this.fresh = new Freshness();  // a stale poll would put back the old camera's axes
     this.frameEl = $("axesFrame");
     for (const b of document.querySelectorAll("[data-camera]")) {
       b.addEventListener("click", () => this.setPreset(b.dataset.camera));
@@ -44,12 +46,12 @@ export class Alignment {
   get frame() { return this.frameEl.value; }  // "camera" | "world" | "bracket"
 
   async setPreset(preset) {
-    const r = await api("PUT", "/api/view/camera", { preset }).catch(() => null);
+    const r = await this.fresh.change(() => api("PUT", "/api/view/camera", { preset }).catch(() => null));
     if (r) { this.take(r); if (!r.live) toast(`Camera: ${preset} (the 3D view is not running)`); }
   }
 
   async poll() {
-    const r = await api("GET", "/api/view/camera", undefined, { quiet: true }).catch(() => null);
+    const r = await this.fresh.poll(() => api("GET", "/api/view/camera", undefined, { quiet: true }).catch(() => null));
     if (r) this.take(r);
   }
 

@@ -3,10 +3,12 @@
 
 import { api } from "./api.js";
 import { $, fillSelect, fmt } from "./dom.js";
+import { Freshness } from "./fresh.js";
 
 export class GhostPanel {
   constructor() {
     this.status = null;
+    this.fresh = new Freshness();  // a stale poll would untick the toggle just ticked
     this.el = { toggle: $("ghostToggle"), model: $("ghostModel"), out: $("ghostStatus") };
     this.el.toggle.addEventListener("change", () => this.apply());
     this.el.model.addEventListener("change", () => {
@@ -38,13 +40,13 @@ export class GhostPanel {
   async apply() {
     const enabled = this.el.toggle.checked;
     const body = enabled ? { enabled, model_id: this.modelId } : { enabled };
-    const st = await api("POST", "/api/ghost", body).catch(() => null);
+    const st = await this.fresh.change(() => api("POST", "/api/ghost", body).catch(() => null));
     if (st === null) this.el.toggle.checked = !enabled;
     else this.render(st);
   }
 
   async poll() {
-    const st = await api("GET", "/api/ghost", undefined, { quiet: true }).catch(() => null);
+    const st = await this.fresh.poll(() => api("GET", "/api/ghost", undefined, { quiet: true }).catch(() => null));
     if (st) this.render(st);
   }
 

@@ -3,6 +3,7 @@
 
 import { api, toast } from "./api.js";
 import { fillSelect } from "./dom.js";
+import { Freshness } from "./fresh.js";
 
 const $ = (id) => document.getElementById(id);
 const fmt = (x) => Number(x ?? 0).toFixed(2);
@@ -13,6 +14,7 @@ export class ReplayBar {
     this.scrubbing = false;
     this.seekBusy = false;
     this.seekNext = null;
+    this.fresh = new Freshness();  // a stale poll would put back the speed just picked
     this.el = {
       demo: $("replayDemo"), load: $("replayLoad"), play: $("replayPlay"), scrub: $("replayScrub"),
       time: $("replayTime"), speed: $("replaySpeed"), live: $("replayLive"),
@@ -41,21 +43,26 @@ export class ReplayBar {
 
   async load(demoId) {
     if (!Number.isInteger(demoId) || demoId < 1) { toast("Pick a demo to replay", "error"); return; }
-    const st = await api("POST", "/api/replay", { demo_id: demoId }).catch(() => null);
+    const st = await this.send("/api/replay", { demo_id: demoId });
     if (st) { this.el.demo.value = String(demoId); this.apply(st); }
   }
 
   /** Replay a finished policy run (its stored states and phase trace). */
   async loadRun(runId) {
-    const st = await api("POST", "/api/replay", { run_id: runId }).catch(() => null);
+    const st = await this.send("/api/replay", { run_id: runId });
     if (st) this.apply(st);
   }
 
   async control(action, extra = {}) {
     const body = { action, speed: Number(this.el.speed.value), ...extra };
-    const st = await api("POST", "/api/replay/control", body).catch(() => null);
+    const st = await this.send("/api/replay/control", body);
     if (st) this.apply(st);
     return st;
+  }
+
+  /** POST a change to the replay; its answer, or null on error. */
+  send(path, body) {
+    return this.fresh.change(() => api("POST", path, body).catch(() => null));
   }
 
   /** Seek without flooding the server: one request in flight, the newest target queued. */
@@ -77,10 +84,10 @@ export class ReplayBar {
   }
 
   async poll() {
-    const st = await api("GET", "/api/replay", undefined, { quiet: true }).catch((err) => {
+    const st = await this.fresh.poll(() => api("GET", "/api/replay", undefined, { quiet: true }).catch((err) => {
       if (err.status === 409) this.unavailable(err.message);
       return null;
-    });
+    }));
     if (st) this.apply(st);
   }
 
