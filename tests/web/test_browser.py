@@ -426,6 +426,7 @@ def test_recording_saves_demo_with_expected_samples(page, live, tmp_path) -> Non
 # Holds the answers of the page's status polls (GET /api/replay) sent before the user picks a
 # speed until 0.5 s after the pick, as a loaded machine may, and logs every speed the page writes
 # into its speed picker after the pick (Playwright's pick itself selects the option, not `.value`).
+# The test puts `fetch` and the picker's `value` back afterwards (the page serves later tests).
 _HOLD_STALE_POLLS_AND_LOG_SPEED_WRITES = """() => {
   window.__fetch = window.fetch;
   window.__held = 0;
@@ -452,6 +453,7 @@ _HOLD_STALE_POLLS_AND_LOG_SPEED_WRITES = """() => {
     setTimeout(() => held.splice(0).forEach((release) => release()), 500);
   });
 }"""
+_PUT_BACK = "window.fetch = window.__fetch; delete document.getElementById('replaySpeed').value"
 
 
 def test_replay_bar_loads_demo_and_scrubs(page, live) -> None:
@@ -487,7 +489,7 @@ def test_replay_bar_loads_demo_and_scrubs(page, live) -> None:
     page.click("#replayPlay")
     _wait(lambda: get_json(base, "/api/replay")["speed"] == 4.0, 30, "speed 4")
     assert set(page.evaluate("window.__speedWrites")) <= {"4"}
-    page.evaluate("window.fetch = window.__fetch")
+    page.evaluate(_PUT_BACK)
     _wait(lambda: not get_json(base, "/api/replay")["playing"], 60, "playback to reach the end")
     assert get_json(base, "/api/replay")["t"] == pytest.approx(status["duration"], abs=1e-3)
     page.click("#replayLive")
