@@ -30,7 +30,10 @@ two filters' Monte-Carlo noise alone moves it by a few per cent.
 (a)–(c) are run twice: with the filter's defaults ("default") and with the closed-loop run-time
 settings of :class:`learning.registry.PolicySettings` ("run-time": R × noise_scale, q ×
 phase_noise_scale, velocity reversion, velocity bounds, its E; the textbook filter gets the same
-E, R and q but keeps the constant-velocity model).
+E, R and q but keeps the constant-velocity model). Ours runs its default analysis step, the
+deterministic DEnKF (:data:`learning.enkf.Update`); the textbook filter perturbs the observations
+as the paper's EnKF does. The run-time reference pacing (:mod:`learning.pacer`) acts on the
+controls, not the estimate, so it has no part in open loop.
 
     python bench/phase_filter.py [--repeats 3] [--held-out 10] [--task-seed 0]
 """
@@ -47,6 +50,7 @@ from typing import Literal
 import numpy as np
 
 from learning.enbip import EnBIP
+from learning.enkf import Update
 from learning.fake_demos import fake_demos
 from learning.features import demo_matrix
 from learning.reference_enkf import TextbookEnKF, textbook_initial_ensemble
@@ -81,6 +85,8 @@ class Settings:
     velocity_reversion_s: float | Literal["demos"] | None = None
     velocity_range: tuple[float, float] | None = None
     learned_rate: bool = False
+    update: Update = "deterministic"
+    """Ours only: the analysis step (the textbook filter always perturbs the observations)."""
 
 
 def runtime_settings() -> Settings:
@@ -104,7 +110,7 @@ def ours_filter(model: EnBIP, observed: list[str], s: Settings, seed: int) -> St
         observed=observed, ensemble_size=s.E, seed=seed, noise_scale=s.noise_scale,
         phase_noise=model.phase_noise * s.phase_noise_scale, velocity_bounds=vb,
         velocity_reversion_s=reversion_time_s(s.velocity_reversion_s, model.durations),
-        learned_rate=s.learned_rate,
+        learned_rate=s.learned_rate, update=s.update,
     )  # fmt: skip
     return lambda y: f.step(y).phase_mean
 

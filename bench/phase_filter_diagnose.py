@@ -21,7 +21,7 @@ import numpy as np
 from bench.phase_filter import Settings, runtime_settings, standard_task, textbook_filter
 from learning.basis import fit_weights
 from learning.enbip import EnBIP
-from learning.enkf import PhaseEnKF
+from learning.enkf import PhaseEnKF, Update
 from learning.registry import reversion_time_s
 
 OBS = ["y[0]", "y[1]"]
@@ -40,7 +40,9 @@ class Variant(TypedDict, total=False):
     phi0: Literal["plus_dt", "intprim"]
     vel: Literal["intprim"]
     cls: Literal["f64", "explicit", "std_R"]
+    """Perturbed-observation variants of the step (these run with ``update="perturbed"``)."""
     extra: Literal["textbook"]
+    update: Update
 
 
 class SettingsOverrides(TypedDict, total=False):
@@ -145,6 +147,7 @@ def run_variant(model: EnBIP, Y: np.ndarray, seed: int, s: Settings, v: Variant)
         clip_phase=v.get("clip", True), resolution=v.get("resolution", 10_000),
         velocity_bounds=None if vr is None else (vr[0] * v_bar, vr[1] * v_bar),
         velocity_reversion_s=reversion_time_s(s.velocity_reversion_s, model.durations),
+        update="perturbed" if "cls" in v else v.get("update", s.update),
     )  # fmt: skip
     off = model.offset[idx]
     return np.array([enkf.step(y - off)[0] for y in Y[:, idx]])
@@ -172,6 +175,7 @@ VARIANTS: dict[str, Variant] = {
     "perturbation std R (intprim)": {"cls": "std_R"},
     "intprim init + std R": {"phi0": "intprim", "vel": "intprim", "cls": "std_R"},
     "explicit-gain update": {"cls": "explicit"},
+    "perturbed update (paper)": {"update": "perturbed"},
 }
 # name: (Settings overrides, variant options)
 RUNTIME_VARIANTS: dict[str, tuple[SettingsOverrides, Variant]] = {

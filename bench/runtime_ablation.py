@@ -1,10 +1,12 @@
 """Which closed-loop setting costs open-loop phase MAE against the textbook EnKF.
 
 Cases (a)-(c) of ``bench/phase_filter.py`` (same task, held-out demos and filters) run with the
-run-time :class:`learning.registry.PolicySettings` and with its velocity reversion, its velocity
-bound, or both left out; each line is the bench's ``compare`` (ours vs the textbook filter at the
-same E, R and q). Session 8 ran it on task seeds 7 and 8 (docs/results.md), seeds no default
-was chosen on.
+run-time :class:`learning.registry.PolicySettings` (constant velocity, no bound, the deterministic
+update since session 14) and with each option that was once a run-time default put back: the
+paper's perturbed update, velocity reversion, the velocity bound, all three (session 13's
+run-time settings), a learned reversion rate; each line is the bench's ``compare`` (ours vs the
+textbook filter at the same E, R and q). Sessions 8 and 14 ran it on task seeds 7 and 8
+(docs/results.md), seeds no default was chosen on.
 
     python -m bench.runtime_ablation [--task-seeds 7,8] [--held-out 10] [--repeats 2]
 """
@@ -19,15 +21,17 @@ from learning.enbip import EnBIP
 
 
 def variants() -> dict[str, Settings]:
-    """The run-time settings and the three ablations of reversion and bound."""
+    """The run-time settings and what each closed-loop option would cost open loop."""
     rt = runtime_settings()
     return {
         "run-time": rt,
-        "no reversion": dataclasses.replace(rt, velocity_reversion_s=None),
-        "no bound": dataclasses.replace(rt, velocity_range=None),
-        "neither": dataclasses.replace(rt, velocity_reversion_s=None, velocity_range=None),
-        "learned rate": dataclasses.replace(rt, learned_rate=True),
-        "learned, no bound": dataclasses.replace(rt, learned_rate=True, velocity_range=None),
+        "perturbed update": dataclasses.replace(rt, update="perturbed"),
+        "+ reversion (τ = demos)": dataclasses.replace(rt, velocity_reversion_s="demos"),
+        "+ bound (-1, 1.5)": dataclasses.replace(rt, velocity_range=(-1.0, 1.5)),
+        "session 13 (perturbed, both)": dataclasses.replace(
+            rt, update="perturbed", velocity_reversion_s="demos", velocity_range=(-1.0, 1.5)
+        ),
+        "+ learned rate": dataclasses.replace(rt, velocity_reversion_s="demos", learned_rate=True),
     }
 
 

@@ -52,7 +52,7 @@ def _eval_flags() -> tuple[
     policy = ConfigFlags(
         PolicySettings,
         ("lookahead", "noise_scale", "phase_noise_scale", "velocity_reversion_s",
-         "learned_rate", "ensemble_size", "velocity_range"),
+         "learned_rate", "ensemble_size", "velocity_range", "reference_lead_s"),
         notes={"velocity_reversion_s": "0: constant velocity; demos: their mean duration"},
         metavars={"velocity_range": "LO,HI"},
         optional=True,

@@ -16,7 +16,7 @@ from typing import Any, Literal
 import numpy as np
 
 from learning.basis import BasisKind, BasisSpec, Criterion, fit_weights, select_basis
-from learning.enkf import PhaseEnKF
+from learning.enkf import PhaseEnKF, Update
 from learning.errors import ConfigError, DimensionNameError, ShapeError, check_finite
 from learning.modelio import load_model_file, require, save_model_file
 
@@ -255,6 +255,7 @@ class EnBIP:
         velocity_bounds: tuple[float, float] | None = None,
         velocity_reversion_s: float | None = None,
         learned_rate: bool = False,
+        update: Update = "deterministic",
     ) -> EnBIPFilter:
         """Start a filter observing the named dimensions (the rest are latent).
 
@@ -262,7 +263,9 @@ class EnBIP:
         of the observed dimensions; ``phase_noise`` overrides q [1/s³]; ``velocity_bounds``
         [1/s] clips the members' phase velocity (None: unbounded); ``velocity_reversion_s`` [s]
         makes φ̇ revert to each member's prior rate (None: the paper's constant velocity), or with
-        ``learned_rate`` to a rate the filter estimates (:class:`learning.enkf.PhaseEnKF`).
+        ``learned_rate`` to a rate the filter estimates; ``update`` the analysis step,
+        deterministic (DEnKF) or the paper's perturbed observations
+        (:class:`learning.enkf.PhaseEnKF`).
         """
         observed = tuple(observed)
         idx = self.index(observed)
@@ -279,6 +282,7 @@ class EnBIP:
             velocity_bounds=velocity_bounds,
             velocity_reversion_s=velocity_reversion_s,
             learned_rate=learned_rate,
+            update=update,
         )
         return EnBIPFilter(self, enkf, observed)
 

@@ -11,6 +11,8 @@ writes into a buffer made once, the update into X itself.
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
 from scipy.linalg.blas import dgemm, dtrsm
 from scipy.linalg.lapack import dpotrf
@@ -36,6 +38,12 @@ def constant_velocity_noise(q: float, dt: float) -> np.ndarray:
     if q == 0:
         return np.zeros((2, 2))
     return np.linalg.cholesky(Q)
+
+
+Update = Literal["deterministic", "perturbed"]
+"""The analysis step: ``"perturbed"`` (the paper's stochastic EnKF: every member is corrected
+towards its own perturbed observation y + ε_j) or ``"deterministic"`` (Sakov & Oke 2008's DEnKF:
+the mean with the full Kalman gain, the anomalies with half of it, no observation noise drawn)."""
 
 
 def perturbed_observations(
@@ -79,6 +87,12 @@ class PhaseEnKF:
         corrects it like every other state (an extra ensemble column), so the target follows
         the rate the observations show and reversion stops pulling towards a wrong prior rate
         (an Ornstein–Uhlenbeck phase velocity with a learned mean). False: the fixed prior.
+    update: the analysis step (:data:`Update`). ``"deterministic"`` (default; extension of the
+        paper's stochastic EnKF, Sakov & Oke 2008, Tellus A 60, eqs. 9–10): x̄ ← x̄ + K (y − h̄),
+        A ← A − ½ K HA. It removes the sampling noise of the perturbed observations from the
+        estimate (the ensemble mean moves by K·mean ε_j in the stochastic filter) and keeps the
+        posterior spread at (I − KH) P + ¼ K HPHᵀ Kᵀ, a little above the exact one, so the
+        ensemble does not collapse faster than the stochastic one. Same cost per step.
     """
 
     _PAD = 0.01  # phase margin of the cached basis table beyond [0, 1]
@@ -98,6 +112,7 @@ class PhaseEnKF:
         velocity_bounds: tuple[float, float] | None = None,
         velocity_reversion_s: float | None = None,
         learned_rate: bool = False,
+        update: Update = "deterministic",
     ) -> None:
         X0 = np.asarray(X0, dtype=float)
         B = spec.n_basis
@@ -146,12 +161,17 @@ class PhaseEnKF:
                 f"got {velocity_reversion_s!r}"
             )
         self.velocity_reversion_s = velocity_reversion_s
+        if update not in ("deterministic", "perturbed"):
+            raise ConfigError(f"update: expected 'deterministic' or 'perturbed', got {update!r}")
+        self.update = update
+        self._perturbed = update == "perturbed"
         self._v0 = X0[:, 1].copy()  # each member's prior phase velocity [1/s]
         self._reversion_maps: dict[float, tuple[float, np.ndarray]] = {}
-        self._block = block = max(8, 20_000 // (E * (2 + self.m)))  # steps per refill
-        self._z32 = np.empty((block, E, 2 + self.m), dtype=np.float32)  # standard normals
+        m_y = self.m if self._perturbed else 0  # observation noise is drawn only when used
+        self._block = block = max(8, 20_000 // (E * (2 + m_y)))  # steps per refill
+        self._z32 = np.empty((block, E, 2 + m_y), dtype=np.float32)  # standard normals
         self._noise_x = np.empty((block, E, 2))  # pre-drawn ε_x per step
-        self._noise_y = np.empty((block, E, self.m))  # pre-drawn ε_y per step
+        self._noise_y = np.empty((block, E, m_y))  # pre-drawn ε_y per step
         self._k = block  # (the first step draws the first block)
         self._first = True  # the first step corrects X0 without predicting (see step)
         # Cached basis table at phases k / resolution − PAD (nearest-cell lookup).
@@ -202,7 +222,8 @@ class PhaseEnKF:
             np.multiply(z0, l00, out=ex[..., 0])
             np.multiply(z0, l10, out=ex[..., 1])
             ex[..., 1] += z1 * l11
-            np.multiply(z32[..., 2:], self._sqrtR, out=self._noise_y)  # float64 (√R is)
+            if self._perturbed:
+                np.multiply(z32[..., 2:], self._sqrtR, out=self._noise_y)  # float64 (√R is)
             self._k = 0
         k = self._k
         self._k = k + 1
@@ -276,14 +297,18 @@ class PhaseEnKF:
             HAt = np.matmul(HX.T, self._C, out=self._HAt)
             # Paper eq. 5, W = 1/(E−1) HA (HA)ᵀ + R, kept as W' = (E−1) W = HAᵀHA + (E−1) R.
             Wp = np.matmul(HAt, HAt.T, out=self._Wp)
-            # Innovation against perturbed observations y + ε_j, ε_j ~ N(0, R) (std √R).
-            Dy = np.subtract(y, HX, out=self._Dy)
-            if held:  # R / s²: perturbations of std √R / s
-                Wp += self._Rc / (hold * hold)
-                Dy += eps_y / hold
+            Wp += self._Rc / (hold * hold) if held else self._Rc  # R / s² while held
+            if self._perturbed:
+                # Innovation against perturbed observations y + ε_j, ε_j ~ N(0, R) (std √R;
+                # held: std √R / s).
+                Dy = np.subtract(y, HX, out=self._Dy)
+                Dy += eps_y / hold if held else eps_y
             else:
-                Wp += self._Rc
-                Dy += eps_y
+                # DEnKF: y − h̄ − ½ (h_j − h̄) = y − ½ h_j − ½ h̄ per member; through the same
+                # update below, the mean moves by K (y − h̄) and each anomaly by −½ K (h_j − h̄).
+                h_bar = self._mean_w @ HX
+                Dy = np.multiply(HX, -0.5, out=self._Dy)
+                Dy += y - 0.5 * h_bar
             # Paper eqs. 6–7, K = 1/(E−1) A (HA)ᵀ W⁻¹, applied in ensemble space: the update
             # X ← X + Dy Kᵀ equals X ← X + T A with T = Dy G, G = W'⁻¹ HAᵀ (one Cholesky
             # solve). The rows of T sum to zero (HA is centred), so T A = T X = Dy (G X): A and

@@ -6,6 +6,7 @@ reference values (the ``ref_pose`` columns), and reports its phase estimate when
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
@@ -16,6 +17,7 @@ from learning.basis import BasisEvaluator
 from learning.enbip import EnBIP, EnBIPFilter, PhaseEstimate
 from learning.errors import ConfigError, ShapeError
 from learning.features import key_names
+from learning.pacer import ReferencePacer
 from learning.tracking import TrackingModel, position_columns
 
 
@@ -86,6 +88,7 @@ class EnBIPPolicy:
         velocity_reversion_s: float | None = None,
         learned_rate: bool = False,
         tracking: TrackingModel | None = None,
+        reference_lead_s: float | None = None,
         seed: int = 0,
     ) -> None:
         if lookahead < 0:
@@ -110,6 +113,12 @@ class EnBIPPolicy:
         self.velocity_reversion_s = velocity_reversion_s
         self.learned_rate = learned_rate
         self.tracking = tracking
+        # The reference phase: the estimate itself (None) or paced apart from it (learning.pacer).
+        self.pacer = None
+        if reference_lead_s is not None:
+            self.pacer = ReferencePacer(rate=v_bar, lead_s=reference_lead_s)
+        self.last_reference_phase = math.nan
+        """The phase the last control was read at (before the lookahead); nan before a step."""
         self.inputs = self.observed
         if tracking is not None:  # monitored: tool and reference positions of every arm
             cols = position_columns(tracking.n_arms)
@@ -132,6 +141,9 @@ class EnBIPPolicy:
             velocity_reversion_s=self.velocity_reversion_s, learned_rate=self.learned_rate,
         )  # fmt: skip
         self.last_estimate = None
+        self.last_reference_phase = math.nan
+        if self.pacer is not None:
+            self.pacer.reset()
 
     def ensemble(self) -> np.ndarray:
         """Copy of the filter's ensemble in model dimension order, shape (E, 2 + D·B)."""
@@ -150,7 +162,11 @@ class EnBIPPolicy:
         self.last_hold = hold
         est = self._filter.step(y[:m], dt, hold=hold)
         self.last_estimate = est
-        phi = est.phase_mean + self._dphi
+        phi = est.phase_mean
+        if self.pacer is not None:
+            phi = self.pacer.step(phi, dt, hold=hold)
+        self.last_reference_phase = phi
+        phi += self._dphi
         self._phi1[0] = min(max(phi, 0.0), 1.0)
         Phi = self._basis(self._phi1, self._Phi)[0]
         control = est.weights[self._ctrl] @ Phi + self.model.offset[self._ctrl]

@@ -61,14 +61,14 @@ class PolicySettings:
     the paper's push; with ``tracking_hold`` the hold comes from the tracking deviation, and
     300× let the robot's own lag pull φ̇ to zero after a push at the start (4 of 5 trials
     stalled; 1× and 30×: none, docs/phase_robustness.md)."""
-    velocity_reversion_s: float | Literal["demos"] | None = "demos"
+    velocity_reversion_s: float | Literal["demos"] | None = None
     """EnBIP: time constant τ [s] of the phase velocity's reversion to each member's prior rate;
     ``"demos"``: τ = the mean duration of the training demos (what the phase velocity is a rate
-    of); None = the paper's constant-velocity transition. A push or a stationary stretch of the
-    demos drives φ̇ towards zero, and constant velocity then keeps it there; reversion lets the
-    demonstrated rate take over again within ≈τ. Until session 9 τ was 1.5 s for every dataset,
-    chosen on 8–10 s scripted demos: on 43 s space-mouse demos it pulled φ̇ back within a
-    thirtieth of the task and 5 of 30 runs stalled under the push (docs/results.md)."""
+    of); None = the paper's constant-velocity transition (default since session 14: the drive
+    through the demos' dwells comes from ``reference_lead_s`` instead). Reversion let the
+    demonstrated rate take over again after a push or a stationary stretch drove φ̇ towards zero,
+    but it biases the estimate of every execution off the demos' pace (open loop: 1.21–1.45 × the
+    textbook filter's phase error, bench/phase_filter.py; docs/results.md, sessions 8–14)."""
     learned_rate: bool = False
     """EnBIP with reversion: revert φ̇ to a rate the filter learns from the observations (an
     extra state, :class:`learning.enkf.PhaseEnKF`) instead of each member's fixed prior rate.
@@ -79,9 +79,19 @@ class PolicySettings:
     """EnBIP: hold the phase while the robot is further from its reference than the demos ever
     were at that phase (push, obstruction, jam; :mod:`learning.tracking`; extension). False: the
     paper's filter, which must read every disturbance from the observations alone."""
-    velocity_range: tuple[float, float] | None = (-1.0, 1.5)
+    velocity_range: tuple[float, float] | None = None
     """EnBIP: bound the members' phase velocity to [lo, hi] × the mean demo phase velocity
-    (a guard against closed-loop runaway; None = unbounded)."""
+    (None = unbounded, the default since session 14). Until then (−1, 1.5): a guard against a
+    runaway of the reference read at the estimate; the paced reference cannot run away (it moves
+    at most at the demos' rate unless the estimate leads it), and the bound clipped the estimate
+    of executions faster than 1.5 × the demos' mean pace (open loop, bench/phase_filter.py)."""
+    reference_lead_s: float | None = 2.0
+    """EnBIP: pace the reference phase apart from the estimate (:mod:`learning.pacer`): it runs at
+    the demos' mean rate (stopped by the tracking hold), never behind the estimate and at most
+    this long [s] at that rate ahead of it. None: the reference is read at the estimate (the
+    paper's controller; with constant velocity a run could stall in the demos' dwell above the
+    pegs, 1 of 30 on the tuning set). 1 s and 2 s gave the same 30/30 in every tuning row
+    (session 14, docs/results.md)."""
 
 
 SettingValue = float | bool | str | tuple[float, float] | None
@@ -167,7 +177,8 @@ class TrainedModel:
                          "velocity_range": s.velocity_range,
                          "phase_noise_scale": s.phase_noise_scale,
                          "velocity_reversion_s": s.velocity_reversion_s,
-                         "learned_rate": s.learned_rate, "tracking_hold": s.tracking_hold},
+                         "learned_rate": s.learned_rate, "tracking_hold": s.tracking_hold,
+                         "reference_lead_s": s.reference_lead_s},
         }  # fmt: skip
         return save_model_file(path, kind=self.kind, meta=meta, arrays=arrays)
 
@@ -187,7 +198,8 @@ class TrainedModel:
                 phase_noise_scale=s.phase_noise_scale,
                 velocity_reversion_s=reversion_time_s(s.velocity_reversion_s, m.durations),
                 learned_rate=s.learned_rate,
-                tracking=self.tracking if s.tracking_hold else None, seed=seed,
+                tracking=self.tracking if s.tracking_hold else None,
+                reference_lead_s=s.reference_lead_s, seed=seed,
             )  # fmt: skip
         if self.kind in ("promp", "promp_dtw"):
             assert isinstance(m, ProMP)

@@ -38,7 +38,7 @@ def run(case: str) -> dict[str, np.ndarray]:
         names = demo_matrix(demos[0], keys)[1]
         observed = [n for n in names if not n.startswith("ref_pose")]
         model = EnBIP.fit(mats[:30], dim_names=names, n_basis=10, dt=0.01)
-        f = model.filter(observed=observed, ensemble_size=60, seed=11)
+        f = model.filter(observed=observed, ensemble_size=60, seed=11, update="perturbed")
         Y = mats[30][:, model.index(observed)]
         steps = [(y, None, 1.0) for y in Y]
     elif case == "small_hold_dt_reversion":
@@ -52,6 +52,7 @@ def run(case: str) -> dict[str, np.ndarray]:
             seed=5,
             velocity_bounds=(0.05, 0.5),
             velocity_reversion_s=0.5,
+            update="perturbed",
         )
         Y = demos[20][:, model.index(observed)]
         steps = [

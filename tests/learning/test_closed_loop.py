@@ -95,7 +95,7 @@ def test_evaluation_harness_writes_results_table_and_figures(demo_file: Path, tm
     assert saved["summary"] == res["summary"]
     # the settings the policies ran with: the trained models' own, the override replacing one
     ran = saved["policy_settings"]["enbip"]
-    assert ran["ensemble_size"] == 40 and ran["velocity_reversion_s"] == "demos"
+    assert ran["ensemble_size"] == 40 and ran["reference_lead_s"] == 2.0
     assert saved["policy_settings"]["promp"]["noise_scale"] == 1000.0
     # the push waited for the bracket to arrive over the pegs (the approach takes seconds)
     assert all(r["push_t"] is not None and r["push_t"] > 2.0 for r in saved["trials"])

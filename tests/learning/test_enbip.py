@@ -18,7 +18,9 @@ OBS = ["y[0]", "y[1]"]
 
 def test_step_equals_the_paper_update_with_explicit_gain(model: EnBIP) -> None:
     """Ensemble-space update == x_j + K (y + ε_j − h(x_j)), K = A (HA)ᵀ W⁻¹ / (E−1) (eqs. 2–7)."""
-    f = model.filter(observed=["y[2]", "y[0]"], ensemble_size=30, seed=4, dt=0.01)
+    f = model.filter(
+        observed=["y[2]", "y[0]"], ensemble_size=30, seed=4, dt=0.01, update="perturbed"
+    )
     enkf = f.enkf
     for _ in range(20):  # move away from the all-zero phase
         f.step(np.array([0.1, -0.2]))
@@ -46,6 +48,41 @@ def test_step_equals_the_paper_update_with_explicit_gain(model: EnBIP) -> None:
     np.testing.assert_allclose(enkf.ensemble(), X_ref, rtol=1e-3, atol=1e-4)
 
 
+def test_deterministic_step_moves_the_mean_by_the_gain_and_anomalies_by_half_of_it(
+    model: EnBIP,
+) -> None:
+    """DEnKF (Sakov & Oke 2008): x̄ ← x̄ + K (y − h̄), A ← A − ½ K HA, K from the same covariances."""
+    f = model.filter(observed=["y[2]", "y[0]"], ensemble_size=30, seed=4, dt=0.01)
+    assert f.enkf.update == "deterministic"  # the default
+    enkf = f.enkf
+    for _ in range(20):
+        f.step(np.array([0.1, -0.2]))
+    X0 = enkf.ensemble()
+    eps_x = enkf._draw()[0].copy()
+    enkf._k -= 1
+    y = np.array([0.3, 0.5])
+    f.step(y)
+    y = y - model.offset[[2, 0]]
+    E, B = X0.shape[0], model.spec.n_basis
+    Xp = X0.copy()
+    Xp[:, 0] += 0.01 * Xp[:, 1]
+    Xp[:, :2] += eps_x
+    idx = np.array([2, 0])
+    HX = np.einsum("emb,eb->em", Xp[:, 2:].reshape(E, -1, B)[:, idx], enkf.cached_basis(Xp[:, 0]))
+    HA, A = HX - HX.mean(0), Xp - Xp.mean(0)
+    K = A.T @ HA @ np.linalg.inv(HA.T @ HA / (E - 1) + np.diag(model.R[idx])) / (E - 1)
+    X_ref = Xp.mean(0) + K @ (y - HX.mean(0)) + A - 0.5 * HA @ K.T
+    X_ref[:, 0] = np.clip(X_ref[:, 0], 0, 1)
+    np.testing.assert_allclose(enkf.ensemble(), X_ref, rtol=1e-3, atol=1e-4)
+    # No observation noise is drawn: with q = 0 and every demo a member (E = N, the seed only
+    # orders them), two seeds give the same estimate.
+    runs = [model.filter(observed=OBS, seed=s, phase_noise=0.0) for s in (1, 2)]
+    for _ in range(30):
+        a, b = (r.step(np.array([0.2, 0.1])) for r in runs)
+        assert a.phase_mean == pytest.approx(b.phase_mean, rel=1e-9, abs=1e-12)
+        np.testing.assert_allclose(a.weights, b.weights, rtol=1e-9, atol=1e-12)
+
+
 def test_cached_basis_matches_exact_evaluation(model: EnBIP) -> None:
     f = model.filter(observed=OBS, seed=0)
     phi = np.random.default_rng(0).uniform(0, 1, 500)
@@ -64,7 +101,7 @@ def test_perturbations_have_variance_R_not_std_R() -> None:
 
 
 def test_filter_draws_observation_noise_with_variance_R(model: EnBIP) -> None:
-    f = model.filter(observed=OBS, ensemble_size=50, seed=1)
+    f = model.filter(observed=OBS, ensemble_size=50, seed=1, update="perturbed")
     draws = np.concatenate([f.enkf._draw()[1] for _ in range(2000)])
     np.testing.assert_allclose(draws.var(axis=0), model.R[:2], rtol=0.03)
 

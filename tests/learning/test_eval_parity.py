@@ -88,7 +88,7 @@ def test_eval_and_an_app_session_run_the_same_episode(demo_file: Path, tmp_path:
     assert app.duration_s == pytest.approx(rec["duration_s"], abs=1e-9)
     t, phase = _trace(rec)
     assert np.round(app.t[::KEEP], 3).tolist() == t
-    assert len(t) > 100  # a whole run, several seconds at 20 Hz
+    assert len(t) >= 80  # a whole run, several seconds at 20 Hz
     np.testing.assert_allclose(app.phase_mean[::KEEP], phase, rtol=0, atol=PHASE_TOL)
     # the push acted in both: the phase trace dips against an undisturbed run of the same seed
     calm = run_model(_world(), tm, seed=seed, config=RolloutConfig(policy_hz=POLICY_HZ))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -93,18 +94,23 @@ def test_load_model_rejects_foreign_and_broken_files(fdemos, tmp_path: Path) -> 
 
 
 def test_velocity_reversion_from_the_demos_is_their_mean_duration(fdemos, tmp_path: Path) -> None:
-    """The default τ ("demos") is the mean training-demo duration, through a save and load;
-    a number is τ in seconds and 0 on the command line (None here) is constant velocity."""
+    """τ "demos" is the mean training-demo duration, through a save and load; a number is τ in
+    seconds and None (0 on the command line) constant velocity, the default with the paced
+    reference (``reference_lead_s``), which a save and load keeps too."""
     demos, _ = fdemos
     tm = train("enbip", demos[:6], observe=["joints"], seed=0)
-    assert tm.settings.velocity_reversion_s == "demos"
+    assert tm.settings.velocity_reversion_s is None and tm.settings.reference_lead_s == 2.0
+    tm = replace(tm, settings=tm.policy_settings(velocity_reversion_s="demos"))
     back = load_model(tm.save(tmp_path / "m"))
+    assert back.settings == tm.settings
     mean_s = float(np.mean(tm.model.durations))  # type: ignore[union-attr]
     assert mean_s > 1.0 and np.ptp(tm.model.durations) > 0  # type: ignore[union-attr]
     for model in (tm, back):
         pol = model.make_policy(seed=0)
         assert pol.velocity_reversion_s == pytest.approx(mean_s)  # type: ignore[attr-defined]
+        assert pol.pacer is not None and pol.pacer.lead_s == 2.0  # type: ignore[attr-defined]
     assert tm.make_policy(velocity_reversion_s=2.5).velocity_reversion_s == 2.5  # type: ignore[attr-defined]
     assert tm.make_policy(velocity_reversion_s=None).velocity_reversion_s is None  # type: ignore[attr-defined]
+    assert tm.make_policy(reference_lead_s=None).pacer is None  # type: ignore[attr-defined]
     with pytest.raises(ConfigError, match="expected a time constant \\[s\\], 'demos' or None"):
         tm.make_policy(velocity_reversion_s="demo")

@@ -139,7 +139,7 @@ def test_resume_reuses_only_conditions_evaluated_with_the_same_settings(
         report = (tmp_path / "report.md").read_text()
         assert f"Resumed: {n - 1} conditions" in report and report.rstrip().endswith("png)")
         assert "--resume" in report.split("\n")[2]
-        assert "velocity_reversion_s = demos" in report  # the policy settings it ran with
+        assert "reference_lead_s = 2.0" in report  # the policy settings it ran with
         # A condition run with other policy defaults (before session 9: tau = 1.5 s) is redone.
         path = tmp_path / "table2" / "scripted" / "5mm" / "results.json"
         old = json.loads(path.read_text())
