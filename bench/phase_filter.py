@@ -200,7 +200,7 @@ def compare(
     print(
         f"{name:<22} E={E:<3}| ours {o}{tgt}, MAE {o_mae:.4f} | textbook {t}, MAE {t_mae:.4f} |"
         f" ours/textbook: time {o.mean / t.mean:5.2f} (best runs {o.best / t.best:4.2f}),"
-        f" MAE {ratio:4.2f} ± {se:4.2f}"
+        f" MAE {ratio:4.2f} ± {se:4.2f} (ours <= textbook: {'OK' if o_mae <= t_mae else 'MISSED'})"
     )
     return {"ours_ms": o.mean, "ours_mae": o_mae, "text_ms": t.mean, "text_mae": t_mae}
 

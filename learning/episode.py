@@ -203,6 +203,8 @@ class Episode:
         self.phase_mean: float = math.nan
         """The latest phase estimate (nan before the first query or without a phase)."""
         self.phase_var: float = math.nan
+        self.reference_phase: float = math.nan
+        """The phase the latest control was read at (nan without one, :class:`PolicyOutput`)."""
         self.release_t: float | None = None
         """Run time of the release [s], None before it."""
         self.result: EpisodeResult | None = None
@@ -218,6 +220,11 @@ class Episode:
     def phase(self) -> tuple[float | None, float | None]:
         """The latest phase estimate and variance, None where unknown."""
         return _finite_or_none(self.phase_mean), _finite_or_none(self.phase_var)
+
+    @property
+    def reference(self) -> float | None:
+        """The phase the latest control was read at, None where unknown."""
+        return _finite_or_none(self.reference_phase)
 
     @property
     def t(self) -> float:
@@ -240,6 +247,8 @@ class Episode:
             except Exception as exc:  # a failing policy ends the episode, never its host
                 return self._end("policy_error", f"{type(exc).__name__}: {exc}")
             self.phase_mean, self.phase_var = float(out.phase_mean), float(out.phase_var)
+            # (an output without one, e.g. a user's own dataclass: no reference phase)
+            self.reference_phase = float(getattr(out, "reference_phase", math.nan))
             self._ts.append(t)
             self._pm.append(self.phase_mean)
             self._pv.append(self.phase_var)

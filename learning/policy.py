@@ -31,6 +31,9 @@ class PolicyOutput:
     """Phase estimate in [0, 1]; nan for models without a phase."""
     phase_var: float
     """Phase variance; nan for models without a phase."""
+    reference_phase: float = math.nan
+    """The phase the control was read at (EnBIP: the paced reference, :mod:`learning.pacer`,
+    or the estimate); nan for models without one."""
 
 
 @runtime_checkable
@@ -170,4 +173,7 @@ class EnBIPPolicy:
         self._phi1[0] = min(max(phi, 0.0), 1.0)
         Phi = self._basis(self._phi1, self._Phi)[0]
         control = est.weights[self._ctrl] @ Phi + self.model.offset[self._ctrl]
-        return PolicyOutput(control=control, phase_mean=est.phase_mean, phase_var=est.phase_var)
+        return PolicyOutput(
+            control=control, phase_mean=est.phase_mean, phase_var=est.phase_var,
+            reference_phase=self.last_reference_phase,
+        )  # fmt: skip

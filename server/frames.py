@@ -67,6 +67,7 @@ class Frame:
     rec_notice: str | None = None  # how the last recording stopped by itself (server.autostop)
     alignment: dict[str, float | bool] | None = None  # bracket-to-peg offset (sim.alignment)
     push_armed: bool = False  # a push waits for the bracket over the pegs (server.armed_push)
+    phase_ref: float | None = None  # phase the policy's control was read at (learning.pacer)
 
     def to_json(self) -> dict[str, object]:
         """Everything but ``xpos``/``xquat`` as plain JSON values (NaN → None)."""
@@ -80,6 +81,7 @@ class Frame:
             "rec_duration": _num(self.rec_duration),
             "phase_mean": _num(self.phase_mean),
             "phase_var": _num(self.phase_var),
+            "phase_ref": _num(self.phase_ref),
             "rtf": _num(self.rtf),
             "last_reset_reason": self.last_reset_reason,
             "wrench": _list(self.wrench),
@@ -202,6 +204,7 @@ def build_frame(
     driver: str | None,
     recorder: Recorder,
     phase: tuple[float | None, float | None],
+    phase_ref: float | None = None,
     run_id: int | None,
     rtf: float,
     last_reset_reason: str | None,
@@ -222,6 +225,7 @@ def build_frame(
         rec_duration=recorder.duration if recording else 0.0,
         phase_mean=phase[0],
         phase_var=phase[1],
+        phase_ref=phase_ref,
         rtf=rtf,
         last_reset_reason=last_reset_reason,
         wrench=_wrench_world(obs),

@@ -89,6 +89,7 @@ class Session(SimHost):
             driver=self.teleop.seat.holder,
             recorder=rec.recorder,
             phase=self.runs.phase,
+            phase_ref=self.runs.reference_phase,
             run_id=self.runs.run_id,
             rtf=self.rtf,
             last_reset_reason=self.reset_reason,

@@ -69,6 +69,12 @@ class RunService:
         run = self._run
         return (None, None) if run is None else run.episode.phase
 
+    @property
+    def reference_phase(self) -> float | None:
+        """The phase the active run's latest control was read at, None where unknown."""
+        run = self._run
+        return None if run is None else run.episode.reference
+
     def check_ready_to_run(self) -> None:
         """Raise ``SessionStateError`` unless a policy can start here: the grippers hold the
         bracket and it is not on the pegs yet (a finished run leaves it seated and released,

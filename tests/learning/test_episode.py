@@ -33,6 +33,8 @@ class ScriptedPhase:
     calls: int = 0
     inputs: tuple[str, ...] = ("joint_pos[0]",)
     observed: tuple[str, ...] = ("joint_pos[0]",)
+    reference_lead: float = math.nan
+    """Reported reference phase − phase (nan: no reference phase)."""
 
     def reset(self, *, seed: int) -> None:
         self.calls = 0
@@ -43,7 +45,9 @@ class ScriptedPhase:
         ctrl = self.refs.ravel().copy()
         if self.fail_after is not None and self.calls > self.fail_after:
             ctrl[0] = math.nan
-        return PolicyOutput(control=ctrl, phase_mean=phase, phase_var=0.01)
+        lead = self.reference_lead
+        return PolicyOutput(control=ctrl, phase_mean=phase, phase_var=0.01,
+                            reference_phase=phase + lead)  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -80,6 +84,23 @@ def test_timeout_and_phase_less_models(world) -> None:
     # a phase short of the release phase times out likewise
     r = _run(world, ScriptedPhase(world.observe().ref, rate=0.1), timeout_s=0.5)
     assert r.outcome == "timeout" and r.final_phase == pytest.approx(0.05)
+
+
+def test_the_episode_reports_the_phase_the_control_was_read_at(world) -> None:
+    reset_world(world, 0)
+    s = EpisodeSettings(reference_feedforward=False, timeout_s=1.0)
+    for lead, want in ((0.25, lambda p: p + 0.25), (math.nan, lambda p: None)):
+        ep = Episode(world, ScriptedPhase(world.observe().ref, rate=0.3, reference_lead=lead),
+                     seed=0, settings=s, policy_dt=0.05)  # fmt: skip
+        assert ep.reference is None  # before the first query
+        for _ in range(4):
+            ep.step()
+            world.step(round(0.05 / world.control_dt))
+            p = ep.phase[0]
+            assert p is not None and ep.reference == (
+                None if want(p) is None else pytest.approx(want(p))
+            )
+        ep.interrupt("stopped", "test")
 
 
 def test_malformed_controls_end_the_episode_as_policy_error(world) -> None:

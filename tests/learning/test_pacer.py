@@ -67,6 +67,7 @@ def test_paced_policy_reads_its_control_ahead_of_a_stalled_estimate() -> None:
     assert 0.4 < est < 0.7  # the estimate stalls in the dwell: nothing moves
     v_bar = float(np.mean(1.0 / model.durations))  # 0.1 /s: the lead Δ = 3 s × v̄ = 0.3
     assert paced.last_reference_phase == pytest.approx(est + 3.0 * v_bar)
+    assert out_p.reference_phase == paced.last_reference_phase  # what the episode reports
     assert plain.last_reference_phase == est
     assert out_e.control[0] < 0.45  # read at the estimate: still in the dwell
     assert out_p.control[0] > 0.55  # paced: the reference has left it

@@ -63,6 +63,9 @@ def test_train_run_stop_delete(client: TestClient) -> None:
     assert frame.mode == "policy" and frame.run_id == run["id"]
     assert all(p is not None and np.isfinite(p) for p in phases)
     assert frame.phase_var is not None and frame.phase_var >= 0
+    # the paced reference phase rides along (never behind the estimate), also in the JSON
+    assert frame.phase_ref is not None and frame.phase_ref >= min(max(frame.phase_mean, 0), 1)
+    assert frame.to_json()["phase_ref"] == frame.phase_ref
 
     stopped = client.post("/api/runs/stop").json()
     assert stopped["id"] == run["id"] and stopped["outcome"] == "stopped"

@@ -73,10 +73,14 @@ def test_train_and_run_policy_updates_phase_plot(page, live, cli_demos) -> None:
     page.wait_for_timeout(1000)
     cols = page.evaluate("window.bimanual.plots.phase.plot.data")
     assert len(cols[0]) > n0, "the phase plot stopped following the run"
-    t, mean, hi, lo = (np.array(c, dtype=float) for c in cols)
+    t, mean, hi, lo, ref = (np.array(c, dtype=float) for c in cols)
     assert np.all(np.isfinite(mean)) and np.all((mean >= -0.5) & (mean <= 1.5))
     assert np.all(hi >= mean) and np.all(lo <= mean)
     assert np.all(np.diff(t) >= 0)
+    # The dashed reference line: the paced phase the references are read at, never behind the
+    # estimate (learning/pacer.py), and its value in the readout.
+    assert np.all(np.isfinite(ref)) and np.all(ref >= np.clip(mean, 0.0, 1.0) - 1e-9)
+    assert "reference" in page.inner_text("#phaseOut")
     screenshot(page, "05_monitor")
     page.click("#monStop")
     page.wait_for_function("window.bimanual.state.frame.mode !== 'policy'", timeout=10000)

@@ -241,7 +241,7 @@ function onFrame(f) {
   state.frames += 1;
   if (plots.phase) {
     if (prev && f.t < prev.t) { plots.phase.clear(); plots.wrench.clear(); }  // reset rewinds time
-    plots.phase.push(f.t, f.phase_mean, f.phase_var);
+    plots.phase.push(f.t, f.phase_mean, f.phase_var, f.phase_ref);
     plots.phase.mark(f.t, { push: Boolean(f.pushing), obstruct: Boolean(f.obstruction) });
     plots.dist.set(f.phase_mean, f.phase_var);
     if (Array.isArray(f.wrench) && f.wrench.length !== plots.wrench.arms.length) {
@@ -297,7 +297,8 @@ setInterval(() => {
     Object.values(plots).forEach((p) => p?.draw());
     const m = f.phase_mean;
     $("phaseOut").textContent = m === null || m === undefined ? "no phase estimate"
-      : `phase ${m.toFixed(3)} ± ${(2 * Math.sqrt(Math.max(f.phase_var ?? 0, 0))).toFixed(3)} (2σ)`;
+      : `phase ${m.toFixed(3)} ± ${(2 * Math.sqrt(Math.max(f.phase_var ?? 0, 0))).toFixed(3)} (2σ)`
+        + (Number.isFinite(f.phase_ref) ? ` · reference ${f.phase_ref.toFixed(3)}` : "");
   }
 }, 66);
 

@@ -60,18 +60,20 @@ function shadeSpans(u, spans) {
 export class PhasePlot {
   constructor(el) {
     this.el = el;
-    this.data = new Columns(4);  // t, mean, mean+2σ, mean-2σ
+    this.data = new Columns(5);  // t, mean, mean+2σ, mean-2σ, reference (null: none)
     this.spans = { push: [], obstruct: [] };  // [t0, t1] sim-time intervals of disturbances
     this.paused = false;
     this.pausedAt = 0;
     this.points = 0;  // frames with a phase estimate (for tests / readouts)
+    this.refPoints = 0;  // of them, frames with a reference phase
     this.plot = new uPlot({
       width: widthOf(el), height: 170,
       scales: { x: { time: false, range: () => timeScale(this.data, this.paused, this.pausedAt) },
         y: { range: [-0.05, 1.05] } },
       axes: [{ label: "t [s]" }, { label: "phase" }],
       series: [{}, { label: "mean", stroke: "#2f6fdb", width: 2 },
-        { label: "+2σ", stroke: "#2f6fdb55" }, { label: "−2σ", stroke: "#2f6fdb55" }],
+        { label: "+2σ", stroke: "#2f6fdb55" }, { label: "−2σ", stroke: "#2f6fdb55" },
+        { label: "reference", stroke: "#e08a1e", width: 1.5, dash: [6, 4] }],
       bands: [{ series: [2, 3], fill: "#2f6fdb22" }],
       legend: { show: false },
       hooks: { drawClear: [(u) => shadeSpans(u, this.spans)] },
@@ -91,11 +93,15 @@ export class PhasePlot {
     }
   }
 
-  push(t, mean, variance) {
+  /** One frame: phase estimate, its variance and the phase the policy's control was read at
+   * (learning/pacer.py: it runs ahead of a stalled estimate and stops while the robot is held). */
+  push(t, mean, variance, reference) {
     if (mean === null || mean === undefined || !Number.isFinite(mean)) return;
     const sd = Math.sqrt(Math.max(variance ?? 0, 0));
-    this.data.push([t, mean, mean + 2 * sd, mean - 2 * sd]);
+    const ref = Number.isFinite(reference) ? reference : null;
+    this.data.push([t, mean, mean + 2 * sd, mean - 2 * sd, ref]);
     this.points += 1;
+    if (ref !== null) this.refPoints += 1;
   }
 
   togglePause() {
@@ -105,7 +111,12 @@ export class PhasePlot {
     return this.paused;
   }
 
-  clear() { this.data.clear(); this.points = 0; this.spans = { push: [], obstruct: [] }; }
+  clear() {
+    this.data.clear();
+    this.points = 0;
+    this.refPoints = 0;
+    this.spans = { push: [], obstruct: [] };
+  }
   draw() { if (!this.paused) this.plot.setData(this.data.cols); }
   resize() { this.plot.setSize({ width: widthOf(this.el), height: 170 }); }
 }
