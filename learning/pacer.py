@@ -36,6 +36,13 @@ class ReferencePacer:
     """
 
     def __init__(self, *, rate: float, lead_s: float) -> None:
+        try:
+            rate, lead_s = float(rate), float(lead_s)
+        except (TypeError, ValueError):
+            raise ConfigError(
+                f"pacer: expected numbers for rate [1/s] and reference_lead_s [s], got "
+                f"{rate!r} and {lead_s!r}"
+            ) from None
         if not rate > 0:
             raise ConfigError(f"pacer rate: expected a positive phase rate [1/s], got {rate!r}")
         if not lead_s > 0:

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import math
+import re
+
 import numpy as np
 import pytest
 
@@ -37,10 +40,24 @@ def test_a_small_hold_stops_the_pace() -> None:
     assert p.step(0.4, 1.0) == pytest.approx(held[-1] + 0.1)
 
 
-@pytest.mark.parametrize("kw", [{"rate": 0.0, "lead_s": 1.0}, {"rate": 0.1, "lead_s": -1.0}])
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"rate": 0.0, "lead_s": 1.0},
+        {"rate": 0.1, "lead_s": -1.0},
+        {"rate": 0.1, "lead_s": math.nan},
+    ],
+)
 def test_pacer_rejects_a_non_positive_rate_or_lead(kw: dict[str, float]) -> None:
     with pytest.raises(ConfigError, match="expected a positive"):
         ReferencePacer(**kw)
+
+
+def test_pacer_rejects_a_lead_that_is_not_a_number() -> None:
+    """A model file's settings are not typed: "2 s" must fail as a ConfigError, not TypeError."""
+    want = "pacer: expected numbers for rate [1/s] and reference_lead_s [s], got 0.1 and '2 s'"
+    with pytest.raises(ConfigError, match=re.escape(want)):
+        ReferencePacer(rate=0.1, lead_s="2 s")  # type: ignore[arg-type]
 
 
 def _model() -> EnBIP:
