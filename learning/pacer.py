@@ -47,8 +47,7 @@ class ReferencePacer:
             raise ConfigError(f"pacer rate: expected a positive phase rate [1/s], got {rate!r}")
         if not lead_s > 0:
             raise ConfigError(f"reference_lead_s: expected a positive lead [s], got {lead_s!r}")
-        self.rate = float(rate)
-        self.lead_s = float(lead_s)
+        self.rate, self.lead_s = rate, lead_s
         self._lead = self.rate * self.lead_s
         self.phase: float | None = None
         """The last reference phase φ_r; None before the first step."""

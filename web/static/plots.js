@@ -65,7 +65,6 @@ export class PhasePlot {
     this.paused = false;
     this.pausedAt = 0;
     this.points = 0;  // frames with a phase estimate (for tests / readouts)
-    this.refPoints = 0;  // of them, frames with a reference phase
     this.plot = new uPlot({
       width: widthOf(el), height: 170,
       scales: { x: { time: false, range: () => timeScale(this.data, this.paused, this.pausedAt) },
@@ -101,7 +100,6 @@ export class PhasePlot {
     const ref = Number.isFinite(reference) ? reference : null;
     this.data.push([t, mean, mean + 2 * sd, mean - 2 * sd, ref]);
     this.points += 1;
-    if (ref !== null) this.refPoints += 1;
   }
 
   togglePause() {
@@ -111,12 +109,7 @@ export class PhasePlot {
     return this.paused;
   }
 
-  clear() {
-    this.data.clear();
-    this.points = 0;
-    this.refPoints = 0;
-    this.spans = { push: [], obstruct: [] };
-  }
+  clear() { this.data.clear(); this.points = 0; this.spans = { push: [], obstruct: [] }; }
   draw() { if (!this.paused) this.plot.setData(this.data.cols); }
   resize() { this.plot.setSize({ width: widthOf(this.el), height: 170 }); }
 }
